@@ -1,0 +1,247 @@
+"""The quarter-car model: parameters, units, metric definitions and input validation.
+
+This module says what the numbers mean and which of them are acceptable; it does not
+integrate anything (``kernels.py``) and writes no files (``store.py``).
+
+Equations of motion (the seed paper's Section 2, with the sign of its b2 term fixed)::
+
+    ms*x1'' = -k1*(x1 - x2) - b1*(x1' - x2')
+    mu*x2'' =  k1*(x1 - x2) + b1*(x1' - x2') - k2*(x2 - w) - b2*(x2' - w')
+
+x1 is the body (sprung mass) displacement, x2 the wheel (unsprung mass) displacement and
+w the road height, all positive upwards and measured from static equilibrium.
+
+For a step of height h at t = 0 the engine integrates the deviations from the final
+equilibrium, ``y1 = x1 - h`` and ``y2 = x2 - h``.  For t > 0, w = h and w' = 0, so the
+system is homogeneous, ``y' = A y``, and y2 is the tire deflection ``x2 - w`` itself.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+G = 9.80665  # standard gravity [m/s^2] (ISO 80000-3), for the static tire load
+SETTLING_BAND = 0.02  # settling band, fraction of the step height (the usual 2 % criterion)
+RK4_STEPS_PER_PERIOD = 20  # fewest RK4 steps per period of the fastest mode we accept
+RESOLUTION_LIMIT = 2.0 * math.pi / RK4_STEPS_PER_PERIOD  # largest dt*|lambda| accepted
+
+# Parameter columns, in grid order (the last one varies fastest), with SI units.
+PARAMETERS: dict[str, tuple[str, str]] = {
+    "ms": ("kg", "sprung (quarter body) mass"),
+    "mu": ("kg", "unsprung (wheel) mass"),
+    "k1": ("N/m", "suspension spring stiffness"),
+    "k2": ("N/m", "tire stiffness"),
+    "b1": ("N*s/m", "suspension damping coefficient"),
+    "b2": ("N*s/m", "tire damping coefficient"),
+    "step_height": ("m", "height of the ideal road step at t = 0"),
+}
+PARAM_NAMES: tuple[str, ...] = tuple(PARAMETERS)
+
+# Metric columns, as written to Parquet, with SI units.  Samples are t_k = k*dt, k = 1..N.
+METRICS: dict[str, tuple[str, str]] = {
+    "body_acc_peak": ("m/s^2", "max |x1''| over the samples (comfort)"),
+    "body_acc_rms": ("m/s^2", "RMS of x1'' over the samples (comfort)"),
+    "susp_travel_peak": ("m", "max |x1 - x2| (rattle space)"),
+    "tire_defl_peak": (
+        "m",
+        "max |x2 - w|; for an ideal step this is ~h just after t = 0, see tire_rebound_peak",
+    ),
+    "tire_defl_rms": ("m", "RMS of x2 - w (road holding)"),
+    "tire_rebound_peak": (
+        "m",
+        "max of x2 - w, the largest tire unloading (rebound) deflection (road holding)",
+    ),
+    "tire_load_ratio_peak": (
+        "1",
+        "max of (k2*(x2 - w) + b2*(x2' - w')) / ((ms + mu)*g): peak dynamic unloading "
+        "as a fraction of the static tire load",
+    ),
+    "lifts_off": ("1", "tire_load_ratio_peak >= 1: the linear model predicts wheel lift-off"),
+    "body_overshoot": ("1", "max(x1)/h - 1"),
+    "settling_time": (
+        "s",
+        "first sample time from which |x1 - h| <= 0.02*h holds to the end; NaN if never",
+    ),
+}
+METRIC_NAMES: tuple[str, ...] = tuple(METRICS)
+
+# The seed paper's 3x3x3 study: k1, b1 and mu are swept, the rest is fixed.
+PAPER_AXES: dict[str, tuple[float, ...]] = {
+    "ms": (255.0,),
+    "mu": (35.0, 45.0),
+    "k1": (16000.0, 24000.0),
+    "k2": (170000.0,),
+    "b1": (1000.0, 1800.0),
+    "b2": (0.0,),
+    "step_height": (0.1,),
+}
+PAPER_T_END = 5.0  # simulated time [s]
+PAPER_DT = 1e-3  # RK4 step [s]
+
+
+class ParameterError(ValueError):
+    """A parameter, axis or solver setting that cannot give a meaningful run."""
+
+
+def validate_values(name: str, values: np.ndarray) -> None:
+    """Refuse values of parameter ``name`` that are not physical.
+
+    Masses, stiffnesses and the step height must be finite and > 0, dampings finite and >= 0.
+    """
+    if name not in PARAMETERS:
+        raise ParameterError(f"unknown parameter {name!r}; known: {', '.join(PARAM_NAMES)}")
+    values = np.asarray(values, dtype=np.float64)
+    unit = PARAMETERS[name][0]
+    if values.size == 0:
+        raise ParameterError(f"{name}: no values given")
+    bad = values[~np.isfinite(values)]
+    if bad.size:
+        raise ParameterError(f"{name}: {bad[0]} is not a finite number")
+    if name in ("b1", "b2"):
+        if (values < 0).any():
+            raise ParameterError(
+                f"{name} = {values.min():g} {unit}: damping must be >= 0 "
+                "(negative damping feeds energy in and the model diverges)"
+            )
+    elif (values <= 0).any():
+        what = "the step height" if name == "step_height" else "masses and stiffnesses"
+        raise ParameterError(f"{name} = {values.min():g} {unit}: {what} must be > 0")
+
+
+def state_matrix(ms: float, mu: float, k1: float, k2: float, b1: float, b2: float) -> np.ndarray:
+    """State matrix A of ``y' = A y`` for the state ``(y1, v1, y2, v2)``.
+
+    Returns
+    -------
+    a : ndarray, shape (4, 4)
+        Units [1/s] and [1/s^2] as the state's rows dictate.
+    """
+    return np.array(
+        [
+            [0.0, 1.0, 0.0, 0.0],
+            [-k1 / ms, -b1 / ms, k1 / ms, b1 / ms],
+            [0.0, 0.0, 0.0, 1.0],
+            [k1 / mu, b1 / mu, -(k1 + k2) / mu, -(b1 + b2) / mu],
+        ]
+    )
+
+
+def initial_state(mu: float, b2: float, step_height: float) -> np.ndarray:
+    """State ``(y1, v1, y2, v2)`` at t = 0+, just after the ideal step.
+
+    Both masses start at rest at the old road level, so y1 = y2 = -h.  With b2 > 0 the step
+    is an impulse ``b2*h*delta(t)`` on the wheel, whose velocity jumps by ``b2*h/mu``.
+    """
+    return np.array([-step_height, 0.0, -step_height, b2 * step_height / mu])
+
+
+def _lambda_max_2x2(a: float, b: float, d: float) -> float:
+    """Largest eigenvalue of the symmetric matrix [[a, b], [b, d]]."""
+    return 0.5 * (a + d) + math.hypot(0.5 * (a - d), b)
+
+
+def rk4_amplification(z: np.ndarray) -> np.ndarray:
+    """|R(z)| for RK4, R(z) = 1 + z + z^2/2 + z^3/6 + z^4/24 with z = dt*lambda."""
+    return np.abs(1.0 + z * (1.0 + z / 2.0 * (1.0 + z / 3.0 * (1.0 + z / 4.0))))
+
+
+@dataclass(frozen=True)
+class SpectrumBound:
+    """An enclosure of every eigenvalue of A over a box of parameters.
+
+    For ``M y'' + C y' + K y = 0`` with M, C, K symmetric and M > 0, C, K >= 0, every
+    eigenvalue solves ``lambda^2 + c*lambda + k = 0`` with c, k the Rayleigh quotients of the
+    mass-normalised C and K for its eigenvector, so ``0 <= c <= c_max`` and
+    ``0 <= k <= k_max``.  Both maxima grow with k1, k2, b1, b2 and shrink with ms, mu
+    (Loewner order), so the worst corner of a box bounds the whole box.
+    """
+
+    c_max: float  # largest eigenvalue of M^-1/2 C M^-1/2 [1/s]
+    k_max: float  # largest eigenvalue of M^-1/2 K M^-1/2 [1/s^2]
+
+    @classmethod
+    def for_box(
+        cls, ms_min: float, mu_min: float, k1_max: float, k2_max: float, b1_max: float, b2_max: float
+    ) -> SpectrumBound:
+        off = -1.0 / math.sqrt(ms_min * mu_min)
+        k_max = _lambda_max_2x2(k1_max / ms_min, k1_max * off, (k1_max + k2_max) / mu_min)
+        c_max = _lambda_max_2x2(b1_max / ms_min, b1_max * off, (b1_max + b2_max) / mu_min)
+        return cls(c_max=c_max, k_max=k_max)
+
+    @property
+    def radius(self) -> float:
+        """Upper bound on |lambda| [1/s]."""
+        return max(math.sqrt(self.k_max), self.c_max)
+
+    def boundary(self, n: int = 4001) -> np.ndarray:
+        """Points on the boundary of the enclosure (complex, [1/s]).
+
+        The enclosure is the real segment [-c_max, 0] and the part of the closed left
+        half-disc |lambda| <= sqrt(k_max) with Re(lambda) >= -c_max/2.  By the maximum modulus
+        principle, |R(dt*lambda)| <= 1 on this boundary implies it inside.
+        """
+        r = math.sqrt(self.k_max)
+        re_min = max(-self.c_max / 2.0, -r)
+        theta_end = math.pi - math.acos(min(1.0, -re_min / r)) if r > 0 else math.pi / 2
+        theta = np.linspace(math.pi / 2, theta_end, n)
+        arc = r * np.exp(1j * theta)
+        im_top = math.sqrt(max(r * r - re_min * re_min, 0.0))
+        wall = re_min + 1j * np.linspace(-im_top, im_top, n)
+        axis = 1j * np.linspace(-r, r, n)
+        real = np.linspace(-self.c_max, 0.0, n).astype(complex)
+        return np.concatenate([arc, arc.conj(), wall, axis, real])
+
+    def rk4_stable(self, dt: float) -> bool:
+        return bool(rk4_amplification(dt * self.boundary()).max() <= 1.0 + 1e-12)
+
+    def dt_stability(self) -> float:
+        """Largest dt [s] for which RK4 is stable on the whole enclosure (bisection)."""
+        lo, hi = 0.0, 3.0 / self.radius
+        for _ in range(60):
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if self.rk4_stable(mid) else (lo, mid)
+        return lo
+
+    def dt_resolution(self) -> float:
+        """Largest dt [s] giving RK4_STEPS_PER_PERIOD steps per period of the fastest mode."""
+        return RESOLUTION_LIMIT / self.radius
+
+
+def check_solver(dt: float, t_end: float, bound: SpectrumBound, worst: str) -> int:
+    """Refuse a step or horizon that cannot give trustworthy metrics; return N = round(t_end/dt).
+
+    Parameters
+    ----------
+    dt : float
+        RK4 step [s].
+    t_end : float
+        Simulated time [s].
+    bound : SpectrumBound
+        Eigenvalue enclosure of the grid.
+    worst : str
+        Words naming the grid corner the bound comes from, for the message.
+    """
+    for name, value in (("dt", dt), ("t_end", t_end)):
+        if not math.isfinite(value) or value <= 0:
+            raise ParameterError(f"{name} = {value} s: must be a finite number > 0")
+    if t_end < dt:
+        raise ParameterError(f"t_end = {t_end:g} s is shorter than one step dt = {dt:g} s")
+    n_steps = round(t_end / dt)
+    if n_steps > 100_000_000:
+        raise ParameterError(f"t_end/dt = {n_steps:.3g} steps: more than 1e8 steps per run")
+    dt_stab = bound.dt_stability()
+    if dt > dt_stab:
+        raise ParameterError(
+            f"dt = {dt:g} s is too large: RK4 is unstable for the fastest mode "
+            f"(|lambda| <= {bound.radius:.4g} 1/s at {worst}); stability needs dt <= {dt_stab:.4g} s"
+        )
+    dt_res = bound.dt_resolution()
+    if dt > dt_res:
+        raise ParameterError(
+            f"dt = {dt:g} s is too large: the fastest mode (|lambda| <= {bound.radius:.4g} 1/s at "
+            f"{worst}) needs {RK4_STEPS_PER_PERIOD} steps per period, dt <= {dt_res:.4g} s"
+        )
+    return n_steps

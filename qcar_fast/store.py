@@ -1,0 +1,134 @@
+"""Parquet files of qcar-fast: the schema (units in field metadata), a streaming writer that
+never leaves a half-written file where a good one is expected, and a checked reader.
+
+This is the only module that writes or reads result files; it computes nothing.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from types import TracebackType
+from typing import Any
+
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from qcar_fast.model import METRICS, PARAMETERS, ParameterError
+
+METADATA_KEY = b"qcar_fast"  # file-level key holding the run description as JSON
+FORMAT_VERSION = 1  # bump when columns or their meaning change
+BYTES_PER_ROW = 8 * (len(PARAMETERS) + len(METRICS) - 1) + 1  # uncompressed, for disk checks
+DISK_MARGIN = 0.9  # use at most this fraction of the free disk
+
+
+def _field(name: str, unit: str, description: str) -> pa.Field:
+    kind = pa.bool_() if name == "lifts_off" else pa.float64()
+    return pa.field(
+        name,
+        kind,
+        nullable=False,
+        metadata={"unit": unit, "description": description},
+    )
+
+
+def schema(run: Mapping[str, Any] | None = None) -> pa.Schema:
+    """Schema of a grid file: parameter columns, then metric columns.
+
+    Parameters
+    ----------
+    run : mapping, optional
+        Run description stored as JSON under the file metadata key ``qcar_fast``.
+    """
+    fields = [_field(n, u, d) for n, (u, d) in PARAMETERS.items()]
+    fields += [_field(n, u, d) for n, (u, d) in METRICS.items()]
+    meta = None if run is None else {METADATA_KEY: json.dumps(dict(run), sort_keys=True)}
+    return pa.schema(fields, metadata=meta)
+
+
+def check_output(path: Path, force: bool, n_rows: int) -> None:
+    """Refuse to overwrite without ``force``, to write into a missing folder, or to start a
+    file the disk cannot hold (estimated from the uncompressed row size)."""
+    if path.exists() and not force:
+        raise ParameterError(f"{path} exists; pass --force to overwrite it or --out to choose another")
+    if path.is_dir():
+        raise ParameterError(f"{path} is a folder; --out needs a file name")
+    folder = path.parent if str(path.parent) else Path(".")
+    if not folder.is_dir():
+        raise ParameterError(f"folder {folder} does not exist")
+    need = n_rows * BYTES_PER_ROW
+    free = shutil.disk_usage(folder).free
+    if need > DISK_MARGIN * free:
+        raise ParameterError(
+            f"{n_rows:,} rows need about {need / 1e9:.3g} GB but {folder} has {free / 1e9:.3g} GB "
+            "free; sweep fewer points"
+        )
+
+
+class AtomicParquetWriter:
+    """Write row groups to ``path`` through a temporary file in the same folder.
+
+    The temporary file is renamed onto ``path`` only when the ``with`` block ends without an
+    exception (KeyboardInterrupt included); otherwise it is deleted and ``path`` is untouched.
+    """
+
+    def __init__(self, path: Path, table_schema: pa.Schema, compression: str = "snappy") -> None:
+        self.path = Path(path)
+        self.tmp = self.path.with_name(f".{self.path.name}.partial-{os.getpid()}")
+        self._schema = table_schema
+        self._compression = compression
+        self._writer: pq.ParquetWriter | None = None
+
+    def __enter__(self) -> AtomicParquetWriter:
+        self._writer = pq.ParquetWriter(self.tmp, self._schema, compression=self._compression)
+        return self
+
+    def write(self, table: pa.Table) -> None:
+        """Append ``table`` as one row group."""
+        assert self._writer is not None
+        self._writer.write_table(table, row_group_size=max(table.num_rows, 1))
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        assert self._writer is not None
+        try:
+            self._writer.close()
+        finally:
+            if exc_type is None:
+                os.replace(self.tmp, self.path)
+            else:
+                self.tmp.unlink(missing_ok=True)
+
+
+def read_run(path: str | os.PathLike[str]) -> dict[str, Any]:
+    """The run description of a qcar-fast file; a one-line error for anything else."""
+    path = Path(path)
+    if not path.is_file():
+        raise ParameterError(f"{path}: no such file")
+    try:
+        meta = pq.read_schema(path).metadata or {}
+    except (pa.ArrowInvalid, OSError) as err:
+        raise ParameterError(f"{path}: not a Parquet file ({err})") from None
+    if METADATA_KEY not in meta:
+        raise ParameterError(f"{path}: not a qcar-fast file (no '{METADATA_KEY.decode()}' metadata)")
+    return json.loads(meta[METADATA_KEY])
+
+
+def read_table(path: str | os.PathLike[str], columns: Sequence[str] | None = None) -> pa.Table:
+    """Read a qcar-fast file, only the ``columns`` asked for (all by default)."""
+    read_run(path)
+    if columns is not None:
+        known = pq.read_schema(path).names
+        unknown = [c for c in columns if c not in known]
+        if unknown:
+            raise ParameterError(
+                f"unknown column {unknown[0]!r}; columns are: {', '.join(known)}"
+            )
+    return pq.read_table(path, columns=None if columns is None else list(columns))
