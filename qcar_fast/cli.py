@@ -153,7 +153,9 @@ def _print_summary(s: grid_mod.GridSummary) -> None:
 def main(argv: Sequence[str] | None = None) -> int:
     """Console-script entry point: click's usage errors shortened to one line as well."""
     try:
-        code = app(args=list(argv) if argv is not None else None, prog_name="qcar-fast", standalone_mode=False)
+        code = app(
+            args=list(argv) if argv is not None else None, prog_name="qcar-fast", standalone_mode=False
+        )
     except UsageErrorBase as err:
         _error(err.format_message())
         return err.exit_code

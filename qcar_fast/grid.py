@@ -22,7 +22,6 @@ import pyarrow.compute as pc
 from qcar_fast import kernels, store
 from qcar_fast._version import __version__
 from qcar_fast.model import (
-    G,
     METRIC_NAMES,
     PAPER_AXES,
     PAPER_DT,
@@ -30,6 +29,7 @@ from qcar_fast.model import (
     PARAM_NAMES,
     PARAMETERS,
     SETTLING_BAND,
+    G,
     ParameterError,
     SpectrumBound,
     check_solver,
@@ -65,26 +65,26 @@ class Axis:
         ``16000:24000:5`` (5 points) or ``16000,20000,24000`` (a list)."""
         text = text.strip()
         unit = PARAMETERS[name][0] if name in PARAMETERS else ""
+        parts = text.split(":") if ":" in text else text.split(",")
         try:
-            if ":" in text:
-                parts = [float(p) for p in text.split(":")]
-                if len(parts) not in (2, 3):
-                    raise ValueError
-                count = n if len(parts) == 2 else int(parts[2])
-                if len(parts) == 3 and parts[2] != count:
-                    raise ValueError
-                if count < 2:
-                    raise ParameterError(f"{name}: a range needs at least 2 points, got {count}")
-                if parts[0] == parts[1]:
-                    raise ParameterError(f"{name}: range {text!r} has equal ends")
-                values = np.linspace(parts[0], parts[1], count)
-            else:
-                values = np.array([float(p) for p in text.split(",")])
+            numbers = [float(p) for p in parts]
         except ValueError:
+            numbers = []
+        is_range = ":" in text
+        bad_count = len(numbers) == 3 and not (math.isfinite(numbers[2]) and numbers[2] == int(numbers[2]))
+        if not numbers or (is_range and (len(numbers) not in (2, 3) or bad_count)):
             raise ParameterError(
                 f"{name}: cannot read {text!r} [{unit}]; give a value (255), a range "
                 "(16000:24000, or 16000:24000:5 for 5 points) or a list (16000,20000,24000)"
-            ) from None
+            )
+        if not is_range:
+            return cls(name, tuple(numbers))
+        count = n if len(numbers) == 2 else int(numbers[2])
+        if count < 2:
+            raise ParameterError(f"{name}: a range needs at least 2 points, got {count}")
+        if numbers[0] == numbers[1]:
+            raise ParameterError(f"{name}: range {text!r} has equal ends")
+        values = np.linspace(numbers[0], numbers[1], count)
         return cls(name, tuple(float(v) for v in values))
 
 
@@ -156,8 +156,7 @@ class GridSpec:
         """Parameter columns of the combinations ``start <= i < stop``, shape (stop - start,)."""
         index = np.unravel_index(np.arange(start, stop, dtype=np.int64), self.shape)
         return {
-            a.name: np.asarray(a.values, dtype=np.float64)[ix]
-            for a, ix in zip(self.axes, index, strict=True)
+            a.name: np.asarray(a.values, dtype=np.float64)[ix] for a, ix in zip(self.axes, index, strict=True)
         }
 
     def spectrum_bound(self) -> tuple[SpectrumBound, str]:
@@ -183,9 +182,7 @@ def validate(spec: GridSpec, solver: SolverConfig) -> int:
     return check_solver(solver.dt, solver.t_end, bound, worst)
 
 
-def compute_metrics(
-    params: Mapping[str, np.ndarray], solver: SolverConfig
-) -> dict[str, np.ndarray]:
+def compute_metrics(params: Mapping[str, np.ndarray], solver: SolverConfig) -> dict[str, np.ndarray]:
     """Metric columns for the combinations in ``params`` (arrays of equal length, SI units).
 
     The caller has validated the parameters (``validate``); the arrays are padded to a
@@ -297,8 +294,9 @@ def warm_up() -> float:
     """Compile (or load from cache) the sweep kernel on one block; return seconds taken."""
     t0 = time.perf_counter()
     one = np.ones(kernels.BLOCK)
-    kernels.sweep_rk4(one, one, one, one, one, one, one, 1e-3, 1, SETTLING_BAND, G,
-                      np.empty((kernels.N_OUT, kernels.BLOCK)))
+    kernels.sweep_rk4(
+        one, one, one, one, one, one, one, 1e-3, 1, SETTLING_BAND, G, np.empty((kernels.N_OUT, kernels.BLOCK))
+    )
     return time.perf_counter() - t0
 
 

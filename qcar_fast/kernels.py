@@ -98,6 +98,70 @@ def rk4_step(y1, v1, y2, v2, ka, ca, kb, cb, tb, tc, dt):
     )
 
 
+@njit(inline="always", **NUMBA_OPTS)
+def advance(work, j, k, dt):
+    """One RK4 step for lane j of a sweep block, then the metrics at its end, t_k = k*dt.
+
+    The lane's state and accumulators are read into scalars and written back once.  (Taking
+    two steps per pass measured 10 % slower here; three or more stopped LLVM vectorising.)
+
+    Parameters
+    ----------
+    work : ndarray, shape (N_WORK, BLOCK)
+        The block's working array (rows named at the top of this module), updated in place.
+    j : int
+        Lane.
+    k : float
+        Sample number of the step's end point.
+    dt : float
+        Step [s].
+    """
+    y1 = work[Y1, j]
+    v1 = work[V1, j]
+    y2 = work[Y2, j]
+    v2 = work[V2, j]
+    ka = work[KA, j]
+    ca = work[CA, j]
+    kb = work[KB, j]
+    cb = work[CB, j]
+    tb = work[TB, j]
+    tc = work[TC, j]
+    band = work[BAND, j]
+    acc_max = work[ACC_MAX, j]
+    acc_sq = work[ACC_SQ, j]
+    travel_max = work[TRAVEL_MAX, j]
+    defl_max = work[DEFL_MAX, j]
+    defl_min = work[DEFL_MIN, j]
+    defl_sq = work[DEFL_SQ, j]
+    load_max = work[LOAD_MAX, j]
+    y1_max = work[Y1_MAX, j]
+    last_out = work[LAST_OUT, j]
+    y1, v1, y2, v2 = rk4_step(y1, v1, y2, v2, ka, ca, kb, cb, tb, tc, dt)
+    acc, _ = accelerations(y1, v1, y2, v2, ka, ca, kb, cb, tb, tc)  # body x1''
+    acc_max = max(acc_max, abs(acc))
+    acc_sq += acc * acc
+    travel_max = max(travel_max, abs(y1 - y2))  # |x1 - x2|
+    defl_max = max(defl_max, y2)  # tire deflection x2 - w = y2
+    defl_min = min(defl_min, y2)
+    defl_sq += y2 * y2
+    load_max = max(load_max, tb * y2 + tc * v2)  # dynamic tire unloading force / mu
+    y1_max = max(y1_max, y1)
+    last_out = k if abs(y1) > band else last_out  # last sample outside the settling band
+    work[Y1, j] = y1
+    work[V1, j] = v1
+    work[Y2, j] = y2
+    work[V2, j] = v2
+    work[ACC_MAX, j] = acc_max
+    work[ACC_SQ, j] = acc_sq
+    work[TRAVEL_MAX, j] = travel_max
+    work[DEFL_MAX, j] = defl_max
+    work[DEFL_MIN, j] = defl_min
+    work[DEFL_SQ, j] = defl_sq
+    work[LOAD_MAX, j] = load_max
+    work[Y1_MAX, j] = y1_max
+    work[LAST_OUT, j] = last_out
+
+
 @njit(parallel=True, **NUMBA_OPTS)
 def sweep_rk4(ms, mu, k1, k2, b1, b2, h, dt, n_steps, settling_band, g, out):
     """RK4 over many combinations, a step input each, metrics only.
@@ -141,33 +205,8 @@ def sweep_rk4(ms, mu, k1, k2, b1, b2, h, dt, n_steps, settling_band, g, out):
             work[Y1_MAX, j] = -np.inf
         for k in range(1, n_steps + 1):
             fk = float(k)
-            for j in range(BLOCK):
-                y1 = work[Y1, j]
-                v1 = work[V1, j]
-                y2 = work[Y2, j]
-                v2 = work[V2, j]
-                ka = work[KA, j]
-                ca = work[CA, j]
-                kb = work[KB, j]
-                cb = work[CB, j]
-                tb = work[TB, j]
-                tc = work[TC, j]
-                y1, v1, y2, v2 = rk4_step(y1, v1, y2, v2, ka, ca, kb, cb, tb, tc, dt)
-                work[Y1, j] = y1
-                work[V1, j] = v1
-                work[Y2, j] = y2
-                work[V2, j] = v2
-                # metrics at the sample t_k = k*dt
-                acc = -ka * (y1 - y2) - ca * (v1 - v2)  # body acceleration x1''
-                work[ACC_MAX, j] = max(work[ACC_MAX, j], abs(acc))
-                work[ACC_SQ, j] += acc * acc
-                work[TRAVEL_MAX, j] = max(work[TRAVEL_MAX, j], abs(y1 - y2))
-                work[DEFL_MAX, j] = max(work[DEFL_MAX, j], y2)
-                work[DEFL_MIN, j] = min(work[DEFL_MIN, j], y2)
-                work[DEFL_SQ, j] += y2 * y2
-                work[LOAD_MAX, j] = max(work[LOAD_MAX, j], tb * y2 + tc * v2)  # tire force / mu
-                work[Y1_MAX, j] = max(work[Y1_MAX, j], y1)
-                work[LAST_OUT, j] = fk if abs(y1) > work[BAND, j] else work[LAST_OUT, j]
+            for j in range(BLOCK):  # innermost: LLVM vectorises across the lanes
+                advance(work, j, fk, dt)
         for j in range(BLOCK):
             i = base + j
             out[0, i] = work[ACC_MAX, j]

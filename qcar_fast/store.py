@@ -128,7 +128,5 @@ def read_table(path: str | os.PathLike[str], columns: Sequence[str] | None = Non
         known = pq.read_schema(path).names
         unknown = [c for c in columns if c not in known]
         if unknown:
-            raise ParameterError(
-                f"unknown column {unknown[0]!r}; columns are: {', '.join(known)}"
-            )
+            raise ParameterError(f"unknown column {unknown[0]!r}; columns are: {', '.join(known)}")
     return pq.read_table(path, columns=None if columns is None else list(columns))

@@ -1,0 +1,128 @@
+"""The command line, through typer's runner and through the console-script entry point."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pandas as pd
+import pytest
+from typer.testing import CliRunner
+
+from qcar_fast.cli import app, main
+
+runner = CliRunner()
+
+
+def test_grid_writes_the_papers_27_cases(tmp_path: Path) -> None:
+    out = tmp_path / "p.parquet"
+    result = runner.invoke(app, ["grid", "--n", "3", "--out", str(out)])
+    assert result.exit_code == 0, result.output
+    assert "27 combinations x 5,000 RK4 steps" in result.output
+    assert f"wrote {out}" in result.output
+    assert "WARNING: 27 of 27 combinations (100.0 %) lift the wheel off" in result.output
+    df = pd.read_parquet(out)
+    assert len(df) == 27 and sorted(df["k1"].unique()) == [16000.0, 20000.0, 24000.0]
+
+
+def test_grid_default_name_and_no_lift_off_message(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.chdir(tmp_path)
+    result = runner.invoke(app, ["grid", "--n", "2", "--step-height", "0.01", "--t-end", "1"])
+    assert result.exit_code == 0, result.output
+    assert (tmp_path / "qcar_grid_n2.parquet").exists()
+    assert "no combination lifts the wheel off" in result.output
+    again = runner.invoke(app, ["grid", "--n", "2", "--step-height", "0.01", "--t-end", "1"])
+    assert again.exit_code == 2 and "exists; pass --force" in again.output
+
+
+def test_grid_axes_threads_and_progress(tmp_path: Path) -> None:
+    out = tmp_path / "g.parquet"
+    args = [
+        "grid",
+        "--n",
+        "4",
+        "--k1",
+        "20000",
+        "--b1",
+        "1000,2000",
+        "--mu",
+        "30:50:3",
+        "--b2",
+        "0:200",
+        "--t-end",
+        "0.5",
+        "--dt",
+        "5e-4",
+        "--threads",
+        "1",
+        "--progress",
+        "--out",
+        str(out),
+    ]
+    result = runner.invoke(app, args)
+    assert result.exit_code == 0, result.output
+    df = pd.read_parquet(out)
+    assert len(df) == 1 * 3 * 1 * 1 * 2 * 4 * 1
+    assert "(1 threads;" in result.output
+
+
+@pytest.mark.parametrize(
+    ("args", "words"),
+    [
+        (["--k1", "abc"], "k1: cannot read 'abc'"),
+        (["--ms", "-255"], "ms = -255 kg: masses and stiffnesses must be > 0"),
+        (["--b1", "-1:10"], "damping must be >= 0"),
+        (["--step-height", "0"], "step height must be > 0"),
+        (["--dt", "0.05"], "RK4 is unstable"),
+        (["--dt", "0.01"], "steps per period"),
+        (["--dt", "0"], "dt = 0.0 s: must be a finite number > 0"),
+        (["--t-end", "1e-4"], "shorter than one step"),
+        (["--n", "1"], "a range needs at least 2 points"),
+        (["--threads", "0"], "threads = 0"),
+        (["--out", "/nonexistent-folder/x.parquet"], "does not exist"),
+        (["--k1", "1:2:1000", "--b1", "1:2:1000", "--mu", "1:2:1000", "--ms", "1:2:100000"], "more than the"),
+    ],
+)
+def test_grid_bad_input_is_one_line_and_exit_2(tmp_path: Path, args: list[str], words: str) -> None:
+    result = runner.invoke(app, ["grid", "--out", str(tmp_path / "x.parquet"), *args])
+    assert result.exit_code == 2, result.output
+    lines = result.output.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("Error: ") and words in lines[0], result.output
+    assert not (tmp_path / "x.parquet").exists()
+
+
+@pytest.mark.parametrize(
+    ("argv", "words"),
+    [
+        (["grid", "--bogus"], "No such option"),
+        (["grid", "--n", "abc"], "Invalid value for '--n'"),
+        (["nosuchcommand"], "No such command"),
+    ],
+)
+def test_usage_errors_are_one_line(capsys: pytest.CaptureFixture[str], argv: list[str], words: str) -> None:
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("Error: ") and words in err[0], err
+
+
+def test_main_runs_a_command(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["grid", "--n", "2", "--t-end", "0.1", "--out", str(tmp_path / "m.parquet")]) == 0
+    assert "8 combinations" in capsys.readouterr().out
+
+
+def test_version() -> None:
+    result = runner.invoke(app, ["--version"])
+    assert result.exit_code == 0 and result.output.startswith("qcar-fast ")
+
+
+def test_every_command_has_help() -> None:
+    import typer.main
+
+    group = typer.main.get_command(app)
+    assert group.commands, "no commands registered"
+    for name, command in group.commands.items():
+        assert command.help and command.help.strip(), name
+        result = runner.invoke(app, [name, "--help"])
+        assert result.exit_code == 0 and "Usage" in result.output, name
+        for param in command.params:
+            if param.name != "help":
+                assert getattr(param, "help", None), f"{name} --{param.name} has no help"

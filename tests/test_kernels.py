@@ -1,0 +1,161 @@
+"""The RK4 engine against exact solutions, an independent RK4 and its own Python form."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from alternatives import rk4_absolute, to_deviation
+from conftest import RANDOM_SETS
+from qcar_fast import kernels
+from qcar_fast.exact import exact_metrics, exact_states, metrics_from_states
+from qcar_fast.grid import GridSpec, SolverConfig, compute_metrics
+from qcar_fast.model import METRIC_NAMES, PARAM_NAMES, SETTLING_BAND, G, initial_state, state_matrix
+
+DT = 1e-3  # the paper's step [s]
+T_END = 5.0  # the paper's horizon [s]
+REL_TOL = 1e-5  # what RK4 at dt = 1 ms must reach on every metric (the engine issue)
+CONTINUOUS = [m for m in METRIC_NAMES if m not in ("lifts_off", "settling_time")]
+
+
+def engine(rows: np.ndarray, dt: float = DT, t_end: float = T_END) -> dict[str, np.ndarray]:
+    params = {name: rows[:, i] for i, name in enumerate(PARAM_NAMES)}
+    return compute_metrics(params, SolverConfig(dt=dt, t_end=t_end))
+
+
+def paper_rows() -> np.ndarray:
+    cols = GridSpec.paper(3).columns(0, 27)
+    return np.column_stack([cols[name] for name in PARAM_NAMES])
+
+
+def assert_metrics_match(got: dict[str, np.ndarray], rows: np.ndarray, dt: float, n_steps: int) -> None:
+    for i, row in enumerate(rows):
+        want = exact_metrics(*row, dt, n_steps)
+        for name in CONTINUOUS:
+            rel = abs(got[name][i] - want[name]) / abs(want[name])
+            assert rel <= REL_TOL, f"row {i} {name}: {got[name][i]!r} vs exact {want[name]!r}"
+        # a threshold crossing on a discrete sample grid: RK4's error may move it by one sample
+        assert abs(got["settling_time"][i] - want["settling_time"]) <= dt * (1 + 1e-9)
+        ratio = want["tire_load_ratio_peak"]
+        if abs(ratio - 1.0) > 1e-4:
+            assert got["lifts_off"][i] == want["lifts_off"]
+
+
+@pytest.mark.parametrize("which", ["paper", "random"])
+def test_metrics_match_matrix_exponential(which: str) -> None:
+    rows = paper_rows() if which == "paper" else RANDOM_SETS
+    assert_metrics_match(engine(rows), rows, DT, round(T_END / DT))
+
+
+def test_random_sets_cover_tire_damping() -> None:
+    # the impulse at the step only matters with b2 > 0; make sure the sets exercise it
+    assert (RANDOM_SETS[:, PARAM_NAMES.index("b2")] > 100.0).sum() >= 6
+
+
+def final_state_error(row: np.ndarray, dt: float, t_end: float) -> float:
+    n = round(t_end / dt)
+    out = np.empty((n + 1, 4))
+    kernels.trajectory_rk4(*row, dt, n, out)
+    exact = exact_states(*row, t_end, 1)[-1]  # one exact step of length t_end
+    return float(np.linalg.norm(out[-1] - exact) / np.linalg.norm(exact))
+
+
+@pytest.mark.parametrize("i", [0, 3, 7])
+def test_rk4_order_of_convergence_is_four(i: int) -> None:
+    row = RANDOM_SETS[i]
+    dts = np.array([8e-3, 4e-3, 2e-3, 1e-3])
+    errors = np.array([final_state_error(row, dt, 0.4) for dt in dts])
+    slope = np.polyfit(np.log(dts), np.log(errors), 1)[0]
+    assert 3.8 < slope < 4.3, (slope, errors)
+
+
+def test_metric_errors_shrink_as_dt_to_the_fourth() -> None:
+    # the sweep kernel's metrics, each against the exact samples at the same dt
+    row = RANDOM_SETS[2][None, :]
+    errs = []
+    for dt in (4e-3, 2e-3, 1e-3):
+        n = round(0.5 / dt)
+        got = engine(row, dt=dt, t_end=0.5)["tire_defl_rms"][0]
+        want = exact_metrics(*row[0], dt, n)["tire_defl_rms"]
+        errs.append(abs(got - want))
+    ratios = np.array(errs[:-1]) / np.array(errs[1:])
+    assert np.all((ratios > 12) & (ratios < 20)), ratios  # 2^4 = 16
+
+
+def test_sweep_and_trajectory_agree_with_independent_rk4() -> None:
+    # same method, different code and coordinates: agreement to rounding
+    for row in RANDOM_SETS[:4]:
+        n = 800
+        ours = np.empty((n + 1, 4))
+        kernels.trajectory_rk4(*row, DT, n, ours)
+        theirs = to_deviation(rk4_absolute(*row, DT, n), row[6])
+        np.testing.assert_allclose(ours, theirs, rtol=0, atol=1e-12 * row[6])
+        metrics = engine(row[None, :], t_end=n * DT)
+        want = metrics_from_states(theirs, *row, DT)
+        for name in CONTINUOUS:
+            np.testing.assert_allclose(metrics[name][0], want[name], rtol=1e-10)
+
+
+def test_jitted_sweep_matches_its_python_form() -> None:
+    rows = RANDOM_SETS[: kernels.BLOCK]
+    args = [np.ascontiguousarray(rows[:, i]) for i in range(7)]
+    n_steps = 60
+    jit_out = np.empty((kernels.N_OUT, kernels.BLOCK))
+    py_out = np.empty_like(jit_out)
+    rows16 = np.resize(rows, (kernels.BLOCK, 7))
+    args = [np.ascontiguousarray(rows16[:, i]) for i in range(7)]
+    kernels.sweep_rk4(*args, DT, n_steps, SETTLING_BAND, G, jit_out)
+    kernels.sweep_rk4.py_func(*args, DT, n_steps, SETTLING_BAND, G, py_out)
+    np.testing.assert_allclose(jit_out, py_out, rtol=1e-12, atol=0)
+
+
+def test_trajectory_kernel_python_form() -> None:
+    row = RANDOM_SETS[5]
+    a = np.empty((51, 4))
+    b = np.empty((51, 4))
+    kernels.trajectory_rk4(*row, DT, 50, a)
+    kernels.trajectory_rk4.py_func(*row, DT, 50, b)
+    np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-15)
+
+
+def test_no_step_means_rest_forever() -> None:
+    row = RANDOM_SETS[1].copy()
+    row[6] = 0.0  # h = 0: nothing moves (the CLI refuses h = 0; the kernel must still be sane)
+    out = np.empty((201, 4))
+    kernels.trajectory_rk4(*row, DT, 200, out)
+    assert np.all(out == 0.0)
+
+
+@pytest.mark.parametrize("i", range(4))
+def test_step_settles_at_the_new_road_level(i: int) -> None:
+    # x1 = x2 = h in the end: the deviations y1, y2 decay to zero
+    row = RANDOM_SETS[i]
+    out = np.empty((20001, 4))
+    kernels.trajectory_rk4(*row, DT, 20000, out)
+    assert np.all(np.abs(out[-1]) < 1e-9 * row[6])
+
+
+@pytest.mark.parametrize("i", range(4))
+def test_energy_never_grows(i: int) -> None:
+    ms, mu, k1, k2, b1, b2, h = RANDOM_SETS[i]
+    out = np.empty((3001, 4))
+    kernels.trajectory_rk4(ms, mu, k1, k2, b1, b2, h, DT, 3000, out)
+    y1, v1, y2, v2 = out.T
+    energy = 0.5 * (ms * v1**2 + mu * v2**2 + k1 * (y1 - y2) ** 2 + k2 * y2**2)
+    assert np.all(np.diff(energy) <= 1e-12 * energy[0])
+    assert energy[-1] < 1e-3 * energy[0]
+
+
+def test_initial_state_carries_the_impulse() -> None:
+    y0 = initial_state(40.0, 500.0, 0.1)
+    assert y0.tolist() == [-0.1, 0.0, -0.1, 500.0 * 0.1 / 40.0]
+
+
+def test_state_matrix_is_the_equations_of_motion() -> None:
+    ms, mu, k1, k2, b1, b2 = 255.0, 40.0, 20000.0, 170000.0, 1400.0, 300.0
+    y = np.array([0.01, -0.2, 0.003, 0.5])
+    d = state_matrix(ms, mu, k1, k2, b1, b2) @ y
+    w, dw = 0.0, 0.0  # deviation coordinates: the road is at y = 0 after the step
+    f_s = k1 * (y[0] - y[2]) + b1 * (y[1] - y[3])
+    f_t = k2 * (y[2] - w) + b2 * (y[3] - dw)
+    np.testing.assert_allclose(d, [y[1], -f_s / ms, y[3], (f_s - f_t) / mu], rtol=1e-15)
