@@ -33,6 +33,7 @@ app = typer.Typer(
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_enable=False,
+    rich_markup_mode=None,  # plain help: units like [kg] must not be read as rich markup
 )
 
 
@@ -70,13 +71,10 @@ def _root(
     """Dense parameter sweeps of the 2-DOF quarter-car passive suspension (step input)."""
 
 
-AXIS_HELP = "value (255), range swept with --n points (16000:24000, or 16000:24000:5) or list (1,2,3)"
-
-
 @app.command()
 def grid(
     n: Annotated[int, typer.Option(min=1, help="Points per swept range (linspace, ends included).")] = 3,
-    ms: Annotated[str | None, typer.Option(help=f"Sprung mass [kg]: {AXIS_HELP}. Default 255.")] = None,
+    ms: Annotated[str | None, typer.Option(help="Sprung mass [kg]. Default 255.")] = None,
     mu: Annotated[str | None, typer.Option(help="Unsprung mass [kg]. Default 35:45.")] = None,
     k1: Annotated[str | None, typer.Option(help="Suspension stiffness [N/m]. Default 16000:24000.")] = None,
     k2: Annotated[str | None, typer.Option(help="Tire stiffness [N/m]. Default 170000.")] = None,
@@ -96,7 +94,9 @@ def grid(
 ) -> None:
     """Sweep a full-factorial grid and write one row of metrics per combination to Parquet.
 
-    With no options this is the seed paper's 27-case study (k1, b1 and mu swept, 3 points each).
+    Each parameter option takes one value (255), a range swept with --n points, ends included
+    (16000:24000), a range with its own count (16000:24000:5) or a list (16000,20000,24000).
+    With no options this is the seed paper's 27-case study: k1, b1 and mu swept, 3 points each.
     """
     with user_errors():
         spec = grid_mod.GridSpec.from_strings(
@@ -152,10 +152,9 @@ def _print_summary(s: grid_mod.GridSummary) -> None:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Console-script entry point: click's usage errors shortened to one line as well."""
+    args = list(sys.argv[1:] if argv is None else argv)
     try:
-        code = app(
-            args=list(argv) if argv is not None else None, prog_name="qcar-fast", standalone_mode=False
-        )
+        code = app(args=args or ["--help"], prog_name="qcar-fast", standalone_mode=False)
     except UsageErrorBase as err:
         _error(err.format_message())
         return err.exit_code

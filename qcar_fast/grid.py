@@ -182,11 +182,14 @@ def validate(spec: GridSpec, solver: SolverConfig) -> int:
     return check_solver(solver.dt, solver.t_end, bound, worst)
 
 
-def compute_metrics(params: Mapping[str, np.ndarray], solver: SolverConfig) -> dict[str, np.ndarray]:
+def compute_metrics(
+    params: Mapping[str, np.ndarray], solver: SolverConfig, kernel: Callable[..., None] | None = None
+) -> dict[str, np.ndarray]:
     """Metric columns for the combinations in ``params`` (arrays of equal length, SI units).
 
     The caller has validated the parameters (``validate``); the arrays are padded to a
     whole number of kernel blocks here and the padding is dropped from the result.
+    ``kernel`` replaces ``kernels.sweep_rk4`` (benchmarks pass a freshly compiled copy).
     """
     n = len(params["ms"])
     n_pad = -(-n // kernels.BLOCK) * kernels.BLOCK
@@ -198,7 +201,7 @@ def compute_metrics(params: Mapping[str, np.ndarray], solver: SolverConfig) -> d
         cols.append(col)
     out = np.empty((kernels.N_OUT, n_pad))
     n_steps = solver.n_steps
-    kernels.sweep_rk4(*cols, solver.dt, n_steps, SETTLING_BAND, G, out)
+    (kernel or kernels.sweep_rk4)(*cols, solver.dt, n_steps, SETTLING_BAND, G, out)
     raw = dict(zip(kernels.OUT_ROWS, out[:, :n], strict=True))
     last_out = raw.pop("last_outside_step")
     raw["settling_time"] = np.where(last_out >= n_steps, np.nan, (last_out + 1.0) * solver.dt)
