@@ -30,9 +30,7 @@ def cold_compile_s() -> float:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--n", type=int, default=1 << 16, help="combinations for the engine")
     parser.add_argument("--baseline-n", type=int, default=4096, help="combinations for numpy")
     parser.add_argument("--t-end", type=float, default=5.0, help="simulated time [s]")
@@ -45,9 +43,7 @@ def main() -> None:
     ]
     cold = cold_compile_s()
     engine, numpy_ = records
-    print(
-        f"{'method':<16} {'n':>8} {'comb-steps/s':>13} {'run s':>7} {'first call s':>12} {'max rel err':>11}"
-    )
+    print(f"{'method':<16} {'n':>8} {'comb-steps/s':>13} {'run s':>7} {'first call s':>12} {'max rel err':>11}")
     for r in records:
         print(
             f"{r.method:<16} {r.n:>8} {r.combination_steps_per_s:>13.3e} {r.run_s:>7.3f} "

@@ -132,9 +132,7 @@ METHODS: dict[str, tuple[Method, str]] = {
 }
 
 
-def max_rel_error(
-    params: Params, metrics: Metrics, solver: SolverConfig, sample: int = ERROR_SAMPLE
-) -> float:
+def max_rel_error(params: Params, metrics: Metrics, solver: SolverConfig, sample: int = ERROR_SAMPLE) -> float:
     """Largest relative error over the continuous metrics of ``sample`` combinations, against
     the exact matrix-exponential samples."""
     from qcar_fast.exact import exact_metrics

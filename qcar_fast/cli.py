@@ -6,18 +6,26 @@ and exit code 2; no command prints a traceback for a mistake a user can make.
 
 from __future__ import annotations
 
+import csv
+import io
+import json
+import math
 import shlex
 import sys
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
+from enum import Enum
 from pathlib import Path
 from typing import Annotated
 
+import pyarrow as pa
+import pyarrow.parquet as pq
 import typer
 
+from qcar_fast import analysis, store
 from qcar_fast import grid as grid_mod
 from qcar_fast._version import __version__
-from qcar_fast.model import PAPER_DT, PAPER_T_END, ParameterError
+from qcar_fast.model import PAPER_AXES, PAPER_DT, PAPER_T_END, ParameterError
 
 try:  # typer >= 0.2x carries its own copy of click
     from typer import TyperException as UsageErrorBase
@@ -83,9 +91,7 @@ def grid(
     step_height: Annotated[str | None, typer.Option(help="Road step height [m]. Default 0.1.")] = None,
     t_end: Annotated[float, typer.Option(help="Simulated time [s].")] = PAPER_T_END,
     dt: Annotated[float, typer.Option(help="RK4 step [s].")] = PAPER_DT,
-    out: Annotated[
-        Path | None, typer.Option(help="Parquet file to write [default: qcar_grid_n<N>.parquet].")
-    ] = None,
+    out: Annotated[Path | None, typer.Option(help="Parquet file to write [default: qcar_grid_n<N>.parquet].")] = None,
     force: Annotated[bool, typer.Option(help="Overwrite --out if it exists.")] = False,
     threads: Annotated[int | None, typer.Option(help="Worker threads [default: all cores].")] = None,
     progress: Annotated[
@@ -148,6 +154,273 @@ def _print_summary(s: grid_mod.GridSummary) -> None:
         )
     else:
         typer.echo("no combination lifts the wheel off the ground (tire_load_ratio_peak < 1 throughout)")
+
+
+class Format(str, Enum):
+    table = "table"
+    csv = "csv"
+    json = "json"
+
+
+def _split(text: str | None) -> list[str] | None:
+    return [c.strip() for c in text.split(",") if c.strip()] if text else None
+
+
+def _format_cell(value: object) -> str:
+    if isinstance(value, bool) or value is None:
+        return str(value)
+    if isinstance(value, float):
+        return "NaN" if math.isnan(value) else f"{value:.6g}"
+    return str(value)
+
+
+def _emit(table: pa.Table, fmt: Format) -> None:
+    """Print a table: aligned text with units in the header, CSV, or JSON records."""
+    rows = table.to_pylist()
+    if fmt is Format.json:
+        clean = [{k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in r.items()} for r in rows]
+        typer.echo(json.dumps(clean, indent=1))
+        return
+    if fmt is Format.csv:
+        buf = io.StringIO()
+        writer = csv.writer(buf, lineterminator="\n")
+        writer.writerow(table.column_names)
+        writer.writerows([[("" if isinstance(v, float) and math.isnan(v) else v) for v in r.values()] for r in rows])
+        typer.echo(buf.getvalue(), nl=False)
+        return
+    header = []
+    for name in table.column_names:
+        try:
+            header.append(f"{name} [{analysis.unit(name)}]")
+        except ParameterError:
+            header.append(name)
+    cells = [[_format_cell(v) for v in r.values()] for r in rows]
+    widths = [max([len(h)] + [len(c[i]) for c in cells]) for i, h in enumerate(header)]
+    typer.echo("  ".join(h.rjust(w) for h, w in zip(header, widths, strict=True)))
+    for c in cells:
+        typer.echo("  ".join(v.rjust(w) for v, w in zip(c, widths, strict=True)))
+    typer.echo(f"({table.num_rows} rows)", err=True)
+
+
+FileArg = Annotated[Path, typer.Argument(help="A Parquet file written by qcar-fast grid.")]
+FormatOpt = Annotated[Format, typer.Option("--format", help="Output: aligned table, CSV or JSON.")]
+
+
+@app.command()
+def query(
+    file: FileArg,
+    where: Annotated[str | None, typer.Option(help='SQL condition, e.g. "k1 > 20000 and lifts_off == false".')] = None,
+    columns: Annotated[str | None, typer.Option(help="Comma-separated columns to show [default: all].")] = None,
+    sort: Annotated[str | None, typer.Option(help="Column to sort by.")] = None,
+    desc: Annotated[bool, typer.Option(help="Sort descending.")] = False,
+    limit: Annotated[int | None, typer.Option(min=0, help="Show at most this many rows.")] = None,
+    best: Annotated[
+        str | None, typer.Option(help="Metric to minimise subject to --where (one row unless --limit).")
+    ] = None,
+    maximize: Annotated[bool, typer.Option(help="With --best: maximise instead.")] = False,
+    fmt: FormatOpt = Format.table,
+) -> None:
+    """Filter, sort and select rows of a grid file (DuckDB SQL expressions)."""
+    with user_errors():
+        table = analysis.query(file, where, _split(columns), sort, desc, limit, best, maximize)
+        if table.num_rows == 0 and best is not None:
+            raise ParameterError(f"no row satisfies --where {where!r}")
+    _emit(table, fmt)
+
+
+@app.command()
+def sensitivity(
+    file: FileArg,
+    metrics: Annotated[str | None, typer.Option(help="Comma-separated metrics [default: all].")] = None,
+    fmt: FormatOpt = Format.table,
+    out: Annotated[Path | None, typer.Option(help="Also write the indices to .parquet or .json.")] = None,
+    force: Annotated[bool, typer.Option(help="Overwrite --out if it exists.")] = False,
+) -> None:
+    """How much each swept parameter matters, per metric.
+
+    First-order and total variance indices from the exact ANOVA decomposition of the
+    full-factorial grid (no sampling noise), the main effect at the lowest and highest level,
+    and the elasticity d ln(metric)/d ln(parameter) at the grid centre.
+    """
+    with user_errors():
+        table = analysis.sensitivity(file, _split(metrics))
+        if out is not None:
+            _refuse_existing(out, force)
+            if out.suffix == ".parquet":
+                pq.write_table(table, out)
+            elif out.suffix == ".json":
+                out.write_text(json.dumps(table.to_pylist(), indent=1) + "\n")
+            else:
+                raise ParameterError(f"{out}: write .parquet or .json")
+    _emit(table, fmt)
+
+
+def _refuse_existing(path: Path, force: bool) -> None:
+    if path.exists() and not force:
+        raise ParameterError(f"{path} exists; pass --force to overwrite it")
+    if not path.parent.is_dir():
+        raise ParameterError(f"folder {path.parent} does not exist")
+
+
+plot_app = typer.Typer(help="Figures from a grid file (PNG, or SVG/PDF by extension).", no_args_is_help=True)
+app.add_typer(plot_app, name="plot")
+OutFig = Annotated[Path | None, typer.Option(help="Figure file (.png, .svg or .pdf).")]
+ForceOpt = Annotated[bool, typer.Option(help="Overwrite the figure if it exists.")]
+
+
+def _parse_at(text: str | None) -> dict[str, float]:
+    out: dict[str, float] = {}
+    for item in _split(text) or []:
+        name, sep, value = item.partition("=")
+        try:
+            if not sep:
+                raise ValueError
+            out[name.strip()] = float(value)
+        except ValueError:
+            raise ParameterError(f"--at {item!r}: write name=value, e.g. mu=40") from None
+    return out
+
+
+def _plots():  # matplotlib is imported only by the commands that draw
+    from qcar_fast import plots
+
+    return plots
+
+
+def _finish_plot(fig: object, out: Path, force: bool) -> None:
+    _refuse_existing(out, force)
+    _plots().save(fig, out)
+    typer.echo(f"wrote {out}")
+
+
+@plot_app.command("surface")
+def plot_surface(
+    file: FileArg,
+    x: Annotated[str, typer.Option(help="Parameter on the horizontal axis.")] = "k1",
+    y: Annotated[str, typer.Option(help="Parameter on the vertical axis.")] = "b1",
+    z: Annotated[str, typer.Option(help="Metric shown in colour.")] = "body_acc_rms",
+    at: Annotated[
+        str | None, typer.Option(help="Levels of the other swept parameters, e.g. mu=40 [default: centre].")
+    ] = None,
+    out: OutFig = None,
+    force: ForceOpt = False,
+) -> None:
+    """Heat map and contours of a metric over two swept parameters, the others held fixed."""
+    with user_errors():
+        analysis.require_metric(z, "--z")
+        grid = analysis.load_grid(file, [z])
+        wanted = _parse_at(at)
+        for name in (x, y):
+            if name not in grid.swept:
+                raise ParameterError(f"{name!r} was not swept in this file; swept: {', '.join(grid.swept)}")
+        for name in wanted:
+            if name in (x, y):
+                raise ParameterError(f"--at {name}: {name} is already on an axis")
+        centre = {p: float(v[len(v) // 2]) for p, v in grid.levels.items() if p not in (x, y)}
+        chosen = {**centre, **analysis.nearest_levels(grid.levels, wanted)}
+        moved = [f"{p}={wanted[p]:g} -> {chosen[p]:g}" for p in wanted if wanted[p] != chosen[p]]
+        note = ("nearest grid level used: " + ", ".join(moved)) if moved else ""
+        fig = _plots().surface(grid, x, y, z, chosen, note)
+        _finish_plot(fig, out or Path(f"surface_{z}_{x}_{y}.png"), force)
+        if note:
+            typer.echo(note)
+
+
+@plot_app.command("effects")
+def plot_effects(
+    file: FileArg,
+    metrics: Annotated[str | None, typer.Option(help="Comma-separated metrics [default: six main ones].")] = None,
+    out: OutFig = None,
+    force: ForceOpt = False,
+) -> None:
+    """Main-effect curves: the mean of each metric at each level of each swept parameter."""
+    with user_errors():
+        chosen = _split(metrics) or list(analysis.EFFECT_METRICS)
+        for m in chosen:
+            analysis.require_metric(m, "--metrics")
+        grid = analysis.load_grid(file, chosen)
+        _finish_plot(_plots().effects(grid, chosen), out or Path("effects.png"), force)
+
+
+@plot_app.command("pareto")
+def plot_pareto(
+    file: FileArg,
+    x: Annotated[str, typer.Option(help="Comfort metric (minimised).")] = analysis.PARETO_X,
+    y: Annotated[str, typer.Option(help="Road-holding metric (minimised).")] = "tire_defl_rms",
+    out: OutFig = None,
+    force: ForceOpt = False,
+) -> None:
+    """Comfort vs road holding for every combination, the Pareto front highlighted (the
+    paper's Figure 1 from data); lift-off combinations are drawn as crosses."""
+    with user_errors():
+        analysis.require_metric(x, "--x")
+        analysis.require_metric(y, "--y")
+        table = store.read_table(file, [x, y, "lifts_off"])
+        xs, ys = table[x].to_numpy(), table[y].to_numpy()
+        front = analysis.pareto_mask(xs, ys)
+        lifts = table["lifts_off"].to_numpy(zero_copy_only=False)
+        fig = _plots().pareto(xs, ys, front, lifts, x, y, f"{file.name}: {table.num_rows:,} combinations")
+        _finish_plot(fig, out or Path(f"pareto_{x}_{y}.png"), force)
+        typer.echo(f"Pareto front: {int(front.sum())} of {table.num_rows:,} combinations")
+
+
+@app.command()
+def simulate(
+    n: Annotated[int, typer.Option(min=1, help="Points per swept range.")] = 3,
+    ms: Annotated[str | None, typer.Option(help="Sprung mass [kg]. Default 255.")] = None,
+    mu: Annotated[str | None, typer.Option(help="Unsprung mass [kg]. Default 40.")] = None,
+    k1: Annotated[str | None, typer.Option(help="Suspension stiffness [N/m]. Default 20000.")] = None,
+    k2: Annotated[str | None, typer.Option(help="Tire stiffness [N/m]. Default 170000.")] = None,
+    b1: Annotated[str | None, typer.Option(help="Suspension damping [N*s/m]. Default 1400.")] = None,
+    b2: Annotated[str | None, typer.Option(help="Tire damping [N*s/m]. Default 0.")] = None,
+    step_height: Annotated[str | None, typer.Option(help="Road step height [m]. Default 0.1.")] = None,
+    t_end: Annotated[float, typer.Option(help="Simulated time [s].")] = 2.0,
+    dt: Annotated[float, typer.Option(help="RK4 step [s].")] = PAPER_DT,
+    out: Annotated[Path | None, typer.Option(help="Time histories to .parquet or .csv.")] = None,
+    plot: Annotated[Path | None, typer.Option(help="Figure of the histories (.png, .svg, .pdf).")] = None,
+    force: Annotated[bool, typer.Option(help="Overwrite --out and --plot if they exist.")] = False,
+) -> None:
+    """Full time histories of one or a few combinations, overlaid (the paper's Figures 6-11).
+
+    Parameters take the same forms as in grid; unlike grid, each defaults to one value, the
+    paper's middle case.  With neither --out nor --plot, writes simulate.png.
+    """
+    from qcar_fast import simulate as sim
+
+    with user_errors():
+        given = {"ms": ms, "mu": mu, "k1": k1, "k2": k2, "b1": b1, "b2": b2, "step_height": step_height}
+        middle = {p: repr(sum(PAPER_AXES[p]) / len(PAPER_AXES[p])) for p in PAPER_AXES}
+        spec = grid_mod.GridSpec.from_strings({p: v if v is not None else middle[p] for p, v in given.items()}, n)
+        if out is None and plot is None:
+            plot = Path("simulate.png")
+        for path in (out, plot):
+            if path is not None:
+                _refuse_existing(path, force)
+        t, runs = sim.simulate(spec, grid_mod.SolverConfig(dt=dt, t_end=t_end))
+        if out is not None:
+            sim.write_histories(sim.histories_table(t, runs), out, force)
+            typer.echo(f"wrote {out} ({len(runs)} runs x {len(t)} samples)")
+        if plot is not None:
+            swept = spec.swept
+            labels = [", ".join(f"{p} = {r[p]:g} {analysis.unit(p)}" for p in swept) or "run" for r in runs]
+            fixed = ", ".join(f"{a.name} = {a.values[0]:g} {analysis.unit(a.name)}" for a in spec.axes if not a.swept)
+            fig = _plots().histories(t, runs, labels, f"Step response ({fixed})")
+            _finish_plot(fig, plot, force)
+
+
+@app.command()
+def paper(
+    out: Annotated[Path, typer.Option(help="Folder for the report, figures and tables.")] = Path("paper_out"),
+    force: Annotated[bool, typer.Option(help="Replace the folder if it exists.")] = False,
+) -> None:
+    """Reproduce the seed study in one command: the 27-case grid, time-history figures for the
+    three values of each parameter, the metrics table, sensitivity indices and a Markdown report."""
+    from qcar_fast.report import make_paper
+
+    with user_errors():
+        files = make_paper(out, force)
+    for f in files:
+        typer.echo(f"wrote {f}")
 
 
 def main(argv: Sequence[str] | None = None) -> int:

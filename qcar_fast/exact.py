@@ -14,9 +14,7 @@ import numpy as np
 from qcar_fast.model import SETTLING_BAND, G, initial_state, state_matrix
 
 
-def transition_matrix(
-    ms: float, mu: float, k1: float, k2: float, b1: float, b2: float, dt: float
-) -> np.ndarray:
+def transition_matrix(ms: float, mu: float, k1: float, k2: float, b1: float, b2: float, dt: float) -> np.ndarray:
     """expm(A*dt), shape (4, 4): advances the state (y1, v1, y2, v2) by dt [s] exactly."""
     from scipy.linalg import expm
 

@@ -113,9 +113,7 @@ class GridSpec:
         if names != PARAM_NAMES:
             raise ParameterError(f"a grid needs the axes {PARAM_NAMES} in order, got {names}")
         if self.size > MAX_ROWS:
-            raise ParameterError(
-                f"{self.size:.3g} combinations is more than the {MAX_ROWS:.0e} qcar-fast accepts"
-            )
+            raise ParameterError(f"{self.size:.3g} combinations is more than the {MAX_ROWS:.0e} qcar-fast accepts")
 
     @classmethod
     def from_strings(cls, texts: Mapping[str, str | None], n: int) -> GridSpec:
@@ -155,9 +153,7 @@ class GridSpec:
     def columns(self, start: int, stop: int) -> dict[str, np.ndarray]:
         """Parameter columns of the combinations ``start <= i < stop``, shape (stop - start,)."""
         index = np.unravel_index(np.arange(start, stop, dtype=np.int64), self.shape)
-        return {
-            a.name: np.asarray(a.values, dtype=np.float64)[ix] for a, ix in zip(self.axes, index, strict=True)
-        }
+        return {a.name: np.asarray(a.values, dtype=np.float64)[ix] for a, ix in zip(self.axes, index, strict=True)}
 
     def spectrum_bound(self) -> tuple[SpectrumBound, str]:
         """Eigenvalue enclosure for every combination, and words naming its worst corner."""
@@ -263,9 +259,7 @@ def grid_table(
     """The whole grid as one in-memory pyarrow Table (use ``write_grid`` for large grids)."""
     solver = solver or SolverConfig()
     if spec.size > GRID_TABLE_MAX_ROWS:
-        raise ParameterError(
-            f"{spec.size:,} rows is too many to hold in memory; use write_grid to stream them"
-        )
+        raise ParameterError(f"{spec.size:,} rows is too many to hold in memory; use write_grid to stream them")
     schema = store.schema(run_description(spec, solver, command))
     return pa.concat_tables(iter_tables(spec, solver, schema, chunk_rows))
 

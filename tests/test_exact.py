@@ -17,9 +17,7 @@ def dop853(row: np.ndarray, t_eval: np.ndarray) -> np.ndarray:
     ms, mu, k1, k2, b1, b2, h = row
     a = state_matrix(ms, mu, k1, k2, b1, b2)
     y0 = np.array([-h, 0.0, -h, b2 * h / mu])
-    sol = solve_ivp(
-        lambda t, y: a @ y, (0.0, t_eval[-1]), y0, method="DOP853", t_eval=t_eval, rtol=RTOL, atol=ATOL
-    )
+    sol = solve_ivp(lambda t, y: a @ y, (0.0, t_eval[-1]), y0, method="DOP853", t_eval=t_eval, rtol=RTOL, atol=ATOL)
     assert sol.success
     return sol.y.T
 

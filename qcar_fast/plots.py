@@ -1,0 +1,236 @@
+"""Figures from tables: sensitivity surfaces, main-effect curves, the comfort/road-holding
+conflict diagram and time histories.
+
+Plots only: every function takes numbers already computed (``analysis``, ``simulate``) and
+returns a matplotlib Figure, drawn with the Agg backend; nothing here integrates.  Axes carry
+units; colour maps are perceptually uniform and monotonic in lightness (viridis, cividis) so
+they survive greyscale printing.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from matplotlib.figure import Figure  # noqa: E402
+
+from qcar_fast.analysis import GridArrays, main_effects, unit  # noqa: E402
+from qcar_fast.model import G, ParameterError  # noqa: E402
+
+SURFACE_CMAP = "viridis"  # perceptually uniform, monotonic lightness
+FIG_DPI = 150  # PNG resolution
+SCATTER_RASTER_ABOVE = 5000  # rasterise scatter layers with more points than this (vector files)
+LINESTYLES = ("-", "--", ":", "-.")  # so overlaid curves differ without colour too
+
+PRETTY = {
+    "ms": "sprung mass ms",
+    "mu": "unsprung mass mu",
+    "k1": "suspension stiffness k1",
+    "k2": "tire stiffness k2",
+    "b1": "suspension damping b1",
+    "b2": "tire damping b2",
+    "step_height": "step height h",
+    "body_acc_peak": "peak body acceleration",
+    "body_acc_rms": "RMS body acceleration",
+    "susp_travel_peak": "peak suspension travel",
+    "tire_defl_peak": "peak tire deflection",
+    "tire_defl_rms": "RMS tire deflection",
+    "tire_rebound_peak": "peak tire rebound deflection",
+    "tire_load_ratio_peak": "peak dynamic tire load / static load",
+    "body_overshoot": "body overshoot",
+    "settling_time": "settling time (2 %)",
+}
+
+
+def label(column: str) -> str:
+    """Axis label with unit, e.g. 'suspension stiffness k1 [N/m]'."""
+    u = unit(column)
+    return f"{PRETTY.get(column, column)} [{u}]" if u != "1" else f"{PRETTY.get(column, column)} [-]"
+
+
+def fixed_text(fixed: Mapping[str, float]) -> str:
+    return ", ".join(f"{k} = {v:g} {unit(k)}" for k, v in fixed.items())
+
+
+def save(fig: Figure, path: str | Path) -> Path:
+    """Write ``fig`` (PNG by default; SVG or PDF by extension) and close it."""
+    path = Path(path)
+    if path.suffix.lower() not in (".png", ".svg", ".pdf"):
+        raise ParameterError(f"{path}: figures are written as .png, .svg or .pdf")
+    if not path.parent.is_dir():
+        raise ParameterError(f"folder {path.parent} does not exist")
+    try:
+        fig.savefig(path, dpi=FIG_DPI, bbox_inches="tight")
+    finally:
+        plt.close(fig)
+    return path
+
+
+def surface(grid: GridArrays, x: str, y: str, z: str, at: Mapping[str, float], note: str = "") -> Figure:
+    """Heat map with contour lines of metric z over parameters x and y, the other swept
+    parameters held at the levels in ``at`` (already snapped to grid levels)."""
+    for name in (x, y):
+        if name not in grid.swept:
+            raise ParameterError(f"{name!r} was not swept in this file; swept: {', '.join(grid.swept)}")
+    if x == y:
+        raise ParameterError("--x and --y must be different parameters")
+    index: list[int | slice] = []
+    for p in grid.swept:
+        if p in (x, y):
+            index.append(slice(None))
+        else:
+            index.append(int(np.flatnonzero(grid.levels[p] == at[p])[0]))
+    values = grid.metrics[z][tuple(index)]
+    if grid.swept.index(x) < grid.swept.index(y):
+        values = values.T  # rows follow y, columns follow x
+    fig, ax = plt.subplots(figsize=(6.4, 4.8))
+    xs, ys = grid.levels[x], grid.levels[y]
+    mesh = ax.pcolormesh(xs, ys, values, shading="nearest", cmap=SURFACE_CMAP)
+    if min(len(xs), len(ys)) >= 3 and np.isfinite(values).all() and np.ptp(values) > 0:
+        lines = ax.contour(xs, ys, values, levels=8, colors="white", linewidths=0.7)
+        ax.clabel(lines, fontsize=7, fmt="%.3g")
+    cbar = fig.colorbar(mesh, ax=ax)
+    cbar.set_label(label(z))
+    ax.set_xlabel(label(x))
+    ax.set_ylabel(label(y))
+    held = {**{p: at[p] for p in grid.swept if p not in (x, y)}, **grid.fixed}
+    title = f"{PRETTY.get(z, z)} over {x} and {y}"
+    ax.set_title(title + ("\n" + fixed_text(held) if held else ""), fontsize=9)
+    if note:
+        fig.text(0.01, 0.005, note, fontsize=7, ha="left", va="bottom")
+    return fig
+
+
+def effects(grid: GridArrays, metrics: Sequence[str]) -> Figure:
+    """Main-effect curves: one panel per metric, one curve per swept parameter, against the
+    parameter relative to its grid centre (dimensionless, so the curves share an axis)."""
+    n = len(metrics)
+    cols = 2 if n == 4 else min(n, 3)
+    rows = -(-n // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.3 * rows), squeeze=False)
+    for ax, m in zip(axes.flat, metrics, strict=False):
+        curves = main_effects(grid.metrics[m])
+        for i, (p, curve) in enumerate(zip(grid.swept, curves, strict=True)):
+            levels = grid.levels[p]
+            centre = levels[len(levels) // 2]
+            ax.plot(
+                levels / centre,
+                curve,
+                LINESTYLES[i % len(LINESTYLES)],
+                marker="o",
+                markersize=3,
+                label=f"{p} (centre {centre:g} {unit(p)})",
+            )
+        ax.set_xlabel("parameter / its grid centre [-]")
+        ax.set_ylabel(label(m))
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    for ax in list(axes.flat)[n:]:
+        ax.set_visible(False)
+    fig.suptitle(
+        "Main effects: mean of each metric at each level of one parameter"
+        + (f"\n(fixed: {fixed_text(grid.fixed)})" if grid.fixed else ""),
+        fontsize=10,
+    )
+    fig.tight_layout()
+    return fig
+
+
+def pareto(
+    x: np.ndarray,
+    y: np.ndarray,
+    front: np.ndarray,
+    lifts_off: np.ndarray,
+    x_name: str,
+    y_name: str,
+    title_note: str = "",
+) -> Figure:
+    """The conflict diagram (the paper's Figure 1, from data): every combination, the Pareto
+    front highlighted, combinations that lift the wheel off drawn as crosses."""
+    fig, ax = plt.subplots(figsize=(6.4, 4.8))
+    raster = len(x) > SCATTER_RASTER_ABOVE
+    on = ~lifts_off
+    if on.any():
+        ax.scatter(
+            x[on],
+            y[on],
+            s=5,
+            c="0.3",
+            marker="o",
+            linewidths=0,
+            rasterized=raster,
+            label=f"wheel stays on the ground ({on.sum():,})",
+        )
+    if lifts_off.any():
+        ax.scatter(
+            x[lifts_off],
+            y[lifts_off],
+            s=12,
+            c="tab:red",
+            marker="x",
+            linewidths=0.6,
+            rasterized=raster,
+            label=f"linear model predicts lift-off ({lifts_off.sum():,})",
+        )
+    order = np.argsort(x[front])
+    ax.plot(
+        x[front][order],
+        y[front][order],
+        "-",
+        color="black",
+        linewidth=1.6,
+        marker="o",
+        markersize=3,
+        label=f"Pareto front ({front.sum():,})",
+    )
+    ax.set_xlabel(label(x_name) + "   (better comfort <-)")
+    ax.set_ylabel(label(y_name) + "   (better road holding <-)")
+    ax.set_title("Comfort vs road holding" + (f"\n{title_note}" if title_note else ""), fontsize=9)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, loc="best")
+    return fig
+
+
+HISTORY_PANELS = (
+    ("body_acc", "body acceleration x1''", "m/s^2"),
+    ("tire_defl", "tire deflection x2 - w", "m"),
+    ("susp_travel", "suspension travel x1 - x2", "m"),
+    ("x1", "body displacement x1", "m"),
+)
+
+
+def histories(t: np.ndarray, runs: Sequence[Mapping[str, np.ndarray]], labels: Sequence[str], title: str) -> Figure:
+    """Time histories of several runs overlaid, one panel per quantity (the paper's Figs 6-11).
+
+    Where tire damping is zero the tire lifts off when its deflection x2 - w reaches the static
+    deflection (ms + mu)*g/k2; that level is drawn in the tire panel.
+    """
+    fig, axes = plt.subplots(2, 2, figsize=(10, 6.4), sharex=True)
+    for ax, (key, name, u) in zip(axes.flat, HISTORY_PANELS, strict=True):
+        for i, (run, lab) in enumerate(zip(runs, labels, strict=True)):
+            ax.plot(t, run[key], LINESTYLES[i % len(LINESTYLES)], linewidth=1.0, label=lab)
+        ax.set_ylabel(f"{name} [{u}]")
+        ax.grid(alpha=0.3)
+    levels = sorted({(r["ms"] + r["mu"]) * G / r["k2"] for r in runs if r["b2"] == 0.0})
+    for j, level in enumerate(levels):
+        axes[0, 1].axhline(
+            level,
+            color="tab:red",
+            linewidth=0.8,
+            linestyle="-.",
+            label="wheel lifts off above this" if j == 0 else None,
+        )
+    if levels:
+        axes[0, 1].legend(fontsize=7, loc="lower right")
+    for ax in axes[-1]:
+        ax.set_xlabel("time t [s]")
+    axes[0, 0].legend(fontsize=7)
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    return fig

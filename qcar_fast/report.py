@@ -1,0 +1,235 @@
+"""``qcar-fast paper``: the seed study reproduced in one folder.
+
+The 27-case grid, time histories for the three values of each swept parameter (the paper's
+Figures 6-11), the metrics table, the sensitivity indices, the surface, main-effect and
+conflict-diagram figures, and a Markdown report whose sentences are computed from the numbers.
+Everything is written into a temporary folder that replaces the target only when complete.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.csv as pacsv
+
+from qcar_fast import analysis, plots, store
+from qcar_fast import grid as grid_mod
+from qcar_fast.model import METRICS, PAPER_AXES, ParameterError
+from qcar_fast.simulate import simulate
+
+PAPER_SWEPT = ("k1", "b1", "mu")  # the paper's three parameters, in its order
+TABLE_METRICS = (
+    "body_acc_peak",
+    "body_acc_rms",
+    "susp_travel_peak",
+    "tire_rebound_peak",
+    "tire_defl_rms",
+    "tire_load_ratio_peak",
+    "settling_time",
+)
+SLIGHT = 0.05  # a main effect below 5 % of the metric's mean is called slight
+HISTORY_T_END = 2.0  # [s] shown in the time-history figures (the response has settled)
+
+
+def _middle_strings() -> dict[str, str]:
+    """The paper's middle level of each swept parameter, as axis strings."""
+    return {p: repr(sum(PAPER_AXES[p]) / 2) for p in PAPER_SWEPT}
+
+
+def _fmt(x: float) -> str:
+    return "n/a" if not math.isfinite(x) else f"{x:.4g}"
+
+
+def _markdown_table(header: list[str], rows: list[list[str]]) -> str:
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(r) + " |" for r in rows]
+    return "\n".join(lines)
+
+
+def make_paper(out: Path, force: bool = False) -> list[Path]:
+    """Write the whole study into folder ``out``; return the files written (final paths)."""
+    out = Path(out)
+    if out.exists() and not force:
+        raise ParameterError(f"{out} exists; pass --force to replace it or --out to choose another")
+    if not out.parent.is_dir():
+        raise ParameterError(f"folder {out.parent} does not exist")
+    tmp = out.with_name(f".{out.name}.partial")
+    shutil.rmtree(tmp, ignore_errors=True)
+    tmp.mkdir()
+    try:
+        names = _write_all(tmp)
+        if out.exists():
+            shutil.rmtree(out)
+        tmp.rename(out)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return [out / n for n in names]
+
+
+def _write_all(d: Path) -> list[str]:
+    solver = grid_mod.SolverConfig()
+    spec = grid_mod.GridSpec.paper(3)
+    grid_path = d / "paper_grid.parquet"
+    grid_mod.write_grid(spec, grid_path, solver, command="qcar-fast paper")
+    table = store.read_table(grid_path)
+    written = [grid_path.name]
+
+    # metrics table
+    cols = ["k1", "b1", "mu", *TABLE_METRICS, "lifts_off"]
+    pacsv.write_csv(table.select(cols), d / "metrics.csv")
+    written.append("metrics.csv")
+
+    # sensitivity
+    sens = analysis.sensitivity(grid_path)
+    (d / "sensitivity.json").write_text(json.dumps(sens.to_pylist(), indent=1) + "\n")
+    written.append("sensitivity.json")
+
+    # time histories: three values of one parameter, the others at their middle level
+    middle = _middle_strings()
+    history_solver = grid_mod.SolverConfig(dt=solver.dt, t_end=HISTORY_T_END)
+    for p in PAPER_SWEPT:
+        values = ",".join(repr(v) for v in spec.axis(p).values)
+        hspec = grid_mod.GridSpec.from_strings({**middle, p: values}, 3)
+        t, runs = simulate(hspec, history_solver)
+        others = ", ".join(f"{q} = {float(middle[q]):g} {analysis.unit(q)}" for q in PAPER_SWEPT if q != p)
+        labels = [f"{p} = {r[p]:g} {analysis.unit(p)}" for r in runs]
+        fig = plots.histories(t, runs, labels, f"Step of 0.1 m: effect of {p} ({others}, ms = 255 kg)")
+        plots.save(fig, d / f"history_{p}.png")
+        written.append(f"history_{p}.png")
+
+    grid = analysis.load_grid(grid_path)
+    at = {"mu": 40.0}
+    fig = plots.surface(grid, "k1", "b1", "body_acc_rms", at)
+    plots.save(fig, d / "surface_body_acc_rms.png")
+    fig = plots.surface(grid, "k1", "b1", "tire_load_ratio_peak", at)
+    plots.save(fig, d / "surface_tire_load_ratio_peak.png")
+    fig = plots.effects(grid, ["body_acc_rms", "body_acc_peak", "tire_rebound_peak", "tire_load_ratio_peak"])
+    plots.save(fig, d / "effects.png")
+    x = table["body_acc_rms"].to_numpy()
+    y = table["tire_defl_rms"].to_numpy()
+    front = analysis.pareto_mask(x, y)
+    fig = plots.pareto(
+        x,
+        y,
+        front,
+        table["lifts_off"].to_numpy(zero_copy_only=False),
+        "body_acc_rms",
+        "tire_defl_rms",
+        "the paper's 27 cases",
+    )
+    plots.save(fig, d / "pareto.png")
+    written += ["surface_body_acc_rms.png", "surface_tire_load_ratio_peak.png", "effects.png", "pareto.png"]
+
+    (d / "report.md").write_text(_report(table, sens, grid))
+    written.append("report.md")
+    return written
+
+
+def _report(table: pa.Table, sens: pa.Table, grid: analysis.GridArrays) -> str:
+    ratio = table["tire_load_ratio_peak"].to_numpy()
+    lifts = int(np.sum(table["lifts_off"].to_numpy(zero_copy_only=False)))
+    h = float(table["step_height"][0].as_py())
+    parts = [
+        "# The seed study, reproduced by qcar-fast",
+        "",
+        "Quarter car, ms = 255 kg, k2 = 170000 N/m, b2 = 0, ideal 0.1 m step at t = 0, "
+        "RK4 with dt = 1 ms over 5 s; k1 in {16000, 20000, 24000} N/m, b1 in {1000, 1400, 1800} N·s/m, "
+        "mu in {35, 40, 45} kg: 27 cases. Files: `paper_grid.parquet` (all metrics), `metrics.csv`, "
+        "`sensitivity.json`, figures `history_*.png` (the paper's Figures 6-11), `surface_*.png`, "
+        "`effects.png`, `pareto.png`.",
+        "",
+        "## Is the effect slight?",
+        "",
+        "The paper concludes that k1, b1 and mu have a slight effect on comfort and road holding. "
+        "Main effect of each parameter from its lowest to its highest level, as a fraction of the "
+        f"metric's mean over the grid (called slight below {SLIGHT:.0%}):",
+        "",
+    ]
+    rows = []
+    verdicts = []
+    for m in (
+        "body_acc_peak",
+        "body_acc_rms",
+        "tire_rebound_peak",
+        "tire_load_ratio_peak",
+        "susp_travel_peak",
+    ):
+        mean = float(np.mean(grid.metrics[m]))
+        cells = [f"`{m}` [{METRICS[m][0]}]", _fmt(mean)]
+        for p in PAPER_SWEPT:
+            rec = [r for r in sens.to_pylist() if r["metric"] == m and r["parameter"] == p][0]
+            change = (rec["main_effect_high"] - rec["main_effect_low"]) / mean
+            cells.append(f"{change:+.1%} (S1 {rec['first_order']:.2f})")
+            if abs(change) >= SLIGHT:
+                verdicts.append((abs(change), m, p, change))
+        rows.append(cells)
+    parts.append(_markdown_table(["metric", "mean", "k1 low->high", "b1 low->high", "mu low->high"], rows))
+    parts.append("")
+    if verdicts:
+        verdicts.sort(reverse=True)
+        big = "; ".join(f"{p} changes `{m}` by {c:+.0%}" for _, m, p, c in verdicts[:4])
+        dominant = []
+        for m in ("body_acc_peak", "tire_rebound_peak"):
+            mine = [v for v in verdicts if v[1] == m]
+            if mine:
+                dominant.append(f"{mine[0][2]} dominates `{m}`")
+        parts.append(
+            f"Not everywhere slight: {big}. "
+            + ("; ".join(dominant) + ". " if dominant else "")
+            + "Where an effect is below the threshold the paper's reading holds."
+        )
+    else:
+        parts.append(
+            f"Every main effect is below {SLIGHT:.0%} of its metric's mean: the paper's 'slight effect' holds."
+        )
+    parts += [
+        "",
+        "## Wheel lift-off",
+        "",
+        f"The peak dynamic tire unloading is {ratio.min():.2f} to {ratio.max():.2f} times the static "
+        f"tire load: the linear model predicts that the wheel leaves the ground in {lifts} of the "
+        f"{table.num_rows} cases. The model keeps the tire glued to the road, so every metric after "
+        "that instant describes a physically impossible state (a tire pulling the wheel down). "
+        f"Because the model is linear the ratio scales with the step: a step below "
+        f"{h / ratio.max() * 1000:.0f} mm keeps all 27 cases on the ground.",
+        "",
+        "## Sensitivity (variance-based, exact on the 3x3x3 grid)",
+        "",
+        "First-order (S1) and total (ST) indices from the ANOVA decomposition of the full-factorial "
+        "grid, which is exact on the grid: no sampling noise. Elasticity: d ln(metric) / d ln(parameter) "
+        "at the centre (k1 = 20000 N/m, b1 = 1400 N·s/m, mu = 40 kg).",
+        "",
+    ]
+    srows = [
+        [
+            f"`{r['metric']}`",
+            r["parameter"],
+            f"{r['first_order']:.3f}",
+            f"{r['total']:.3f}",
+            _fmt(r["elasticity"]),
+        ]
+        for r in sens.to_pylist()
+        if r["metric"] in TABLE_METRICS
+    ]
+    parts.append(_markdown_table(["metric", "parameter", "S1", "ST", "elasticity"], srows))
+    parts += [
+        "",
+        "## Metrics of the 27 cases",
+        "",
+    ]
+    trows = []
+    for rec in table.select(["k1", "b1", "mu", *TABLE_METRICS, "lifts_off"]).to_pylist():
+        trows.append(
+            [_fmt(rec["k1"]), _fmt(rec["b1"]), _fmt(rec["mu"])]
+            + [_fmt(rec[m]) for m in TABLE_METRICS]
+            + ["yes" if rec["lifts_off"] else "no"]
+        )
+    head = ["k1 [N/m]", "b1 [N·s/m]", "mu [kg]"] + [f"{m} [{METRICS[m][0]}]" for m in TABLE_METRICS] + ["lifts off"]
+    parts.append(_markdown_table(head, trows))
+    parts.append("")
+    return "\n".join(parts)

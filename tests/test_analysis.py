@@ -1,0 +1,174 @@
+"""Queries against pandas, sensitivity indices against independent computations and closed
+forms, the Pareto front against brute force."""
+
+from __future__ import annotations
+
+import itertools
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from qcar_fast import analysis
+from qcar_fast.grid import GridSpec, SolverConfig, write_grid
+from qcar_fast.model import ParameterError
+
+SHORT = SolverConfig(dt=1e-3, t_end=0.5)
+
+
+@pytest.fixture(scope="module")
+def grid_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    path = tmp_path_factory.mktemp("g") / "g.parquet"
+    spec = GridSpec.from_strings(
+        {"mu": "35:45:4", "k1": "16000:24000:5", "b1": "1000:1800:3", "step_height": "0.02,0.1"}, 3
+    )
+    write_grid(spec, path, SHORT)
+    return path
+
+
+def test_query_matches_pandas(grid_file: Path) -> None:
+    df = pd.read_parquet(grid_file)
+    got = analysis.query(
+        grid_file,
+        where="k1 > 18000 and lifts_off == false",
+        sort="body_acc_rms",
+        limit=7,
+        columns=["k1", "b1", "mu", "body_acc_rms"],
+    ).to_pandas()
+    want = df[(df.k1 > 18000) & (~df.lifts_off)].sort_values("body_acc_rms").head(7)
+    want = want[["k1", "b1", "mu", "body_acc_rms"]].reset_index(drop=True)
+    pd.testing.assert_frame_equal(got, want)
+
+
+def test_query_best_with_constraint(grid_file: Path) -> None:
+    df = pd.read_parquet(grid_file)
+    got = analysis.query(grid_file, where="tire_load_ratio_peak < 0.9", best="body_acc_rms").to_pylist()
+    ok = df[df.tire_load_ratio_peak < 0.9]
+    assert len(got) == 1
+    assert got[0]["body_acc_rms"] == ok.body_acc_rms.min()
+    top = analysis.query(grid_file, best="tire_rebound_peak", maximize=True, limit=3).to_pandas()
+    np.testing.assert_array_equal(top.tire_rebound_peak, df.tire_rebound_peak.nlargest(3).to_numpy())
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "words"),
+    [
+        ({"where": "nope > 1"}, 'Referenced column "nope" not found'),
+        ({"where": "k1 >> > 1"}, "Parser Error"),
+        ({"columns": ["k1", "zz"]}, "unknown column 'zz'"),
+        ({"sort": "zz"}, "unknown column 'zz'"),
+        ({"best": "k1", "sort": "k1"}, "not both"),
+    ],
+)
+def test_query_errors_are_one_line(grid_file: Path, kwargs: dict, words: str) -> None:
+    with pytest.raises(ParameterError, match=words) as info:
+        analysis.query(grid_file, **kwargs)
+    assert "\n" not in str(info.value)
+
+
+def anova_by_groupby(df: pd.DataFrame, y: str, params: list[str]) -> tuple[dict, dict]:
+    """Independent: first-order indices from pandas group means, total indices through the
+    identity S_Ti = 1 - Var(E[y | x_~i]) / Var(y)."""
+    var = df[y].var(ddof=0)
+    first = {p: df.groupby(p)[y].transform("mean").var(ddof=0) / var for p in params}
+    total = {}
+    for p in params:
+        rest = [q for q in params if q != p]
+        total[p] = 1.0 - df.groupby(rest)[y].transform("mean").var(ddof=0) / var
+    return first, total
+
+
+def test_sensitivity_matches_groupby_anova(grid_file: Path) -> None:
+    df = pd.read_parquet(grid_file)
+    table = analysis.sensitivity(grid_file, ["body_acc_rms", "tire_load_ratio_peak"]).to_pylist()
+    swept = ["mu", "k1", "b1", "step_height"]
+    for metric in ("body_acc_rms", "tire_load_ratio_peak"):
+        first, total = anova_by_groupby(df, metric, swept)
+        for rec in (r for r in table if r["metric"] == metric):
+            assert rec["first_order"] == pytest.approx(first[rec["parameter"]], abs=1e-12)
+            assert rec["total"] == pytest.approx(total[rec["parameter"]], abs=1e-12)
+
+
+def test_additive_function_indices_in_closed_form() -> None:
+    # y = f1(x1) + f2(x2) + f3(x3): S_i = Var(f_i) / sum Var(f_j), S_i = S_Ti, sum S_i = 1
+    f = [np.array([0.0, 1.0, 5.0]), np.array([2.0, -1.0]), np.array([0.0, 0.5, 1.0, 3.0])]
+    y = f[0][:, None, None] + f[1][None, :, None] + f[2][None, None, :]
+    first, total = analysis.variance_indices(y)
+    v = np.array([fi.var() for fi in f])
+    np.testing.assert_allclose(first, v / v.sum(), rtol=1e-12)
+    np.testing.assert_allclose(total, first, rtol=1e-12)
+    assert first.sum() == pytest.approx(1.0, abs=1e-12)
+
+
+def test_pure_interaction_has_no_first_order_effect() -> None:
+    x = np.array([-1.0, 1.0])
+    first, total = analysis.variance_indices(x[:, None] * x[None, :])
+    np.testing.assert_allclose(first, [0.0, 0.0], atol=1e-15)
+    np.testing.assert_allclose(total, [1.0, 1.0], rtol=1e-12)
+
+
+def test_elasticities_of_a_power_law_are_its_exponents() -> None:
+    a = np.array([1.0, 2.0, 4.0, 8.0])
+    b = np.array([10.0, 20.0, 30.0])
+    y = 3.0 * a[:, None] ** 1.5 * b[None, :] ** -0.7
+    np.testing.assert_allclose(analysis.centre_elasticities(y, [a, b]), [1.5, -0.7], rtol=1e-12)
+
+
+def test_main_effect_ranges_in_sensitivity(grid_file: Path) -> None:
+    df = pd.read_parquet(grid_file)
+    rec = [r for r in analysis.sensitivity(grid_file, ["body_acc_peak"]).to_pylist() if r["parameter"] == "b1"][0]
+    means = df.groupby("b1")["body_acc_peak"].mean()
+    assert rec["main_effect_low"] == pytest.approx(means.iloc[0], rel=1e-12)
+    assert rec["main_effect_high"] == pytest.approx(means.iloc[-1], rel=1e-12)
+
+
+def test_sensitivity_refuses_unknown_metric(grid_file: Path) -> None:
+    with pytest.raises(ParameterError, match="'k1' is not a metric"):
+        analysis.sensitivity(grid_file, ["k1"])
+
+
+def brute_pareto(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    n = len(x)
+    keep = np.ones(n, dtype=bool)
+    for i, j in itertools.product(range(n), range(n)):
+        if x[j] <= x[i] and y[j] <= y[i] and (x[j] < x[i] or y[j] < y[i]):
+            keep[i] = False
+    return keep
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.tuples(st.integers(0, 6), st.integers(0, 6)), min_size=1, max_size=40))
+def test_pareto_mask_matches_brute_force(points: list[tuple[int, int]]) -> None:
+    # small integers on purpose: many ties and duplicates
+    x = np.array([p[0] for p in points], dtype=float)
+    y = np.array([p[1] for p in points], dtype=float)
+    np.testing.assert_array_equal(analysis.pareto_mask(x, y), brute_pareto(x, y))
+
+
+def test_pareto_front_of_a_file(grid_file: Path) -> None:
+    df = pd.read_parquet(grid_file)
+    front = analysis.pareto_front(grid_file).to_pandas()
+    want = brute_pareto(df.body_acc_rms.to_numpy(), df.tire_defl_rms.to_numpy())
+    assert len(front) == want.sum()
+    assert front.body_acc_rms.is_monotonic_increasing
+
+
+def test_load_grid_refuses_a_file_that_is_not_its_grid(tmp_path: Path, grid_file: Path) -> None:
+    import pyarrow.parquet as pq
+
+    table = pq.read_table(grid_file)
+    shuffled = table.take(np.random.default_rng(0).permutation(table.num_rows))
+    bad = tmp_path / "shuffled.parquet"
+    pq.write_table(shuffled, bad)
+    with pytest.raises(ParameterError, match="not in full-factorial grid order"):
+        analysis.load_grid(bad)
+
+
+def test_nearest_levels(grid_file: Path) -> None:
+    grid = analysis.load_grid(grid_file, ["body_acc_rms"])
+    assert analysis.nearest_levels(grid.levels, {"mu": 41.0}) == {"mu": grid.levels["mu"][2]}  # 41.67
+    with pytest.raises(ParameterError, match="'ms' was not swept"):
+        analysis.nearest_levels(grid.levels, {"ms": 250.0})

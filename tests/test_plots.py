@@ -1,0 +1,101 @@
+"""Figures: created, non-empty, labelled with units, titles naming what is held fixed."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib.pyplot as plt
+import numpy as np
+import pytest
+
+from qcar_fast import analysis, plots
+from qcar_fast.grid import GridSpec, SolverConfig, write_grid
+from qcar_fast.model import ParameterError
+from qcar_fast.simulate import simulate
+
+
+@pytest.fixture(scope="module")
+def grid(tmp_path_factory: pytest.TempPathFactory) -> analysis.GridArrays:
+    path = tmp_path_factory.mktemp("p") / "g.parquet"
+    write_grid(
+        GridSpec.from_strings({"mu": "35:45:3", "k1": "16000:24000:4", "b1": "1000:1800:5"}, 3),
+        path,
+        SolverConfig(t_end=0.5),
+    )
+    return analysis.load_grid(path)
+
+
+def test_surface_labels_units_and_fixed_levels(grid: analysis.GridArrays, tmp_path: Path) -> None:
+    fig = plots.surface(grid, "k1", "b1", "body_acc_rms", {"mu": 40.0})
+    ax = fig.axes[0]
+    assert ax.get_xlabel() == "suspension stiffness k1 [N/m]"
+    assert ax.get_ylabel() == "suspension damping b1 [N*s/m]"
+    assert fig.axes[1].get_ylabel() == "RMS body acceleration [m/s^2]"
+    assert "mu = 40 kg" in ax.get_title() and "ms = 255 kg" in ax.get_title()
+    # the colour mesh holds the slice at mu = 40: rows follow b1, columns k1
+    mesh = ax.collections[0].get_array().reshape(5, 4)
+    np.testing.assert_array_equal(mesh, grid.metrics["body_acc_rms"][1].T)
+    out = plots.save(fig, tmp_path / "s.png")
+    assert out.stat().st_size > 10_000
+
+
+@pytest.mark.parametrize("suffix", [".svg", ".pdf"])
+def test_vector_formats(grid: analysis.GridArrays, tmp_path: Path, suffix: str) -> None:
+    fig = plots.surface(grid, "b1", "mu", "tire_load_ratio_peak", {"k1": 16000.0})
+    assert plots.save(fig, tmp_path / f"s{suffix}").stat().st_size > 1000
+
+
+def test_save_refuses_unknown_format_and_closes(grid: analysis.GridArrays, tmp_path: Path) -> None:
+    fig = plots.effects(grid, ["body_acc_rms"])
+    with pytest.raises(ParameterError, match=".png, .svg or .pdf"):
+        plots.save(fig, tmp_path / "x.jpg")
+    n = len(plt.get_fignums())
+    plots.save(fig, tmp_path / "x.png")
+    assert len(plt.get_fignums()) == n - 1
+
+
+def test_effects_one_panel_per_metric(grid: analysis.GridArrays) -> None:
+    metrics = ["body_acc_rms", "tire_rebound_peak", "settling_time"]
+    fig = plots.effects(grid, metrics)
+    visible = [ax for ax in fig.axes if ax.get_visible()]
+    assert len(visible) == 3
+    assert [ax.get_ylabel() for ax in visible] == [
+        "RMS body acceleration [m/s^2]",
+        "peak tire rebound deflection [m]",
+        "settling time (2 %) [s]",
+    ]
+    assert all(len(ax.lines) == 3 for ax in visible)  # one curve per swept parameter
+    plt.close(fig)
+
+
+def test_pareto_marks_front_and_lift_off() -> None:
+    rng = np.random.default_rng(0)
+    x, y = rng.random(50), rng.random(50)
+    lifts = rng.random(50) > 0.7
+    front = analysis.pareto_mask(x, y)
+    fig = plots.pareto(x, y, front, lifts, "body_acc_rms", "tire_load_ratio_peak")
+    ax = fig.axes[0]
+    labels = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert any("lift-off" in t for t in labels) and any("Pareto front" in t for t in labels)
+    assert ax.get_xlabel().startswith("RMS body acceleration [m/s^2]")
+    assert ax.get_ylabel().startswith("peak dynamic tire load / static load [-]")
+    line = ax.lines[0]
+    assert len(line.get_xdata()) == front.sum()
+    plt.close(fig)
+
+
+def test_histories_panels_and_lift_off_level() -> None:
+    spec = GridSpec.from_strings({"k1": "16000,24000", "b1": "1400", "mu": "40"}, 3)
+    t, runs = simulate(spec, SolverConfig(t_end=1.0))
+    fig = plots.histories(t, runs, ["a", "b"], "title")
+    labels = [ax.get_ylabel() for ax in fig.axes]
+    assert labels == [
+        "body acceleration x1'' [m/s^2]",
+        "tire deflection x2 - w [m]",
+        "suspension travel x1 - x2 [m]",
+        "body displacement x1 [m]",
+    ]
+    assert all(ax.get_xlabel() == "time t [s]" for ax in fig.axes[2:])
+    level = fig.axes[1].lines[-1].get_ydata()[0]
+    assert level == pytest.approx((255 + 40) * 9.80665 / 170000)
+    plt.close(fig)
