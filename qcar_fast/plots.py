@@ -25,7 +25,8 @@ from qcar_fast.model import G, ParameterError  # noqa: E402
 
 SURFACE_CMAP = "viridis"  # perceptually uniform, monotonic lightness
 FIG_DPI = 150  # PNG resolution
-SCATTER_RASTER_ABOVE = 5000  # rasterise scatter layers with more points than this (vector files)
+SCATTER_MAX_POINTS = 20_000  # above this the conflict diagram shows point density, not markers
+DENSITY_BINS = 300  # bins per axis of that density image
 LINESTYLES = ("-", "--", ":", "-.")  # so overlaid curves differ without colour too
 
 PRETTY = {
@@ -154,32 +155,29 @@ def pareto(
     """The conflict diagram (the paper's Figure 1, from data): every combination, the Pareto
     front highlighted, combinations that lift the wheel off drawn as crosses."""
     fig, ax = plt.subplots(figsize=(6.4, 4.8))
-    raster = len(x) > SCATTER_RASTER_ABOVE
     on = ~lifts_off
-    if on.any():
-        ax.scatter(
-            x[on],
-            y[on],
-            s=5,
-            c="0.3",
-            marker="o",
-            linewidths=0,
-            rasterized=raster,
-            label=f"wheel stays on the ground ({on.sum():,})",
-        )
-    if lifts_off.any():
-        ax.scatter(
-            x[lifts_off],
-            y[lifts_off],
-            s=12,
-            c="tab:red",
-            marker="x",
-            linewidths=0.6,
-            rasterized=raster,
-            label=f"linear model predicts lift-off ({lifts_off.sum():,})",
-        )
+    groups = [
+        (on, "0.3", "o", f"wheel stays on the ground ({on.sum():,})", "Greys"),
+        (lifts_off, "tab:red", "x", f"linear model predicts lift-off ({lifts_off.sum():,})", "Reds"),
+    ]
+    handles = []
+    if len(x) <= SCATTER_MAX_POINTS:
+        for mask, colour, marker, text, _ in groups:
+            if mask.any():
+                handles.append(ax.scatter(x[mask], y[mask], s=10, c=colour, marker=marker, linewidths=0.6, label=text))
+    else:  # a million markers take seconds and hide each other: draw point density instead
+        from matplotlib.colors import LogNorm
+        from matplotlib.patches import Patch
+
+        edges = (np.linspace(x.min(), x.max(), DENSITY_BINS + 1), np.linspace(y.min(), y.max(), DENSITY_BINS + 1))
+        for mask, colour, _, text, cmap in groups:
+            if mask.any():
+                counts, _, _ = np.histogram2d(x[mask], y[mask], bins=edges)
+                image = np.ma.masked_equal(counts.T, 0)
+                ax.pcolormesh(edges[0], edges[1], image, cmap=cmap, norm=LogNorm(vmin=1), alpha=0.8, rasterized=True)
+                handles.append(Patch(color=colour, label=text + ", density"))
     order = np.argsort(x[front])
-    ax.plot(
+    (line,) = ax.plot(
         x[front][order],
         y[front][order],
         "-",
@@ -193,7 +191,7 @@ def pareto(
     ax.set_ylabel(label(y_name) + "   (better road holding <-)")
     ax.set_title("Comfort vs road holding" + (f"\n{title_note}" if title_note else ""), fontsize=9)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=7, loc="best")
+    ax.legend(handles=[*handles, line], fontsize=7, loc="upper right")
     return fig
 
 

@@ -99,3 +99,16 @@ def test_histories_panels_and_lift_off_level() -> None:
     level = fig.axes[1].lines[-1].get_ydata()[0]
     assert level == pytest.approx((255 + 40) * 9.80665 / 170000)
     plt.close(fig)
+
+
+def test_pareto_of_a_million_points_draws_density() -> None:
+    rng = np.random.default_rng(1)
+    x, y = rng.random(30_000), rng.random(30_000)
+    lifts = x > 0.5
+    fig = plots.pareto(x, y, analysis.pareto_mask(x, y), lifts, "body_acc_rms", "tire_defl_rms")
+    ax = fig.axes[0]
+    assert len(ax.collections) == 2  # two density images, no scatter of 30000 markers
+    labels = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert labels[0] == f"wheel stays on the ground ({(~lifts).sum():,}), density"
+    assert any("lift-off" in t and "density" in t for t in labels)
+    plt.close(fig)
