@@ -79,6 +79,13 @@ def _root(
     """Dense parameter sweeps of the 2-DOF quarter-car passive suspension (step input)."""
 
 
+class Method(str, Enum):
+    rk4 = "rk4"
+    rk4_f32 = "rk4-f32"
+    rk4_matrix = "rk4-matrix"
+    exact = "exact"
+
+
 @app.command()
 def grid(
     n: Annotated[int, typer.Option(min=1, help="Points per swept range (linspace, ends included).")] = 3,
@@ -90,7 +97,14 @@ def grid(
     b2: Annotated[str | None, typer.Option(help="Tire damping [N*s/m]. Default 0.")] = None,
     step_height: Annotated[str | None, typer.Option(help="Road step height [m]. Default 0.1.")] = None,
     t_end: Annotated[float, typer.Option(help="Simulated time [s].")] = PAPER_T_END,
-    dt: Annotated[float, typer.Option(help="RK4 step [s].")] = PAPER_DT,
+    dt: Annotated[float, typer.Option(help="Time step [s].")] = PAPER_DT,
+    method: Annotated[
+        Method,
+        typer.Option(
+            help="rk4: RK4 stages, float64 (default); rk4-f32: the same in float32; rk4-matrix: RK4 "
+            "as its step matrix, float64; exact: exp(A*dt), no truncation error."
+        ),
+    ] = Method.rk4,
     out: Annotated[Path | None, typer.Option(help="Parquet file to write [default: qcar_grid_n<N>.parquet].")] = None,
     force: Annotated[bool, typer.Option(help="Overwrite --out if it exists.")] = False,
     threads: Annotated[int | None, typer.Option(help="Worker threads [default: all cores].")] = None,
@@ -109,7 +123,7 @@ def grid(
             {"ms": ms, "mu": mu, "k1": k1, "k2": k2, "b1": b1, "b2": b2, "step_height": step_height},
             n,
         )
-        solver = grid_mod.SolverConfig(dt=dt, t_end=t_end)
+        solver = grid_mod.SolverConfig(dt=dt, t_end=t_end, method=method.value)
         path = out if out is not None else Path(f"qcar_grid_n{n}.parquet")
         show = sys.stderr.isatty() if progress is None else progress
         with _progress_bar(spec.size, show) as advance:
@@ -141,7 +155,7 @@ def _progress_bar(total: int, show: bool) -> Iterator[grid_mod.ProgressFn | None
 
 def _print_summary(s: grid_mod.GridSummary) -> None:
     typer.echo(
-        f"{s.rows:,} combinations x {s.n_steps:,} RK4 steps in {s.wall_s:.2f} s: "
+        f"{s.rows:,} combinations x {s.n_steps:,} {s.method} steps in {s.wall_s:.2f} s: "
         f"{s.rows_per_s:,.0f} combinations/s, {s.steps_per_s:.3g} combination-steps/s "
         f"({s.threads} threads; kernel compile/cache load {s.compile_s:.2f} s included)"
     )

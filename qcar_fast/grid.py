@@ -10,7 +10,7 @@ import math
 import time
 from collections.abc import Callable, Iterator, Mapping
 from concurrent.futures import Future, ThreadPoolExecutor
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -41,6 +41,15 @@ MAX_ROWS = 10**10  # refuse grids beyond this many combinations outright
 GRID_TABLE_MAX_ROWS = 20_000_000  # grid_table holds everything in memory; write_grid streams
 
 ProgressFn = Callable[[int], None]  # called with the number of rows finished
+F32_MAX_STEPS = 1 << 24  # float32 counts samples exactly up to here
+
+# Integration methods: name -> what it is.  "rk4" is the default and the reference method.
+METHODS: dict[str, str] = {
+    "rk4": "classical RK4, four stages per step, float64",
+    "rk4-f32": "classical RK4, four stages per step, float32 (relative error about 1e-5)",
+    "rk4-matrix": "RK4 as its exact step matrix R(A*dt) per combination, float64 (same method, 16 FMAs a step)",
+    "exact": "exp(A*dt) per combination, float64: no truncation error at any dt",
+}
 
 
 @dataclass(frozen=True)
@@ -172,10 +181,13 @@ class GridSpec:
 
 def validate(spec: GridSpec, solver: SolverConfig) -> int:
     """Check the solver settings against the whole grid before any work; return N steps."""
-    if solver.method != "rk4":
-        raise ParameterError(f"unknown method {solver.method!r}; available: rk4")
+    if solver.method not in METHODS:
+        raise ParameterError(f"unknown method {solver.method!r}; available: {', '.join(METHODS)}")
     bound, worst = spec.spectrum_bound()
-    return check_solver(solver.dt, solver.t_end, bound, worst)
+    n_steps = check_solver(solver.dt, solver.t_end, bound, worst, stability=solver.method != "exact")
+    if solver.method == "rk4-f32" and n_steps >= F32_MAX_STEPS:
+        raise ParameterError(f"{n_steps:,} steps: rk4-f32 counts samples exactly only below {F32_MAX_STEPS:,}")
+    return n_steps
 
 
 def compute_metrics(
@@ -189,15 +201,23 @@ def compute_metrics(
     """
     n = len(params["ms"])
     n_pad = -(-n // kernels.BLOCK) * kernels.BLOCK
+    dtype = np.float32 if solver.method == "rk4-f32" else np.float64
     cols = []
     for name in PARAM_NAMES:
-        col = np.ascontiguousarray(params[name], dtype=np.float64)
+        col = np.asarray(params[name], dtype=np.float64)
         if n_pad != n:
             col = np.concatenate([col, np.full(n_pad - n, col[-1])])
-        cols.append(col)
+        cols.append(np.ascontiguousarray(col, dtype=dtype))
     out = np.empty((kernels.N_OUT, n_pad))
     n_steps = solver.n_steps
-    (kernel or kernels.sweep_rk4)(*cols, solver.dt, n_steps, SETTLING_BAND, G, out)
+    if solver.method in ("rk4", "rk4-f32"):
+        dt = dtype(solver.dt)
+        (kernel or kernels.sweep_rk4)(
+            *cols, dt, dtype(solver.dt / 2), dtype(solver.dt / 6), n_steps, dtype(SETTLING_BAND), dtype(G), out
+        )
+    else:
+        exact = solver.method == "exact"
+        kernels.sweep_linear(*cols, solver.dt, exact, n_steps, SETTLING_BAND, G, out)
     raw = dict(zip(kernels.OUT_ROWS, out[:, :n], strict=True))
     last_out = raw.pop("last_outside_step")
     raw["settling_time"] = np.where(last_out >= n_steps, np.nan, (last_out + 1.0) * solver.dt)
@@ -237,7 +257,8 @@ def run_description(spec: GridSpec, solver: SolverConfig, command: str | None) -
             "dt_s": solver.dt,
             "t_end_s": solver.t_end,
             "n_steps": solver.n_steps,
-            "precision": "float64",
+            "precision": "float32" if solver.method == "rk4-f32" else "float64",
+            "method_description": METHODS.get(solver.method, ""),
             "samples": "t_k = k*dt, k = 1..n_steps",
         },
         "road": {"kind": "step", "at_s": 0.0, "height_column": "step_height"},
@@ -276,7 +297,7 @@ class GridSummary:
     lifts_off: int
     file_bytes: int
     threads: int
-    extra: dict[str, Any] = field(default_factory=dict)
+    method: str = "rk4"
 
     @property
     def rows_per_s(self) -> float:
@@ -287,13 +308,11 @@ class GridSummary:
         return self.rows_per_s * self.n_steps
 
 
-def warm_up() -> float:
-    """Compile (or load from cache) the sweep kernel on one block; return seconds taken."""
+def warm_up(solver: SolverConfig) -> float:
+    """Compile (or load from cache) the kernel ``solver`` uses, on one step; return seconds taken."""
     t0 = time.perf_counter()
-    one = np.ones(kernels.BLOCK)
-    kernels.sweep_rk4(
-        one, one, one, one, one, one, one, 1e-3, 1, SETTLING_BAND, G, np.empty((kernels.N_OUT, kernels.BLOCK))
-    )
+    ones = {name: np.ones(1) for name in PARAM_NAMES}
+    compute_metrics(ones, SolverConfig(dt=solver.dt, t_end=solver.dt, method=solver.method))
     return time.perf_counter() - t0
 
 
@@ -338,7 +357,7 @@ def write_grid(
     threads = set_threads(threads)
     schema = store.schema(run_description(spec, solver, command))
     t0 = time.perf_counter()
-    compile_s = warm_up()
+    compile_s = warm_up(solver)
     lifts_off = 0
     pending: Future[None] | None = None
     with store.AtomicParquetWriter(path, schema, compression) as writer, ThreadPoolExecutor(1) as pool:
@@ -363,4 +382,5 @@ def write_grid(
         lifts_off=lifts_off,
         file_bytes=path.stat().st_size,
         threads=threads,
+        method=solver.method,
     )

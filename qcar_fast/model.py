@@ -210,7 +210,7 @@ class SpectrumBound:
         return RESOLUTION_LIMIT / self.radius
 
 
-def check_solver(dt: float, t_end: float, bound: SpectrumBound, worst: str) -> int:
+def check_solver(dt: float, t_end: float, bound: SpectrumBound, worst: str, stability: bool = True) -> int:
     """Refuse a step or horizon that cannot give trustworthy metrics; return N = round(t_end/dt).
 
     Parameters
@@ -223,6 +223,8 @@ def check_solver(dt: float, t_end: float, bound: SpectrumBound, worst: str) -> i
         Eigenvalue enclosure of the grid.
     worst : str
         Words naming the grid corner the bound comes from, for the message.
+    stability : bool
+        Check RK4's stability region (not needed by the exact exponential method).
     """
     for name, value in (("dt", dt), ("t_end", t_end)):
         if not math.isfinite(value) or value <= 0:
@@ -232,7 +234,7 @@ def check_solver(dt: float, t_end: float, bound: SpectrumBound, worst: str) -> i
     n_steps = round(t_end / dt)
     if n_steps > 100_000_000:
         raise ParameterError(f"t_end/dt = {n_steps:.3g} steps: more than 1e8 steps per run")
-    dt_stab = bound.dt_stability()
+    dt_stab = bound.dt_stability() if stability else math.inf
     if dt > dt_stab:
         raise ParameterError(
             f"dt = {dt:g} s is too large: RK4 is unstable for the fastest mode "

@@ -17,7 +17,7 @@ def test_grid_writes_the_papers_27_cases(tmp_path: Path) -> None:
     out = tmp_path / "p.parquet"
     result = runner.invoke(app, ["grid", "--n", "3", "--out", str(out)])
     assert result.exit_code == 0, result.output
-    assert "27 combinations x 5,000 RK4 steps" in result.output
+    assert "27 combinations x 5,000 rk4 steps" in result.output
     assert f"wrote {out}" in result.output
     assert "WARNING: 27 of 27 combinations (100.0 %) lift the wheel off" in result.output
     df = pd.read_parquet(out)
@@ -107,6 +107,16 @@ def test_usage_errors_are_one_line(capsys: pytest.CaptureFixture[str], argv: lis
 def test_main_runs_a_command(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["grid", "--n", "2", "--t-end", "0.1", "--out", str(tmp_path / "m.parquet")]) == 0
     assert "8 combinations" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("method", ["rk4-f32", "rk4-matrix", "exact"])
+def test_grid_methods(tmp_path: Path, method: str) -> None:
+    out = tmp_path / "m.parquet"
+    result = runner.invoke(app, ["grid", "--method", method, "--t-end", "1", "--out", str(out)])
+    assert result.exit_code == 0, result.output
+    assert f"27 combinations x 1,000 {method} steps" in result.output
+    ref = pd.read_parquet(tmp_path / "m.parquet")
+    assert len(ref) == 27 and ref["body_acc_rms"].notna().all()
 
 
 def test_version() -> None:

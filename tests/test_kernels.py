@@ -9,8 +9,8 @@ from alternatives import rk4_absolute, to_deviation
 from conftest import RANDOM_SETS
 from qcar_fast import kernels
 from qcar_fast.exact import exact_metrics, exact_states, metrics_from_states
-from qcar_fast.grid import GridSpec, SolverConfig, compute_metrics
-from qcar_fast.model import METRIC_NAMES, PARAM_NAMES, SETTLING_BAND, G, initial_state, state_matrix
+from qcar_fast.grid import GridSpec, SolverConfig, compute_metrics, validate
+from qcar_fast.model import METRIC_NAMES, PARAM_NAMES, SETTLING_BAND, G, ParameterError, initial_state, state_matrix
 
 DT = 1e-3  # the paper's step [s]
 T_END = 5.0  # the paper's horizon [s]
@@ -104,8 +104,8 @@ def test_jitted_sweep_matches_its_python_form() -> None:
     py_out = np.empty_like(jit_out)
     rows16 = np.resize(rows, (kernels.BLOCK, 7))
     args = [np.ascontiguousarray(rows16[:, i]) for i in range(7)]
-    kernels.sweep_rk4(*args, DT, n_steps, SETTLING_BAND, G, jit_out)
-    kernels.sweep_rk4.py_func(*args, DT, n_steps, SETTLING_BAND, G, py_out)
+    kernels.sweep_rk4(*args, DT, DT / 2, DT / 6, n_steps, SETTLING_BAND, G, jit_out)
+    kernels.sweep_rk4.py_func(*args, DT, DT / 2, DT / 6, n_steps, SETTLING_BAND, G, py_out)
     np.testing.assert_allclose(jit_out, py_out, rtol=1e-12, atol=0)
 
 
@@ -159,3 +159,53 @@ def test_state_matrix_is_the_equations_of_motion() -> None:
     f_s = k1 * (y[0] - y[2]) + b1 * (y[1] - y[3])
     f_t = k2 * (y[2] - w) + b2 * (y[3] - dw)
     np.testing.assert_allclose(d, [y[1], -f_s / ms, y[3], (f_s - f_t) / mu], rtol=1e-15)
+
+
+@pytest.mark.parametrize("method", ["rk4-matrix", "exact", "rk4-f32"])
+def test_faster_methods_against_the_exact_reference(method: str) -> None:
+    # accuracy each method promises: rk4-matrix is RK4 (same 1e-5 bound, and equal to the
+    # staged RK4 to rounding); exact has no truncation error; float32 stays within 1e-4
+    rows = np.vstack([paper_rows(), RANDOM_SETS])
+    params = {name: rows[:, i] for i, name in enumerate(PARAM_NAMES)}
+    got = compute_metrics(params, SolverConfig(dt=DT, t_end=T_END, method=method))
+    tol = {"rk4-matrix": REL_TOL, "exact": 1e-10, "rk4-f32": 1e-4}[method]
+    staged = engine(rows)
+    for i, row in enumerate(rows):
+        want = exact_metrics(*row, DT, round(T_END / DT))
+        for name in CONTINUOUS:
+            rel = abs(got[name][i] - want[name]) / abs(want[name])
+            assert rel <= tol, f"{method} row {i} {name}: {got[name][i]!r} vs {want[name]!r}"
+            if method == "rk4-matrix":
+                assert got[name][i] == pytest.approx(staged[name][i], rel=1e-11)
+
+
+@pytest.mark.parametrize("i", [0, 5, 11])
+def test_step_matrices_are_rk4_and_the_exponential(i: int) -> None:
+    from scipy.linalg import expm
+
+    ms, mu, k1, k2, b1, b2, _ = RANDOM_SETS[i]
+    a = state_matrix(ms, mu, k1, k2, b1, b2)
+    scratch = np.empty((3, 4, 4))
+    for dt in (1e-4, 1e-3, 2e-2):
+        kernels.step_matrix(ms, mu, k1, k2, b1, b2, dt, True, scratch)
+        np.testing.assert_allclose(scratch[0], expm(a * dt), rtol=1e-13, atol=1e-15)
+        kernels.step_matrix(ms, mu, k1, k2, b1, b2, dt, False, scratch)
+        z = a * dt
+        z2 = z @ z
+        poly = np.eye(4) + z + z2 / 2 + z2 @ z / 6 + z2 @ z2 / 24
+        np.testing.assert_allclose(scratch[0], poly, rtol=1e-13, atol=1e-15)
+        # and one step of the staged RK4 kernel is that matrix applied to the state
+        out = np.empty((2, 4))
+        h = 0.05
+        kernels.trajectory_rk4(ms, mu, k1, k2, b1, b2, h, dt, 1, out)
+        np.testing.assert_allclose(out[1], poly @ np.array([-h, 0.0, -h, b2 * h / mu]), rtol=1e-12, atol=1e-15)
+
+
+def test_exact_method_needs_no_stability_bound() -> None:
+    # the exponential is stable at any dt; only the sampling bound applies
+    spec = GridSpec.paper(3)
+
+    with pytest.raises(ParameterError, match="unstable"):
+        validate(spec, SolverConfig(dt=0.05, t_end=5.0, method="rk4"))
+    with pytest.raises(ParameterError, match="steps per period"):
+        validate(spec, SolverConfig(dt=0.05, t_end=5.0, method="exact"))

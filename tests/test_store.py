@@ -49,6 +49,7 @@ def test_units_and_run_are_in_the_metadata(tmp_path: Path) -> None:
         "t_end_s": 0.2,
         "n_steps": 200,
         "precision": "float64",
+        "method_description": "classical RK4, four stages per step, float64",
         "samples": "t_k = k*dt, k = 1..n_steps",
     }
     assert run["road"]["kind"] == "step"
