@@ -1,35 +1,49 @@
 """Benchmarks: the engine beside the ways a user would otherwise compute the same metrics.
 
-Every method solves the same problem (the paper's model, step input, the engine's metrics)
-in the same process, so rates can be compared as ratios on a noisy shared machine.  The first
-call of a method is timed apart (compilation for numba, warm-up for the rest) and the run
-time is the best of several repeats.  Each method's metrics are checked against the exact
-matrix-exponential reference on a sample of its combinations.  Plain functions returning
-plain records; ``benchmarks/`` and ``qcar-fast bench`` print and save them.
+Every method solves the same problem (the paper's model, step input, T = 5 s, dt = 1 ms, the
+engine's metrics) in the same process, so rates can be compared as ratios on a noisy shared
+machine.  The first call of a method is timed apart (compilation for numba, warm-up for the
+rest); the run time is the best of several repeats.  Each method's metrics are checked
+against the exact matrix-exponential reference on a sample of its combinations, and its
+peak resident memory is read from the kernel after resetting the high-water mark.  Slow
+peers run on few combinations and are compared as rates (combination-steps/s).
+
+Plain functions returning plain records; ``benchmarks/`` and ``qcar-fast bench`` print and
+save them.
 """
 
 from __future__ import annotations
 
 import math
+import os
+import re
 import resource
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 
 import numpy as np
+from numba import njit, prange
 
-from qcar_fast.grid import SolverConfig, compute_metrics
-from qcar_fast.model import METRIC_NAMES, PARAM_NAMES, SETTLING_BAND, G
+from qcar_fast import kernels
+from qcar_fast.grid import SolverConfig, compute_metrics, finish_metrics, set_threads
+from qcar_fast.model import METRIC_NAMES, PARAM_NAMES, SETTLING_BAND, G, initial_state, state_matrix
 
 Params = dict[str, np.ndarray]
 Metrics = dict[str, np.ndarray]
 CONTINUOUS = tuple(m for m in METRIC_NAMES if m not in ("lifts_off", "settling_time"))
-ERROR_SAMPLE = 8  # combinations per method checked against the exact reference
+ERROR_SAMPLE = 6  # combinations per method checked against the exact reference
+
+# Arithmetic per combination-step (add, sub, mul = 1 flop, FMA = 2), counted from the kernel
+# source; comparisons, abs, max and min are not counted.
+FLOPS_RK4_STEP = 101  # stage 1: 12, stages 2-4: 3 x 20, weighted sum: 24, metric sums: 5
+FMA_CHAIN = 8  # dependent multiply-adds per load in the peak-FLOP kernel
+FLOPS_MATRIX_STEP = 44  # 4x4 matrix-vector: 28, body acceleration and tire force: 8, metric sums: 5 (+3)
 
 
 @dataclass
 class Record:
-    """One benchmark result; ``combination_steps_per_s`` counts RK4 (or exact) steps."""
+    """One benchmark result; ``combination_steps_per_s`` counts time steps of one combination."""
 
     method: str
     n: int
@@ -39,6 +53,7 @@ class Record:
     compile_s: float
     max_rel_error: float
     peak_rss_mib: float
+    ratio_to_engine: float = math.nan
     note: str = ""
 
     def as_dict(self) -> dict[str, object]:
@@ -59,14 +74,56 @@ def paper_like_params(n: int, seed: int = 0) -> Params:
     }
 
 
-def engine_rk4(params: Params, solver: SolverConfig) -> Metrics:
-    """The engine: numba block kernel, float64 RK4."""
-    return compute_metrics(params, solver)
+# ---------------------------------------------------------------------------------------------
+# The peers: what a user would write instead.
 
 
-def compute_metrics_with(kernel: Callable[..., None], params: Params) -> Metrics:
-    """``compute_metrics`` with another compiled copy of the sweep kernel (one short step)."""
-    return compute_metrics(params, SolverConfig(dt=1e-3, t_end=1e-3), kernel=kernel)
+def _rows(params: Params) -> list[tuple[float, ...]]:
+    return list(zip(*(np.asarray(params[p], dtype=float) for p in PARAM_NAMES), strict=True))
+
+
+def scipy_solve_ivp(params: Params, solver: SolverConfig) -> Metrics:
+    """scipy.integrate.solve_ivp (RK45, rtol 1e-8, atol 1e-10), one combination at a time,
+    dense output at the samples."""
+    from scipy.integrate import solve_ivp
+
+    from qcar_fast.exact import metrics_from_states
+
+    t = np.arange(solver.n_steps + 1) * solver.dt
+    out: dict[str, list] = {m: [] for m in METRIC_NAMES}
+    for row in _rows(params):
+        a = state_matrix(*row[:6])
+        sol = solve_ivp(
+            lambda _t, y, a=a: a @ y,
+            (0.0, t[-1]),
+            initial_state(row[1], row[5], row[6]),
+            method="RK45",
+            t_eval=t,
+            rtol=1e-8,
+            atol=1e-10,
+        )
+        for k, v in metrics_from_states(sol.y.T, *row, solver.dt).items():
+            out[k].append(v)
+    return {k: np.array(v) for k, v in out.items()}
+
+
+def scipy_lsim(params: Params, solver: SolverConfig) -> Metrics:
+    """scipy.signal.lsim on the state-space model, one combination at a time (it discretises
+    with the matrix exponential, so its error is rounding only)."""
+    from scipy.signal import lsim
+
+    from qcar_fast.exact import metrics_from_states
+
+    t = np.arange(solver.n_steps + 1) * solver.dt
+    u = np.zeros_like(t)
+    out: dict[str, list] = {m: [] for m in METRIC_NAMES}
+    for row in _rows(params):
+        a = state_matrix(*row[:6])
+        system = (a, np.zeros((4, 1)), np.eye(4), np.zeros((4, 1)))
+        _, _, x = lsim(system, u, t, X0=initial_state(row[1], row[5], row[6]))
+        for k, v in metrics_from_states(x, *row, solver.dt).items():
+            out[k].append(v)
+    return {k: np.array(v) for k, v in out.items()}
 
 
 def numpy_rk4(params: Params, solver: SolverConfig) -> Metrics:
@@ -125,11 +182,75 @@ def numpy_rk4(params: Params, solver: SolverConfig) -> Metrics:
     }
 
 
+@njit(parallel=True, nogil=True, fastmath=kernels.FASTMATH, error_model="numpy", cache=True)
+def _numba_naive_kernel(ms, mu, k1, k2, b1, b2, h, dt, n_steps, out):
+    # The obvious kernel: one combination per prange iteration, state in scalars.
+    for i in prange(ms.size):
+        ka, ca, kb, cb, tb, tc = (
+            k1[i] / ms[i],
+            b1[i] / ms[i],
+            k1[i] / mu[i],
+            b1[i] / mu[i],
+            k2[i] / mu[i],
+            b2[i] / mu[i],
+        )
+        y1, v1, y2, v2 = -h[i], 0.0, -h[i], b2[i] * h[i] / mu[i]
+        acc_max = acc_sq = travel_max = defl_sq = last_out = 0.0
+        defl_max = load_max = y1_max = -np.inf
+        defl_min = np.inf
+        for k in range(1, n_steps + 1):
+            a1, a2 = kernels.accelerations(y1, v1, y2, v2, ka, ca, kb, cb, tb, tc)
+            y1, v1, y2, v2 = kernels.rk4_step(y1, v1, y2, v2, a1, a2, ka, ca, kb, cb, tb, tc, dt, 0.5 * dt, dt / 6.0)
+            acc = -ka * (y1 - y2) - ca * (v1 - v2)
+            acc_max = max(acc_max, abs(acc))
+            acc_sq += acc * acc
+            travel_max = max(travel_max, abs(y1 - y2))
+            defl_max = max(defl_max, y2)
+            defl_min = min(defl_min, y2)
+            defl_sq += y2 * y2
+            load_max = max(load_max, tb * y2 + tc * v2)
+            y1_max = max(y1_max, y1)
+            if abs(y1) > SETTLING_BAND * h[i]:
+                last_out = k
+        out[0, i] = acc_max
+        out[1, i] = np.sqrt(acc_sq / n_steps)
+        out[2, i] = travel_max
+        out[3, i] = max(defl_max, -defl_min)
+        out[4, i] = np.sqrt(defl_sq / n_steps)
+        out[5, i] = defl_max
+        out[6, i] = load_max * mu[i] / ((ms[i] + mu[i]) * G)
+        out[7, i] = y1_max / h[i]
+        out[8, i] = last_out
+
+
+def numba_naive(params: Params, solver: SolverConfig) -> Metrics:
+    """numba, one combination per prange iteration (latency-bound: no SIMD across combinations)."""
+    cols = [np.ascontiguousarray(params[p], dtype=np.float64) for p in PARAM_NAMES]
+    out = np.empty((kernels.N_OUT, len(cols[0])))
+    _numba_naive_kernel(*cols, solver.dt, solver.n_steps, out)
+    return finish_metrics(out, solver)
+
+
+def engine(method: str) -> Callable[[Params, SolverConfig], Metrics]:
+    def run(params: Params, solver: SolverConfig) -> Metrics:
+        return compute_metrics(params, SolverConfig(dt=solver.dt, t_end=solver.t_end, method=method))
+
+    return run
+
+
 Method = Callable[[Params, SolverConfig], Metrics]
-METHODS: dict[str, tuple[Method, str]] = {
-    "engine-rk4-f64": (engine_rk4, "numba, blocks of 16 combinations vectorised, all cores"),
-    "numpy-rk4": (numpy_rk4, "numpy arrays across combinations, one core"),
+# name -> (function, description, combinations in quick mode, in full mode)
+METHODS: dict[str, tuple[Method, str, int, int]] = {
+    "scipy-solve_ivp-rk45": (scipy_solve_ivp, "scipy solve_ivp RK45 rtol 1e-8, one combination at a time", 2, 8),
+    "scipy-lsim": (scipy_lsim, "scipy.signal.lsim (matrix exponential), one combination at a time", 8, 64),
+    "numpy-rk4": (numpy_rk4, "numpy RK4 vectorised across combinations, one core", 2048, 16384),
+    "numba-naive": (numba_naive, "numba, one combination per prange iteration, all cores", 8192, 65536),
+    "engine-rk4": (engine("rk4"), "engine: RK4 stages, blocks of 32 lanes in SIMD, float64 (default)", 65536, 262144),
+    "engine-rk4-f32": (engine("rk4-f32"), "engine: RK4 stages in float32", 65536, 262144),
+    "engine-rk4-matrix": (engine("rk4-matrix"), "engine: RK4 as its step matrix, float64", 65536, 262144),
+    "engine-exact": (engine("exact"), "engine: exp(A*dt) step matrix, float64, no truncation error", 65536, 262144),
 }
+ENGINE = "engine-rk4"
 
 
 def max_rel_error(params: Params, metrics: Metrics, solver: SolverConfig, sample: int = ERROR_SAMPLE) -> float:
@@ -146,33 +267,222 @@ def max_rel_error(params: Params, metrics: Metrics, solver: SolverConfig, sample
     return worst
 
 
+def reset_peak_rss() -> bool:
+    """Reset this process's resident-memory high-water mark (Linux >= 4.0); False if not possible."""
+    try:
+        with open("/proc/self/clear_refs", "w") as f:
+            f.write("5")
+        return True
+    except OSError:
+        return False
+
+
 def peak_rss_mib() -> float:
-    """Peak resident memory of this process so far [MiB] (Linux reports KiB)."""
+    """Peak resident memory [MiB] since the last reset (the process's lifetime peak if the
+    reset is not available)."""
+    try:
+        with open("/proc/self/status") as f:
+            match = re.search(r"VmHWM:\s+(\d+) kB", f.read())
+        if match:
+            return int(match.group(1)) / 1024.0
+    except OSError:
+        pass
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
-def measure(name: str, n: int, solver: SolverConfig, repeats: int = 3, seed: int = 0) -> Record:
-    """Run method ``name`` on n paper-like combinations: first call apart, best of ``repeats``."""
-    method, note = METHODS[name]
-    params = paper_like_params(n, seed)
-    small = {k: v[: min(n, 16)] for k, v in params.items()}
-    t0 = time.perf_counter()
-    method(small, SolverConfig(dt=solver.dt, t_end=solver.dt))  # compile / warm up
-    compile_s = time.perf_counter() - t0
-    best = math.inf
-    metrics: Metrics = {}
-    for _ in range(repeats):
+def measure_all(
+    sizes: dict[str, int], solver: SolverConfig, repeats: int = 3, progress: Callable[[str], None] | None = None
+) -> list[Record]:
+    """Run each method in ``sizes`` on that many paper-like combinations: the first call apart,
+    then ``repeats`` rounds in which every method runs once, keeping each method's best.
+    Round-robin, so a slow spell of a shared machine hits every method alike."""
+    params = {name: paper_like_params(n) for name, n in sizes.items()}
+    compile_s = {}
+    for name in sizes:
+        if progress:
+            progress(f"first call: {name}")
+        small = {k: v[: min(sizes[name], kernels.BLOCK)] for k, v in params[name].items()}
         t0 = time.perf_counter()
-        metrics = method(params, solver)
+        METHODS[name][0](small, SolverConfig(dt=solver.dt, t_end=10 * solver.dt))  # compile / warm up
+        compile_s[name] = time.perf_counter() - t0
+    best = dict.fromkeys(sizes, math.inf)
+    peak = dict.fromkeys(sizes, 0.0)
+    results: dict[str, Metrics] = {}
+    for r in range(repeats):
+        for name in sizes:
+            if progress:
+                progress(f"round {r + 1}/{repeats}: {name}")
+            reset_peak_rss()
+            t0 = time.perf_counter()
+            results[name] = METHODS[name][0](params[name], solver)
+            best[name] = min(best[name], time.perf_counter() - t0)
+            peak[name] = max(peak[name], peak_rss_mib())
+    return [
+        Record(
+            method=name,
+            n=n,
+            n_steps=solver.n_steps,
+            combination_steps_per_s=n * solver.n_steps / best[name],
+            run_s=best[name],
+            compile_s=compile_s[name],
+            max_rel_error=max_rel_error(params[name], results[name], solver),
+            peak_rss_mib=peak[name],
+            note=METHODS[name][1],
+        )
+        for name, n in sizes.items()
+    ]
+
+
+# ---------------------------------------------------------------------------------------------
+# The machine's limit.
+
+
+@njit(parallel=True, nogil=True, fastmath=kernels.FASTMATH, error_model="numpy", cache=True)
+def _fma_peak_kernel(x, y, a, b, n_rep):
+    # Multiply-add chains across SIMD lanes, 16 FMAs per load and store, two independent chains
+    # per lane and several vectors per pass: what the cores do when nothing else is in the way.
+    for blk in prange(x.shape[0]):
+        for _ in range(n_rep):
+            for j in range(x.shape[1]):
+                u = x[blk, j]
+                v = y[blk, j]
+                for _m in range(FMA_CHAIN):
+                    u = u * a + b
+                    v = v * a + b
+                x[blk, j] = u
+                y[blk, j] = v
+
+
+@dataclass
+class MachineLimit:
+    """The FLOP bound of this machine: nominal from the CPU's description, and measured."""
+
+    cores: int
+    ghz: float
+    vector_doubles: int
+    fma_units_assumed: int
+    nominal_gflops: float
+    measured_gflops: float
+    rk4_bound_nominal: float = field(init=False)  # combination-steps/s at FLOPS_RK4_STEP
+    rk4_bound_measured: float = field(init=False)
+    matrix_bound_measured: float = field(init=False)  # at FLOPS_MATRIX_STEP
+
+    def __post_init__(self) -> None:
+        self.rk4_bound_nominal = self.nominal_gflops * 1e9 / FLOPS_RK4_STEP
+        self.rk4_bound_measured = self.measured_gflops * 1e9 / FLOPS_RK4_STEP
+        self.matrix_bound_measured = self.measured_gflops * 1e9 / FLOPS_MATRIX_STEP
+
+
+def machine_limit() -> MachineLimit:
+    """Cores and clock from the OS, vector width from the CPU flags (AVX-512: 8 doubles, AVX2: 4),
+    two FMA units per core assumed (server Xeons); and the FMA throughput measured."""
+    cores = len(os.sched_getaffinity(0))
+    ghz, flags = 0.0, ""
+    try:
+        with open("/proc/cpuinfo") as f:
+            text = f.read()
+        mhz = re.search(r"cpu MHz\s*:\s*([\d.]+)", text)
+        ghz = float(mhz.group(1)) / 1000 if mhz else 0.0
+        found = re.search(r"flags\s*:\s*(.*)", text)
+        flags = found.group(1) if found else ""
+    except OSError:
+        pass
+    lanes = 8 if "avx512f" in flags.split() else 4 if "avx2" in flags.split() else 2
+    fma_units = 2
+    nominal = cores * ghz * lanes * fma_units * 2
+    x = np.random.default_rng(0).random((16 * cores, kernels.BLOCK))
+    n_rep = 20000
+    _fma_peak_kernel(x.copy(), x.copy(), 0.999999, 1e-7, 10)
+    best = math.inf
+    for _ in range(5):
+        u, v = x.copy(), x.copy()
+        t0 = time.perf_counter()
+        _fma_peak_kernel(u, v, 0.999999, 1e-7, n_rep)
         best = min(best, time.perf_counter() - t0)
-    return Record(
-        method=name,
-        n=n,
-        n_steps=solver.n_steps,
-        combination_steps_per_s=n * solver.n_steps / best,
-        run_s=best,
-        compile_s=compile_s,
-        max_rel_error=max_rel_error(params, metrics, solver),
-        peak_rss_mib=peak_rss_mib(),
-        note=note,
+    measured = 2 * x.size * n_rep * FMA_CHAIN * 2 / best / 1e9
+    return MachineLimit(cores, ghz, lanes, fma_units, nominal, measured)
+
+
+def thread_scaling(n: int, solver: SolverConfig, threads: tuple[int, ...]) -> list[dict[str, float]]:
+    """Engine rate (rk4) at each thread count, same combinations."""
+    params = paper_like_params(n)
+    out = []
+    try:
+        for t in threads:
+            set_threads(t)
+            compute_metrics({k: v[:32] for k, v in params.items()}, SolverConfig(dt=solver.dt, t_end=solver.dt))
+            best = math.inf
+            for _ in range(3):
+                t0 = time.perf_counter()
+                compute_metrics(params, solver)
+                best = min(best, time.perf_counter() - t0)
+            out.append({"threads": t, "combination_steps_per_s": n * solver.n_steps / best})
+    finally:
+        set_threads(None)
+    return out
+
+
+def cold_compile_s() -> float:
+    """Compile the default sweep kernel from scratch, bypassing numba's on-disk cache, and run it
+    on one block for one step."""
+    import numba
+
+    opts = {k: v for k, v in kernels.NUMBA_OPTS.items() if k != "cache"}
+    fresh = numba.njit(parallel=True, **opts)(kernels.sweep_rk4.py_func)
+    params = paper_like_params(kernels.BLOCK)
+    t0 = time.perf_counter()
+    compute_metrics(params, SolverConfig(dt=1e-3, t_end=1e-3), kernel=fresh)
+    return time.perf_counter() - t0
+
+
+def run_suite(quick: bool, progress: Callable[[str], None] | None = None) -> dict[str, object]:
+    """All methods side by side (and, in full mode, thread scaling); JSON-ready."""
+    solver = SolverConfig(dt=1e-3, t_end=5.0)
+    sizes = {name: (spec[2] if quick else spec[3]) for name, spec in METHODS.items()}
+    records = measure_all(sizes, solver, repeats=2 if quick else 3, progress=progress)
+    engine_rate = next(r.combination_steps_per_s for r in records if r.method == ENGINE)
+    for r in records:
+        r.ratio_to_engine = r.combination_steps_per_s / engine_rate
+    if progress:
+        progress("machine limit")
+    limit = machine_limit()
+    result: dict[str, object] = {
+        "mode": "quick" if quick else "full",
+        "problem": "paper model, step 0.1 m, T = 5 s, dt = 1 ms, all engine metrics",
+        "records": [r.as_dict() for r in records],
+        "machine": asdict(limit),
+        "engine_fraction_of_rk4_bound_nominal": engine_rate / limit.rk4_bound_nominal,
+        "engine_fraction_of_rk4_bound_measured": engine_rate / limit.rk4_bound_measured,
+        "engine_cold_compile_s": cold_compile_s(),
+    }
+    if not quick:
+        if progress:
+            progress("thread scaling")
+        result["thread_scaling"] = thread_scaling(262144, solver, (1, 2))
+    return result
+
+
+def format_table(result: dict[str, object]) -> str:
+    """The side-by-side table as Markdown."""
+    lines = [
+        "| method | n | combination-steps/s | vs engine | max rel. error | first call [s] | peak RSS [MiB] |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for r in result["records"]:  # type: ignore[union-attr]
+        lines.append(
+            f"| {r['method']} | {r['n']:,} | {r['combination_steps_per_s']:.3g} | {r['ratio_to_engine']:.3g}x | "
+            f"{r['max_rel_error']:.1e} | {r['compile_s']:.2f} | {r['peak_rss_mib']:.0f} |"
+        )
+    m: dict = result["machine"]  # type: ignore[assignment]
+    lines.append("")
+    lines.append(
+        f"Machine: {m['cores']} cores at {m['ghz']:.2f} GHz, {m['vector_doubles']} doubles per vector; "
+        f"{m['nominal_gflops']:.0f} GFLOP/s nominal ({m['fma_units_assumed']} FMA units assumed), "
+        f"{m['measured_gflops']:.0f} GFLOP/s measured (FMA chains in registers). "
+        f"RK4 bound at {FLOPS_RK4_STEP} flops/step: {m['rk4_bound_nominal']:.3g} combination-steps/s nominal, "
+        f"{m['rk4_bound_measured']:.3g} measured; engine-rk4 reaches "
+        f"{result['engine_fraction_of_rk4_bound_nominal']:.0%} and "
+        f"{result['engine_fraction_of_rk4_bound_measured']:.0%} of them. "
+        f"Engine cold compile (no cache): {result['engine_cold_compile_s']:.2f} s."
     )
+    return "\n".join(lines)

@@ -437,6 +437,32 @@ def paper(
         typer.echo(f"wrote {f}")
 
 
+@app.command()
+def bench(
+    quick: Annotated[bool, typer.Option(help="About a minute: fewer combinations, two rounds.")] = False,
+    json_path: Annotated[Path | None, typer.Option("--json", help="Write the records as JSON here.")] = None,
+    force: Annotated[bool, typer.Option(help="Overwrite --json if it exists.")] = False,
+) -> None:
+    """Benchmark the engine beside scipy, numpy and a naive numba kernel on this machine.
+
+    Same problem for every method (the paper's model, step input, 5 s at dt = 1 ms, all the
+    engine's metrics), in one process, round-robin: rates, ratio to the engine, max relative
+    error against the exact solution, first-call (compile) time, peak memory, and the
+    machine's FLOP bound.  Slow peers run on few combinations and compare as rates.
+    """
+    from qcar_fast import bench as bench_mod
+
+    with user_errors():
+        if json_path is not None:
+            _refuse_existing(json_path, force)
+        result = bench_mod.run_suite(quick, progress=lambda what: typer.echo(f"  {what}", err=True))
+        if json_path is not None:
+            json_path.write_text(json.dumps(result, indent=1) + "\n")
+    typer.echo(bench_mod.format_table(result))
+    if json_path is not None:
+        typer.echo(f"wrote {json_path}")
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Console-script entry point: click's usage errors shortened to one line as well."""
     args = list(sys.argv[1:] if argv is None else argv)

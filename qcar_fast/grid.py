@@ -218,9 +218,15 @@ def compute_metrics(
     else:
         exact = solver.method == "exact"
         kernels.sweep_linear(*cols, solver.dt, exact, n_steps, SETTLING_BAND, G, out)
-    raw = dict(zip(kernels.OUT_ROWS, out[:, :n], strict=True))
+    return finish_metrics(out[:, :n], solver)
+
+
+def finish_metrics(out: np.ndarray, solver: SolverConfig) -> dict[str, np.ndarray]:
+    """Metric columns from a sweep kernel's output rows (``kernels.OUT_ROWS``): the settling
+    sample becomes a time (NaN if the last sample is outside the band), lift-off a flag."""
+    raw = dict(zip(kernels.OUT_ROWS, out, strict=True))
     last_out = raw.pop("last_outside_step")
-    raw["settling_time"] = np.where(last_out >= n_steps, np.nan, (last_out + 1.0) * solver.dt)
+    raw["settling_time"] = np.where(last_out >= solver.n_steps, np.nan, (last_out + 1.0) * solver.dt)
     raw["lifts_off"] = raw["tire_load_ratio_peak"] >= 1.0
     return {name: raw[name] for name in METRIC_NAMES}
 
