@@ -18,7 +18,6 @@ import time
 from pathlib import Path
 
 import pyarrow as pa
-import pyarrow.parquet as pq
 
 from qcar_fast import store
 from qcar_fast.grid import CHUNK_ROWS, GridSpec, SolverConfig, compute_metrics, run_description
@@ -63,9 +62,9 @@ def main() -> None:
             t3 = time.perf_counter()
             t_grid, t_kernel, t_table = t_grid + t1 - t0, t_kernel + t2 - t1, t_table + t3 - t2
         t0 = time.perf_counter()
-        with pq.ParquetWriter(Path(tmp) / "x.parquet", schema) as writer:
+        with store.AtomicParquetWriter(Path(tmp) / "x.parquet", schema) as writer:
             for t in tables:
-                writer.write_table(t, row_group_size=t.num_rows)
+                writer.write(t)
         out["parquet_encode_s"] = time.perf_counter() - t0
         out.update(grid_construction_s=t_grid, kernel_s=t_kernel, arrow_tables_s=t_table)
     for k, v in out.items():

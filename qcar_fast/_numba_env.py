@@ -2,7 +2,7 @@
 
 LLVM prefers 256-bit vectors on AVX-512 CPUs (a guard against the frequency drops of early
 AVX-512 parts).  For the sweep kernel 512-bit vectors measured 25-50 % faster on this
-project's machines (benchmarks/bench_kernels.py), so where the CPU has AVX-512 and the user
+project's machines (benchmarks/bench_kernel_options.py), so where the CPU has AVX-512 and the user
 has not chosen CPU features themselves, we lift that preference.  Set NUMBA_CPU_FEATURES
 yourself to override; it is read once, when numba is imported.
 """

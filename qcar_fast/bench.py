@@ -338,19 +338,26 @@ def measure_all(
 
 
 @njit(parallel=True, nogil=True, fastmath=kernels.FASTMATH, error_model="numpy", cache=True)
-def _fma_peak_kernel(x, y, a, b, n_rep):
-    # Multiply-add chains across SIMD lanes, 16 FMAs per load and store, two independent chains
-    # per lane and several vectors per pass: what the cores do when nothing else is in the way.
-    for blk in prange(x.shape[0]):
+def _fma_peak_kernel(x, a, b, n_rep):
+    # Multiply-add chains across SIMD lanes: four independent chains per lane, several vectors
+    # per pass, FMA_CHAIN multiply-adds per chain between a load and a store: what the cores do
+    # when nothing else is in the way.
+    for blk in prange(x.shape[1]):
         for _ in range(n_rep):
-            for j in range(x.shape[1]):
-                u = x[blk, j]
-                v = y[blk, j]
+            for j in range(x.shape[2]):
+                u = x[0, blk, j]
+                v = x[1, blk, j]
+                p = x[2, blk, j]
+                q = x[3, blk, j]
                 for _m in range(FMA_CHAIN):
                     u = u * a + b
                     v = v * a + b
-                x[blk, j] = u
-                y[blk, j] = v
+                    p = p * a + b
+                    q = q * a + b
+                x[0, blk, j] = u
+                x[1, blk, j] = v
+                x[2, blk, j] = p
+                x[3, blk, j] = q
 
 
 @dataclass
@@ -390,16 +397,16 @@ def machine_limit() -> MachineLimit:
     lanes = 8 if "avx512f" in flags.split() else 4 if "avx2" in flags.split() else 2
     fma_units = 2
     nominal = cores * ghz * lanes * fma_units * 2
-    x = np.random.default_rng(0).random((16 * cores, kernels.BLOCK))
+    x = np.random.default_rng(0).random((4, 16 * cores, kernels.BLOCK))
     n_rep = 20000
-    _fma_peak_kernel(x.copy(), x.copy(), 0.999999, 1e-7, 10)
+    _fma_peak_kernel(x.copy(), 0.999999, 1e-7, 10)
     best = math.inf
     for _ in range(5):
-        u, v = x.copy(), x.copy()
+        y = x.copy()
         t0 = time.perf_counter()
-        _fma_peak_kernel(u, v, 0.999999, 1e-7, n_rep)
+        _fma_peak_kernel(y, 0.999999, 1e-7, n_rep)
         best = min(best, time.perf_counter() - t0)
-    measured = 2 * x.size * n_rep * FMA_CHAIN * 2 / best / 1e9
+    measured = x.size * n_rep * FMA_CHAIN * 2 / best / 1e9
     return MachineLimit(cores, ghz, lanes, fma_units, nominal, measured)
 
 

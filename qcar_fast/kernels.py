@@ -35,7 +35,7 @@ from numba import njit, prange
 # One place for numba options.  fastmath is limited to the flags that let LLVM turn the
 # running max() into vector max and fuse multiply-adds; no reassociation, so each lane's
 # arithmetic is evaluated in the order written and results do not depend on the chunk or
-# thread count.  benchmarks/bench_kernels.py measures what it buys.
+# thread count.  benchmarks/bench_kernel_options.py measures what it buys.
 FASTMATH = {"nnan", "ninf", "nsz", "contract"}
 NUMBA_OPTS = {"nogil": True, "cache": True, "fastmath": FASTMATH, "error_model": "numpy"}
 

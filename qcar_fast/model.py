@@ -194,15 +194,18 @@ class SpectrumBound:
         real = np.linspace(-self.c_max, 0.0, n).astype(complex)
         return np.concatenate([arc, arc.conj(), wall, axis, real])
 
-    def rk4_stable(self, dt: float) -> bool:
-        return bool(rk4_amplification(dt * self.boundary()).max() <= 1.0 + 1e-12)
+    def rk4_stable(self, dt: float, boundary: np.ndarray | None = None) -> bool:
+        """|R(dt*lambda)| <= 1 on the whole enclosure."""
+        points = self.boundary() if boundary is None else boundary
+        return bool(rk4_amplification(dt * points).max() <= 1.0 + 1e-12)
 
     def dt_stability(self) -> float:
         """Largest dt [s] for which RK4 is stable on the whole enclosure (bisection)."""
+        points = self.boundary()
         lo, hi = 0.0, 3.0 / self.radius
-        for _ in range(60):
+        for _ in range(50):
             mid = 0.5 * (lo + hi)
-            lo, hi = (mid, hi) if self.rk4_stable(mid) else (lo, mid)
+            lo, hi = (mid, hi) if self.rk4_stable(mid, points) else (lo, mid)
         return lo
 
     def dt_resolution(self) -> float:
@@ -234,8 +237,8 @@ def check_solver(dt: float, t_end: float, bound: SpectrumBound, worst: str, stab
     n_steps = round(t_end / dt)
     if n_steps > 100_000_000:
         raise ParameterError(f"t_end/dt = {n_steps:.3g} steps: more than 1e8 steps per run")
-    dt_stab = bound.dt_stability() if stability else math.inf
-    if dt > dt_stab:
+    if stability and not bound.rk4_stable(dt):  # one check; the bisection only for the message
+        dt_stab = bound.dt_stability()
         raise ParameterError(
             f"dt = {dt:g} s is too large: RK4 is unstable for the fastest mode "
             f"(|lambda| <= {bound.radius:.4g} 1/s at {worst}); stability needs dt <= {dt_stab:.4g} s"

@@ -1,0 +1,35 @@
+"""The side-by-side benchmark: every peer and engine method on the same problem, one process.
+
+    python benchmarks/bench_suite.py [--quick] [--out benchmarks/results]
+
+Writes bench.json (records: method, n, combination_steps_per_s, max_rel_error, compile_s,
+peak_rss_mib, ...) and bench_table.md, the table the README quotes.  Same as
+`qcar-fast bench`, which users run on their own machines.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from qcar_fast import bench
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="about a minute: fewer combinations")
+    parser.add_argument("--out", type=Path, default=Path(__file__).parent / "results")
+    args = parser.parse_args()
+    result = bench.run_suite(args.quick, progress=lambda what: print(f"  {what}", flush=True))
+    table = bench.format_table(result)
+    print(table)
+    args.out.mkdir(parents=True, exist_ok=True)
+    suffix = "_quick" if args.quick else ""
+    (args.out / f"bench{suffix}.json").write_text(json.dumps(result, indent=1) + "\n")
+    (args.out / f"bench_table{suffix}.md").write_text(table + "\n")
+    print(f"wrote {args.out / f'bench{suffix}.json'} and bench_table{suffix}.md")
+
+
+if __name__ == "__main__":
+    main()
