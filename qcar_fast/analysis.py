@@ -21,7 +21,6 @@ from qcar_fast.model import METRIC_NAMES, METRICS, PARAM_NAMES, PARAMETERS, Para
 # Metrics that sensitivity analysis covers: continuous ones (lifts_off is a flag).
 SENSITIVITY_METRICS = tuple(m for m in METRIC_NAMES if m != "lifts_off")
 PARETO_X = "body_acc_rms"  # comfort axis of the conflict diagram (the paper's Figure 1)
-PARETO_Y = ("tire_defl_rms", "tire_load_ratio_peak", "tire_rebound_peak")  # road holding
 EFFECT_METRICS = (
     "body_acc_peak",
     "body_acc_rms",

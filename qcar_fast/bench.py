@@ -397,11 +397,11 @@ def machine_limit() -> MachineLimit:
     lanes = 8 if "avx512f" in flags.split() else 4 if "avx2" in flags.split() else 2
     fma_units = 2
     nominal = cores * ghz * lanes * fma_units * 2
-    x = np.random.default_rng(0).random((4, 16 * cores, kernels.BLOCK))
+    x = np.random.default_rng(0).random((4, 32 * cores, kernels.BLOCK))
     n_rep = 20000
     _fma_peak_kernel(x.copy(), 0.999999, 1e-7, 10)
     best = math.inf
-    for _ in range(5):
+    for _ in range(7):  # best of seven: a shared machine's slow spells only ever lower it
         y = x.copy()
         t0 = time.perf_counter()
         _fma_peak_kernel(y, 0.999999, 1e-7, n_rep)

@@ -477,6 +477,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     except OSError as err:
         _error(f"{err.strerror or err}: {err.filename or ''}".rstrip(": "))
         return 1
+    if code == EXIT_INTERRUPTED:  # typer turns Ctrl-C into this exit code itself
+        _error("interrupted; no output file was written or changed")
     return code if isinstance(code, int) else 0
 
 

@@ -359,6 +359,8 @@ def write_grid(
     solver = solver or SolverConfig()
     path = Path(path)
     validate(spec, solver)
+    if chunk_rows < 1:
+        raise ParameterError(f"chunk_rows = {chunk_rows}: must be >= 1")
     store.check_output(path, force, spec.size)
     threads = set_threads(threads)
     schema = store.schema(run_description(spec, solver, command))

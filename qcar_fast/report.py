@@ -23,15 +23,7 @@ from qcar_fast.model import METRICS, PAPER_AXES, ParameterError
 from qcar_fast.simulate import simulate
 
 PAPER_SWEPT = ("k1", "b1", "mu")  # the paper's three parameters, in its order
-TABLE_METRICS = (
-    "body_acc_peak",
-    "body_acc_rms",
-    "susp_travel_peak",
-    "tire_rebound_peak",
-    "tire_defl_rms",
-    "tire_load_ratio_peak",
-    "settling_time",
-)
+TABLE_METRICS = (*analysis.EFFECT_METRICS, "settling_time")  # columns of the report's tables
 SLIGHT = 0.05  # a main effect below 5 % of the metric's mean is called slight
 HISTORY_T_END = 2.0  # [s] shown in the time-history figures (the response has settled)
 

@@ -136,3 +136,30 @@ def test_every_command_has_help() -> None:
         for param in command.params:
             if param.name != "help":
                 assert getattr(param, "help", None), f"{name} --{param.name} has no help"
+
+
+def test_ctrl_c_leaves_no_file_and_says_so(tmp_path: Path) -> None:
+    # a real SIGINT to a real process, mid-run
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "big.parquet"
+    code = "import sys; from qcar_fast.cli import main; sys.exit(main(sys.argv[1:]))"
+    proc = subprocess.Popen(
+        [sys.executable, "-c", code, "grid", "--n", "60", "--out", str(out)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    )
+    deadline = time.time() + 60
+    while not list(tmp_path.glob(".big.parquet.partial-*")) and time.time() < deadline:
+        time.sleep(0.05)  # wait until the run is writing
+    os.kill(proc.pid, signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130
+    assert err.strip().splitlines()[-1] == "Error: interrupted; no output file was written or changed"
+    assert list(tmp_path.iterdir()) == []
