@@ -2,8 +2,9 @@
 
     python benchmarks/bench_suite.py [--quick] [--out benchmarks/results]
 
-Writes bench.json (records: method, n, combination_steps_per_s, max_rel_error, compile_s,
-peak_rss_mib, ...) and bench_table.md, the table the README quotes.  Same as
+Writes bench.json (a list of records: method, n, combination_steps_per_s, max_rel_error,
+compile_s, peak_rss_mib, ...; the machine's FLOP bounds and thread scaling as records too) and
+bench_table.md, the table the README quotes.  Same as
 `qcar-fast bench`, which users run on their own machines.
 """
 
@@ -26,7 +27,7 @@ def main() -> None:
     print(table)
     args.out.mkdir(parents=True, exist_ok=True)
     suffix = "_quick" if args.quick else ""
-    (args.out / f"bench{suffix}.json").write_text(json.dumps(result, indent=1) + "\n")
+    (args.out / f"bench{suffix}.json").write_text(json.dumps(bench.to_records(result), indent=1) + "\n")
     (args.out / f"bench_table{suffix}.md").write_text(table + "\n")
     print(f"wrote {args.out / f'bench{suffix}.json'} and bench_table{suffix}.md")
 

@@ -227,6 +227,24 @@ def sensitivity(path: str | Path, metrics: Sequence[str] | None = None) -> pa.Ta
     return pa.table(rows)
 
 
+def main_effect_curves(path: str | Path, metrics: Sequence[str] | None = None) -> pa.Table:
+    """Main-effect curves as a long table: per metric, swept parameter and level, the mean of
+    the metric over all the other swept parameters at that level."""
+    chosen = tuple(metrics) if metrics else SENSITIVITY_METRICS
+    for m in chosen:
+        require_metric(m)
+    grid = load_grid(path, chosen)
+    rows: dict[str, list] = {"metric": [], "parameter": [], "level": [], "mean": []}
+    for m in chosen:
+        for p, curve in zip(grid.swept, main_effects(grid.metrics[m]), strict=True):
+            for level, mean in zip(grid.levels[p], curve, strict=True):
+                rows["metric"].append(m)
+                rows["parameter"].append(p)
+                rows["level"].append(float(level))
+                rows["mean"].append(float(mean))
+    return pa.table(rows)
+
+
 def pareto_mask(x: np.ndarray, y: np.ndarray) -> np.ndarray:
     """True where (x, y) is not dominated when both are minimised.
 

@@ -469,6 +469,55 @@ def run_suite(quick: bool, progress: Callable[[str], None] | None = None) -> dic
     return result
 
 
+def to_records(result: dict[str, object]) -> list[dict[str, object]]:
+    """The suite as a flat list of records (what ``--json`` writes): one per method, then the
+    machine's FLOP bounds and, in full mode, the thread scaling, each with at least method, n,
+    combination_steps_per_s, max_rel_error, compile_s and peak_rss_mib (None where a field
+    has no meaning)."""
+    records = [dict(r) for r in result["records"]]  # type: ignore[union-attr]
+    for r in records:
+        if r["method"] == ENGINE:
+            r["cold_compile_s"] = result["engine_cold_compile_s"]
+    m: dict = result["machine"]  # type: ignore[assignment]
+    machine = (
+        f"{m['cores']} cores, {m['ghz']:.2f} GHz, {m['vector_doubles']} doubles/vector, "
+        f"{m['nominal_gflops']:.0f} GFLOP/s nominal, {m['measured_gflops']:.0f} measured, {FLOPS_RK4_STEP} flops/step"
+    )
+    for kind in ("nominal", "measured"):
+        records.append(
+            {
+                "method": f"bound-rk4-flops-{kind}",
+                "n": 0,
+                "n_steps": 0,
+                "combination_steps_per_s": m[f"rk4_bound_{kind}"],
+                "max_rel_error": None,
+                "compile_s": None,
+                "peak_rss_mib": None,
+                "ratio_to_engine": m[f"rk4_bound_{kind}"] / _engine_rate(result),
+                "note": f"FLOP bound of RK4 on this machine: {machine}",
+            }
+        )
+    for t in result.get("thread_scaling", []):  # type: ignore[union-attr]
+        records.append(
+            {
+                "method": f"{ENGINE}-threads-{t['threads']}",
+                "n": 262144,
+                "n_steps": 5000,
+                "combination_steps_per_s": t["combination_steps_per_s"],
+                "max_rel_error": None,
+                "compile_s": None,
+                "peak_rss_mib": None,
+                "ratio_to_engine": t["combination_steps_per_s"] / _engine_rate(result),
+                "note": "engine rk4 kernel at this thread count",
+            }
+        )
+    return records
+
+
+def _engine_rate(result: dict[str, object]) -> float:
+    return next(r["combination_steps_per_s"] for r in result["records"] if r["method"] == ENGINE)  # type: ignore
+
+
 def format_table(result: dict[str, object]) -> str:
     """The side-by-side table as Markdown."""
     lines = [

@@ -247,7 +247,10 @@ def sensitivity(
     file: FileArg,
     metrics: Annotated[str | None, typer.Option(help="Comma-separated metrics [default: all].")] = None,
     fmt: FormatOpt = Format.table,
-    out: Annotated[Path | None, typer.Option(help="Also write the indices to .parquet or .json.")] = None,
+    curves: Annotated[
+        bool, typer.Option(help="Show the main-effect curves (mean at every level) instead of the indices.")
+    ] = False,
+    out: Annotated[Path | None, typer.Option(help="Also write the table to .parquet or .json.")] = None,
     force: Annotated[bool, typer.Option(help="Overwrite --out if it exists.")] = False,
 ) -> None:
     """How much each swept parameter matters, per metric.
@@ -257,7 +260,8 @@ def sensitivity(
     and the elasticity d ln(metric)/d ln(parameter) at the grid centre.
     """
     with user_errors():
-        table = analysis.sensitivity(file, _split(metrics))
+        chosen = _split(metrics)
+        table = analysis.main_effect_curves(file, chosen) if curves else analysis.sensitivity(file, chosen)
         if out is not None:
             _refuse_existing(out, force)
             if out.suffix == ".parquet":
@@ -457,7 +461,7 @@ def bench(
             _refuse_existing(json_path, force)
         result = bench_mod.run_suite(quick, progress=lambda what: typer.echo(f"  {what}", err=True))
         if json_path is not None:
-            json_path.write_text(json.dumps(result, indent=1) + "\n")
+            json_path.write_text(json.dumps(bench_mod.to_records(result), indent=1) + "\n")
     typer.echo(bench_mod.format_table(result))
     if json_path is not None:
         typer.echo(f"wrote {json_path}")

@@ -125,6 +125,16 @@ def test_main_effect_ranges_in_sensitivity(grid_file: Path) -> None:
     assert rec["main_effect_high"] == pytest.approx(means.iloc[-1], rel=1e-12)
 
 
+def test_main_effect_curves_match_groupby(grid_file: Path) -> None:
+    df = pd.read_parquet(grid_file)
+    curves = analysis.main_effect_curves(grid_file, ["tire_rebound_peak"]).to_pandas()
+    for p in ("mu", "k1", "b1", "step_height"):
+        mine = curves[curves.parameter == p].set_index("level")["mean"]
+        want = df.groupby(p)["tire_rebound_peak"].mean()
+        np.testing.assert_allclose(mine.to_numpy(), want.to_numpy(), rtol=1e-12)
+        np.testing.assert_array_equal(mine.index.to_numpy(), want.index.to_numpy())
+
+
 def test_sensitivity_refuses_unknown_metric(grid_file: Path) -> None:
     with pytest.raises(ParameterError, match="'k1' is not a metric"):
         analysis.sensitivity(grid_file, ["k1"])

@@ -53,9 +53,12 @@ def test_bench_cli_writes_json(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) 
     result = CliRunner().invoke(app, ["bench", "--quick", "--json", str(out)])
     assert result.exit_code == 0, result.output
     data = json.loads(out.read_text())
-    assert {r["method"] for r in data["records"]} == set(small)
-    for r in data["records"]:
+    assert isinstance(data, list)
+    assert {r["method"] for r in data} == set(small) | {"bound-rk4-flops-nominal", "bound-rk4-flops-measured"}
+    for r in data:
         assert {"method", "n", "combination_steps_per_s", "max_rel_error", "compile_s", "peak_rss_mib"} <= set(r)
+    engine = next(r for r in data if r["method"] == "engine-rk4")
+    assert engine["ratio_to_engine"] == 1.0 and engine["cold_compile_s"] > 0
     assert "| engine-rk4 |" in result.stdout
     again = CliRunner().invoke(app, ["bench", "--quick", "--json", str(out)])
     assert again.exit_code == 2 and "exists" in again.output

@@ -72,6 +72,11 @@ def test_sensitivity_outputs(grid_file: Path, tmp_path: Path) -> None:
     pq_out = tmp_path / "s.parquet"
     ok(["sensitivity", str(grid_file), "--out", str(pq_out)])
     assert len(pd.read_parquet(pq_out)) == len(rows)
+    curves = json.loads(
+        ok(["sensitivity", str(grid_file), "--curves", "--metrics", "body_acc_rms", "--format", "json"])
+    )
+    assert len(curves) == 3 + 4 + 5  # levels of mu, k1, b1
+    assert {"metric", "parameter", "level", "mean"} == set(curves[0])
 
 
 def test_plot_commands(grid_file: Path, tmp_path: Path) -> None:
