@@ -25,7 +25,8 @@ from qcar_fast.grid import SolverConfig, compute_metrics
 
 VARIANTS = {
     "fastmath off": False,
-    "fastmath {nnan, ninf, nsz, contract} (shipped)": kernels.FASTMATH,
+    "fastmath {nnan, ninf, nsz, contract}": {"nnan", "ninf", "nsz", "contract"},
+    "fastmath {nnan, ninf, nsz, contract, reassoc} (shipped)": kernels.FASTMATH,
     "fastmath all flags": True,
 }
 

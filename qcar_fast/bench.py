@@ -337,7 +337,8 @@ def measure_all(
 # The machine's limit.
 
 
-@njit(parallel=True, nogil=True, fastmath=kernels.FASTMATH, error_model="numpy", cache=True)
+# no reassociation here: it would let LLVM fold a chain of multiply-adds into fewer
+@njit(parallel=True, nogil=True, fastmath={"nnan", "ninf", "nsz", "contract"}, error_model="numpy", cache=True)
 def _fma_peak_kernel(x, a, b, n_rep):
     # Multiply-add chains across SIMD lanes: four independent chains per lane, several vectors
     # per pass, FMA_CHAIN multiply-adds per chain between a load and a store: what the cores do

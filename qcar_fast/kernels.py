@@ -32,11 +32,14 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-# One place for numba options.  fastmath is limited to the flags that let LLVM turn the
-# running max() into vector max and fuse multiply-adds; no reassociation, so each lane's
-# arithmetic is evaluated in the order written and results do not depend on the chunk or
-# thread count.  benchmarks/bench_kernel_options.py measures what it buys.
-FASTMATH = {"nnan", "ninf", "nsz", "contract"}
+# One place for numba options.  fastmath: no NaN/inf/signed-zero semantics (vector max),
+# contraction to FMA, and reassociation (+10-20 % measured by benchmarks/bench_kernel_options.py,
+# reference tests unchanged); not the approximate-function and reciprocal flags, which would
+# trade accuracy in sqrt and division for nothing measurable.  Reassociation changes the last
+# bits against the order written, but every lane of every block runs the same vector code (a
+# block is a whole number of vectors), so results still do not depend on the chunk or the
+# thread count.
+FASTMATH = {"nnan", "ninf", "nsz", "contract", "reassoc"}
 NUMBA_OPTS = {"nogil": True, "cache": True, "fastmath": FASTMATH, "error_model": "numpy"}
 
 BLOCK = 32  # combinations side by side; 32 and 64 measured best here, 16 10 % slower, 8 did not vectorise
