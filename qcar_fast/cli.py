@@ -263,21 +263,15 @@ def sensitivity(
         chosen = _split(metrics)
         table = analysis.main_effect_curves(file, chosen) if curves else analysis.sensitivity(file, chosen)
         if out is not None:
-            _refuse_existing(out, force)
-            if out.suffix == ".parquet":
-                pq.write_table(table, out)
-            elif out.suffix == ".json":
-                out.write_text(json.dumps(table.to_pylist(), indent=1) + "\n")
-            else:
+            store.check_writable(out, force)
+            if out.suffix not in (".parquet", ".json"):
                 raise ParameterError(f"{out}: write .parquet or .json")
+            with store.atomic_path(out) as tmp:
+                if out.suffix == ".parquet":
+                    pq.write_table(table, tmp)
+                else:
+                    tmp.write_text(json.dumps(table.to_pylist(), indent=1) + "\n")
     _emit(table, fmt)
-
-
-def _refuse_existing(path: Path, force: bool) -> None:
-    if path.exists() and not force:
-        raise ParameterError(f"{path} exists; pass --force to overwrite it")
-    if not path.parent.is_dir():
-        raise ParameterError(f"folder {path.parent} does not exist")
 
 
 plot_app = typer.Typer(help="Figures from a grid file (PNG, or SVG/PDF by extension).", no_args_is_help=True)
@@ -306,7 +300,7 @@ def _plots():  # matplotlib is imported only by the commands that draw
 
 
 def _finish_plot(fig: object, out: Path, force: bool) -> None:
-    _refuse_existing(out, force)
+    store.check_writable(out, force)
     _plots().save(fig, out)
     typer.echo(f"wrote {out}")
 
@@ -413,7 +407,7 @@ def simulate(
             plot = Path("simulate.png")
         for path in (out, plot):
             if path is not None:
-                _refuse_existing(path, force)
+                store.check_writable(path, force)
         t, runs = sim.simulate(spec, grid_mod.SolverConfig(dt=dt, t_end=t_end))
         if out is not None:
             sim.write_histories(sim.histories_table(t, runs), out, force)
@@ -458,10 +452,11 @@ def bench(
 
     with user_errors():
         if json_path is not None:
-            _refuse_existing(json_path, force)
+            store.check_writable(json_path, force)
         result = bench_mod.run_suite(quick, progress=lambda what: typer.echo(f"  {what}", err=True))
         if json_path is not None:
-            json_path.write_text(json.dumps(bench_mod.to_records(result), indent=1) + "\n")
+            with store.atomic_path(json_path) as tmp:
+                tmp.write_text(json.dumps(bench_mod.to_records(result), indent=1) + "\n")
     typer.echo(bench_mod.format_table(result))
     if json_path is not None:
         typer.echo(f"wrote {json_path}")

@@ -20,6 +20,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 
+from qcar_fast import store  # noqa: E402
 from qcar_fast.analysis import GridArrays, main_effects, unit  # noqa: E402
 from qcar_fast.model import G, ParameterError  # noqa: E402
 
@@ -67,7 +68,8 @@ def save(fig: Figure, path: str | Path) -> Path:
     if not path.parent.is_dir():
         raise ParameterError(f"folder {path.parent} does not exist")
     try:
-        fig.savefig(path, dpi=FIG_DPI, bbox_inches="tight")
+        with store.atomic_path(path) as tmp:
+            fig.savefig(tmp, dpi=FIG_DPI, bbox_inches="tight")
     finally:
         plt.close(fig)
     return path

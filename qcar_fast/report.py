@@ -19,7 +19,7 @@ import pyarrow.csv as pacsv
 
 from qcar_fast import analysis, plots, store
 from qcar_fast import grid as grid_mod
-from qcar_fast.model import METRICS, PAPER_AXES, ParameterError
+from qcar_fast.model import METRICS, PAPER_AXES
 from qcar_fast.simulate import simulate
 
 PAPER_SWEPT = ("k1", "b1", "mu")  # the paper's three parameters, in its order
@@ -46,10 +46,7 @@ def _markdown_table(header: list[str], rows: list[list[str]]) -> str:
 def make_paper(out: Path, force: bool = False) -> list[Path]:
     """Write the whole study into folder ``out``; return the files written (final paths)."""
     out = Path(out)
-    if out.exists() and not force:
-        raise ParameterError(f"{out} exists; pass --force to replace it or --out to choose another")
-    if not out.parent.is_dir():
-        raise ParameterError(f"folder {out.parent} does not exist")
+    store.check_writable(out, force)
     tmp = out.with_name(f".{out.name}.partial")
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir()

@@ -17,7 +17,7 @@ import pyarrow.csv as pacsv
 import pyarrow.parquet as pq
 
 from qcar_fast import grid as grid_mod
-from qcar_fast import kernels
+from qcar_fast import kernels, store
 from qcar_fast.model import PARAM_NAMES, ParameterError, state_matrix
 
 MAX_RUNS = 64  # combinations simulate keeps in memory at once
@@ -93,19 +93,12 @@ def histories_table(t: np.ndarray, runs: Sequence[Mapping[str, np.ndarray]]) -> 
 
 def write_histories(table: pa.Table, path: Path, force: bool) -> None:
     """Write to .parquet or .csv by extension, refusing to overwrite without ``force``."""
-    if path.exists() and not force:
-        raise ParameterError(f"{path} exists; pass --force to overwrite it")
-    if not path.parent.is_dir():
-        raise ParameterError(f"folder {path.parent} does not exist")
+    store.check_writable(path, force)
     suffix = path.suffix.lower()
     if suffix not in (".parquet", ".csv"):
         raise ParameterError(f"{path}: histories are written as .parquet or .csv")
-    tmp = path.with_name(f".{path.name}.partial")
-    try:
+    with store.atomic_path(path) as tmp:
         if suffix == ".parquet":
             pq.write_table(table, tmp)
         else:
             pacsv.write_csv(table, tmp)
-        tmp.replace(path)
-    finally:
-        tmp.unlink(missing_ok=True)

@@ -9,7 +9,8 @@ from __future__ import annotations
 import json
 import os
 import shutil
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
+from contextlib import contextmanager
 from pathlib import Path
 from types import TracebackType
 from typing import Any
@@ -49,16 +50,34 @@ def schema(run: Mapping[str, Any] | None = None) -> pa.Schema:
     return pa.schema(fields, metadata=meta)
 
 
-def check_output(path: Path, force: bool, n_rows: int) -> None:
-    """Refuse to overwrite without ``force``, to write into a missing folder, or to start a
-    file the disk cannot hold (estimated from the uncompressed row size)."""
+def check_writable(path: Path, force: bool) -> None:
+    """Refuse to overwrite ``path`` without ``force``, or to write into a missing folder.
+    Every command that writes a file asks this first."""
     if path.exists() and not force:
         raise ParameterError(f"{path} exists; pass --force to overwrite it or --out to choose another")
+    if not path.parent.is_dir():
+        raise ParameterError(f"folder {path.parent} does not exist")
+
+
+@contextmanager
+def atomic_path(path: Path) -> Iterator[Path]:
+    """A temporary name in ``path``'s folder (same extension) to write to; renamed onto ``path``
+    when the block ends without an exception, deleted otherwise."""
+    tmp = path.with_name(f".{path.name}.partial-{os.getpid()}{path.suffix}")
+    try:
+        yield tmp
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def check_output(path: Path, force: bool, n_rows: int) -> None:
+    """``check_writable``, and refuse a folder as ``path`` or a grid the disk cannot hold
+    (estimated from the uncompressed row size)."""
     if path.is_dir():
         raise ParameterError(f"{path} is a folder; --out needs a file name")
-    folder = path.parent if str(path.parent) else Path(".")
-    if not folder.is_dir():
-        raise ParameterError(f"folder {folder} does not exist")
+    check_writable(path, force)
+    folder = path.parent
     need = n_rows * BYTES_PER_ROW
     free = shutil.disk_usage(folder).free
     if need > DISK_MARGIN * free:
