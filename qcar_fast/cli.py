@@ -79,11 +79,8 @@ def _root(
     """Dense parameter sweeps of the 2-DOF quarter-car passive suspension (step input)."""
 
 
-class Method(str, Enum):
-    rk4 = "rk4"
-    rk4_f32 = "rk4-f32"
-    rk4_matrix = "rk4-matrix"
-    exact = "exact"
+# The integration methods the engine offers, as CLI choices (grid.METHODS is the one list).
+Method = Enum("Method", {name.replace("-", "_"): name for name in grid_mod.METHODS}, type=str)
 
 
 @app.command()
@@ -99,12 +96,9 @@ def grid(
     t_end: Annotated[float, typer.Option(help="Simulated time [s].")] = PAPER_T_END,
     dt: Annotated[float, typer.Option(help="Time step [s].")] = PAPER_DT,
     method: Annotated[
-        Method,
-        typer.Option(
-            help="rk4: RK4 stages, float64 (default); rk4-f32: the same in float32; rk4-matrix: RK4 "
-            "as its step matrix, float64; exact: exp(A*dt), no truncation error."
-        ),
-    ] = Method.rk4,
+        Method,  # type: ignore[valid-type]
+        typer.Option(help="; ".join(f"{k}: {v}" for k, v in grid_mod.METHODS.items()) + "."),
+    ] = Method.rk4,  # type: ignore[attr-defined]
     out: Annotated[Path | None, typer.Option(help="Parquet file to write [default: qcar_grid_n<N>.parquet].")] = None,
     force: Annotated[bool, typer.Option(help="Overwrite --out if it exists.")] = False,
     threads: Annotated[int | None, typer.Option(help="Worker threads [default: all cores].")] = None,

@@ -179,8 +179,10 @@ class GridSpec:
         return {a.name: list(a.values) for a in self.axes}
 
 
-def validate(spec: GridSpec, solver: SolverConfig) -> int:
+def validate(spec: GridSpec, solver: SolverConfig, chunk_rows: int = CHUNK_ROWS) -> int:
     """Check the solver settings against the whole grid before any work; return N steps."""
+    if chunk_rows < 1:
+        raise ParameterError(f"chunk_rows = {chunk_rows}: must be >= 1")
     if solver.method not in METHODS:
         raise ParameterError(f"unknown method {solver.method!r}; available: {', '.join(METHODS)}")
     bound, worst = spec.spectrum_bound()
@@ -244,9 +246,7 @@ def iter_tables(
     chunk_rows: int = CHUNK_ROWS,
 ) -> Iterator[pa.Table]:
     """Tables of at most ``chunk_rows`` combinations each, in grid order."""
-    validate(spec, solver)
-    if chunk_rows < 1:
-        raise ParameterError(f"chunk_rows = {chunk_rows}: must be >= 1")
+    validate(spec, solver, chunk_rows)
     for start in range(0, spec.size, chunk_rows):
         yield _chunk_table(spec, solver, start, min(start + chunk_rows, spec.size), schema)
 
@@ -358,11 +358,26 @@ def write_grid(
     """
     solver = solver or SolverConfig()
     path = Path(path)
-    validate(spec, solver)
-    if chunk_rows < 1:
-        raise ParameterError(f"chunk_rows = {chunk_rows}: must be >= 1")
+    validate(spec, solver, chunk_rows)
     store.check_output(path, force, spec.size)
+    threads_before = numba.get_num_threads()
     threads = set_threads(threads)
+    try:
+        return _write_grid(spec, path, solver, threads, chunk_rows, command, progress, compression)
+    finally:
+        numba.set_num_threads(threads_before)
+
+
+def _write_grid(
+    spec: GridSpec,
+    path: Path,
+    solver: SolverConfig,
+    threads: int,
+    chunk_rows: int,
+    command: str | None,
+    progress: ProgressFn | None,
+    compression: str,
+) -> GridSummary:
     schema = store.schema(run_description(spec, solver, command))
     t0 = time.perf_counter()
     compile_s = warm_up(solver)

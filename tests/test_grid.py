@@ -160,3 +160,11 @@ def test_paper_grid_lifts_the_wheel_off() -> None:
 def test_grid_table_refuses_huge_in_memory_grids() -> None:
     with pytest.raises(ParameterError, match="use write_grid"):
         grid_table(GridSpec.paper(300))
+
+
+def test_write_grid_restores_the_thread_count(tmp_path: Path) -> None:
+    import numba
+
+    before = numba.get_num_threads()
+    grid_mod.write_grid(SMALL, tmp_path / "t.parquet", SHORT, threads=1)
+    assert numba.get_num_threads() == before
