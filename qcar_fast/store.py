@@ -121,10 +121,12 @@ class AtomicParquetWriter:
         tb: TracebackType | None,
     ) -> None:
         assert self._writer is not None
+        complete = False
         try:
-            self._writer.close()
+            self._writer.close()  # writes the footer; an interrupt here must not publish the file
+            complete = exc_type is None
         finally:
-            if exc_type is None:
+            if complete:
                 os.replace(self.tmp, self.path)
             else:
                 self.tmp.unlink(missing_ok=True)
