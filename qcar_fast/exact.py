@@ -4,7 +4,7 @@ computed from samples by plain numpy.
 For t > 0 a step input leaves ``y' = A y`` homogeneous (``model.py``), so
 ``y(t_k) = expm(A*dt)^k y(0+)`` is exact up to rounding, whatever dt is.  This module is slow,
 obvious and independent of ``kernels.py``: the tests and benchmarks measure the engine against
-it.  It needs scipy (a test extra), imported when first used.
+it.  scipy is imported when first used, so the grid engine starts without it.
 """
 
 from __future__ import annotations
