@@ -62,9 +62,9 @@ def main() -> None:
             t3 = time.perf_counter()
             t_grid, t_kernel, t_table = t_grid + t1 - t0, t_kernel + t2 - t1, t_table + t3 - t2
         t0 = time.perf_counter()
-        with store.AtomicParquetWriter(Path(tmp) / "x.parquet", schema) as writer:
+        with store.parquet_writer(Path(tmp) / "x.parquet", schema) as append:
             for t in tables:
-                writer.write(t)
+                append(t)
         out["parquet_encode_s"] = time.perf_counter() - t0
         out.update(grid_construction_s=t_grid, kernel_s=t_kernel, arrow_tables_s=t_table)
     for k, v in out.items():

@@ -383,14 +383,14 @@ def _write_grid(
     compile_s = warm_up(solver)
     lifts_off = 0
     pending: Future[None] | None = None
-    with store.AtomicParquetWriter(path, schema, compression) as writer, ThreadPoolExecutor(1) as pool:
+    with store.parquet_writer(path, schema, compression) as append, ThreadPoolExecutor(1) as pool:
         for start in range(0, spec.size, chunk_rows):
             stop = min(start + chunk_rows, spec.size)
             table = _chunk_table(spec, solver, start, stop, schema)
             lifts_off += int(pc.sum(table["lifts_off"]).as_py() or 0)
             if pending is not None:
                 pending.result()  # at most one chunk waits to be written
-            pending = pool.submit(writer.write, table)
+            pending = pool.submit(append, table)
             if progress is not None:
                 progress(stop)
         if pending is not None:

@@ -9,10 +9,9 @@ from __future__ import annotations
 import json
 import os
 import shutil
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from pathlib import Path
-from types import TracebackType
 from typing import Any
 
 import pyarrow as pa
@@ -87,49 +86,27 @@ def check_output(path: Path, force: bool, n_rows: int) -> None:
         )
 
 
-class AtomicParquetWriter:
-    """Write row groups to ``path`` through a temporary file in the same folder.
+@contextmanager
+def parquet_writer(
+    path: Path, table_schema: pa.Schema, compression: str = "snappy"
+) -> Iterator[Callable[[pa.Table], None]]:
+    """Stream tables to ``path`` as row groups, through ``atomic_path``: yields ``append(table)``,
+    which writes one row group.
 
-    The temporary file is renamed onto ``path`` only when the ``with`` block ends without an
-    exception (KeyboardInterrupt included); otherwise it is deleted and ``path`` is untouched.
+    The file is closed (its footer written) inside ``atomic_path``'s block, so it is renamed onto
+    ``path`` only after a complete close; any exception, KeyboardInterrupt included, deletes the
+    temporary file and leaves ``path`` untouched.
     """
-
-    def __init__(self, path: Path, table_schema: pa.Schema, compression: str = "snappy") -> None:
-        self.path = Path(path)
-        self.tmp = self.path.with_name(f".{self.path.name}.partial-{os.getpid()}")
-        self._schema = table_schema
-        self._compression = compression
-        self._writer: pq.ParquetWriter | None = None
-
-    def __enter__(self) -> AtomicParquetWriter:
+    with atomic_path(path) as tmp:
         # Dictionary-encode the parameter columns (few distinct values) only: trying it on the
         # metric columns cost 0.35 s per 10^6 rows and made the file 20 % larger (measured).
-        self._writer = pq.ParquetWriter(
-            self.tmp, self._schema, compression=self._compression, use_dictionary=list(PARAMETERS)
-        )
-        return self
-
-    def write(self, table: pa.Table) -> None:
-        """Append ``table`` as one row group."""
-        assert self._writer is not None
-        self._writer.write_table(table, row_group_size=max(table.num_rows, 1))
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        assert self._writer is not None
-        complete = False
+        writer = pq.ParquetWriter(tmp, table_schema, compression=compression, use_dictionary=list(PARAMETERS))
         try:
-            self._writer.close()  # writes the footer; an interrupt here must not publish the file
-            complete = exc_type is None
-        finally:
-            if complete:
-                os.replace(self.tmp, self.path)
-            else:
-                self.tmp.unlink(missing_ok=True)
+            yield lambda table: writer.write_table(table, row_group_size=max(table.num_rows, 1))
+        except BaseException:
+            writer.close()
+            raise
+        writer.close()
 
 
 def read_run(path: str | os.PathLike[str]) -> dict[str, Any]:
