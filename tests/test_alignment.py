@@ -188,3 +188,52 @@ def test_jitted_sweep_kernels_vectorise(kernel: str, flags: tuple[bool, ...] | N
         f"{kernel} {flags} {dtype.__name__}: {packed} packed FMAs on ymm/zmm, {len(SCALAR_FMA.findall(asm))} "
         "scalar: the lane loop no longer vectorises"
     )
+
+
+# Calls the compiled lane loop may make: LLVM intrinsics (vector math, memset, masked loads) and
+# numba's reference counting.  A call to a jitted function (lane_slopes, record, a force law, ...)
+# means LLVM declined to inline it, and the lane loop around it runs one lane at a time: the
+# issue-9 weighted kernel once dropped to 0.09x that way while still showing packed FMAs elsewhere.
+ALLOWED_CALL = re.compile(r"llvm\.|NRT_")
+# Per-block set-up calls made before the time loop starts (sweep_linear builds each lane's step
+# matrix once): allowed, by their unmangled name.
+SETUP_CALLS = {"sweep_linear": ("step_matrix",)}
+
+
+def _function_body(ir: str, prefix: str) -> str:
+    """The text of the first function defined in ``ir`` whose mangled name starts with ``prefix``."""
+    match = re.search(rf'^define [^@]*@"?{re.escape(prefix)}.*?^}}', ir, re.MULTILINE | re.DOTALL)
+    assert match, f"no function {prefix}... in the module"
+    return match.group(0)
+
+
+def lane_loop_calls(ir: str) -> list[str]:
+    """Callees of the parallel loop's body (numba's ``__numba_parfor_gufunc``) that are not
+    intrinsics or reference counting."""
+    body = _function_body(ir, "_ZN13_3cdynamic_3e36__numba_parfor_gufunc")
+    callees = re.findall(r'call [^@\n]*@"?([\w.$]+)', body)
+    return sorted({c for c in callees if not ALLOWED_CALL.match(c)})
+
+
+def test_lane_loop_call_check_sees_a_call() -> None:
+    # the check itself, on a hand-written body: a call to a jitted helper is reported, intrinsics are not
+    ir = (
+        "define i32 @_ZN13_3cdynamic_3e36__numba_parfor_gufunc_0x1(ptr %a) {\n"
+        "  %v = call <4 x double> @llvm.fma.v4f64(<4 x double> %x, <4 x double> %y, <4 x double> %z)\n"
+        "  call void @NRT_decref(ptr %m)\n"
+        "  %r = call i32 @_ZN9qcar_fast7kernels3cpu6recordB2v1(ptr %o)\n"
+        "  ret i32 0\n}\n"
+    )
+    assert lane_loop_calls(ir) == ["_ZN9qcar_fast7kernels3cpu6recordB2v1"]
+
+
+@pytest.mark.parametrize(("kernel", "flags", "dtype"), CASES, ids=IDS)
+def test_lane_loops_call_no_function(kernel: str, flags: tuple[bool, ...] | None, dtype: type) -> None:
+    # Every helper of the time loop is inlined (lane_slopes and record are forceinline): the
+    # loop body calls nothing but intrinsics, so nothing stops LLVM from vectorising the lanes.
+    opts = {k: v for k, v in kernels.NUMBA_OPTS.items() if k != "cache"}
+    fresh = numba.njit(parallel=True, **opts)(_kernel(kernel, flags).py_func)
+    fresh(*_args(kernel, flags, dtype))
+    calls = lane_loop_calls(fresh.inspect_llvm(fresh.signatures[0]))
+    setup = SETUP_CALLS.get(kernel, ())
+    assert [c for c in calls if not any(f"{len(s)}{s}B" in c for s in setup)] == []
