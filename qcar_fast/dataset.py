@@ -32,7 +32,7 @@ import pyarrow as pa
 import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
-from qcar_fast import store, sweep
+from qcar_fast import remote, store, sweep
 from qcar_fast.engine import SolverConfig
 from qcar_fast.grid import GridSpec
 from qcar_fast.model import ParameterError
@@ -88,7 +88,7 @@ class Job:
 
     spec: GridSpec
     solver: SolverConfig
-    folder: Path
+    folder: Path | remote.Folder  # a local (or shared) folder, or one at an fsspec URL
     plan: Plan
     run: dict[str, Any]  # the run description every partition's metadata holds
 
@@ -96,7 +96,13 @@ class Job:
         return store.schema(self.spec.columns_order, self.run, self.solver.metrics)
 
     def part_path(self, index: int) -> Path:
+        """The local path of partition ``index`` (local folders only; see ``part_name``)."""
+        assert isinstance(self.folder, Path)
         return self.folder / store.PART_NAME.format(index)
+
+    @staticmethod
+    def part_name(index: int) -> str:
+        return store.PART_NAME.format(index)
 
 
 @dataclass(frozen=True)
@@ -128,20 +134,48 @@ class PartitionRunner(Protocol):
 
 
 def is_dataset_target(out: str | os.PathLike[str]) -> bool:
-    """Whether ``--out`` names a dataset: a trailing slash, or an existing folder."""
+    """Whether ``--out`` names a dataset: a trailing slash, an existing folder, or a URL
+    (``s3://bucket/sweep/``: a remote output is always a dataset)."""
     text = os.fspath(out)
-    return text.endswith(("/", os.sep)) or Path(text).is_dir()
+    return remote.is_url(text) or text.endswith(("/", os.sep)) or Path(text).is_dir()
+
+
+def _folder(out: str | os.PathLike[str] | remote.Folder) -> Path | remote.Folder:
+    if isinstance(out, remote.Folder):
+        return out
+    return remote.Folder(out) if remote.is_url(out) else Path(out)
 
 
 def verify_part(path: Path, rows: int, run_json: bytes) -> PartResult | None:
     """The partition file at ``path`` if it is complete and ours: footer readable, ``rows``
     rows, this run's description in its metadata; None otherwise."""
     try:
-        f = pq.ParquetFile(path)
-        if f.metadata.num_rows != rows or (f.schema_arrow.metadata or {}).get(store.METADATA_KEY) != run_json:
+        return _verified(pq.ParquetFile(path), rows, run_json, lambda: path.stat().st_size)
+    except (OSError, pa.ArrowException, KeyError):
+        return None
+
+
+def _verified(f: pq.ParquetFile, rows: int, run_json: bytes, size: Callable[[], int]) -> PartResult | None:
+    if f.metadata.num_rows != rows or (f.schema_arrow.metadata or {}).get(store.METADATA_KEY) != run_json:
+        return None
+    lifts = sum(int(pc.sum(b.column(0)).as_py() or 0) for b in f.iter_batches(columns=["lifts_off"]))
+    return PartResult(-1, rows, lifts, size())
+
+
+def verify_job_part(job: Job, index: int, run_json: bytes) -> PartResult | None:
+    """``verify_part`` for partition ``index`` of ``job``'s folder, local or remote; None when
+    it is missing, incomplete or not this run's."""
+    start, stop = job.plan.bounds(index)
+    if isinstance(job.folder, Path):
+        path = job.part_path(index)
+        return verify_part(path, stop - start, run_json) if path.exists() else None
+    name = job.part_name(index)
+    try:
+        if not job.folder.exists(name):
             return None
-        lifts = sum(int(pc.sum(b.column(0)).as_py() or 0) for b in f.iter_batches(columns=["lifts_off"]))
-        return PartResult(-1, rows, lifts, path.stat().st_size)
+        with job.folder.open(name) as handle:
+            size = job.folder.size(name)
+            return _verified(pq.ParquetFile(handle), stop - start, run_json, lambda: size)
     except (OSError, pa.ArrowException, KeyError):
         return None
 
@@ -154,10 +188,9 @@ def compute_partition(job: Job, index: int, progress: Callable[[int], None] | No
     the GIL); ``progress`` is called with the rows of each chunk finished.
     """
     start, stop = job.plan.bounds(index)
-    path = job.part_path(index)
     schema = job.schema()
     run_json = schema.metadata[store.METADATA_KEY]
-    found = verify_part(path, stop - start, run_json) if path.exists() else None
+    found = verify_job_part(job, index, run_json)
     if found is not None:
         if progress is not None:
             progress(stop - start)
@@ -165,8 +198,13 @@ def compute_partition(job: Job, index: int, progress: Callable[[int], None] | No
     lifts = 0
     pending: Future[None] | None = None
     tables = (sweep.chunk_table(job.spec, job.solver, a, b, schema) for a, b in job.plan.chunks(index))
+    if isinstance(job.folder, Path):
+        path = job.part_path(index)
+        writer = store.parquet_writer(path, schema, job.plan.compression, path.exists())
+    else:
+        writer = job.folder.parquet_writer(job.part_name(index), schema, job.plan.compression)
     try:
-        with store.parquet_writer(path, schema, job.plan.compression, path.exists()) as append:
+        with writer as append:
             with ThreadPoolExecutor(1) as pool:
                 for table in tables:
                     lifts += int(pc.sum(table["lifts_off"]).as_py() or 0)
@@ -178,10 +216,13 @@ def compute_partition(job: Job, index: int, progress: Callable[[int], None] | No
                 if pending is not None:
                     pending.result()
     except ParameterError:  # another attempt of this task published meanwhile: keep its file if good
-        found = verify_part(path, stop - start, run_json)
+        found = verify_job_part(job, index, run_json)
         if found is None:
             raise
-    return PartResult(index, stop - start, lifts, path.stat().st_size)
+    size = (
+        job.part_path(index).stat().st_size if isinstance(job.folder, Path) else job.folder.size(job.part_name(index))
+    )
+    return PartResult(index, stop - start, lifts, size)
 
 
 class LocalPartitions:
@@ -216,7 +257,10 @@ def _short(value: Any) -> str:
     return text if len(text) <= 80 else text[:77] + "..."
 
 
-def _write_manifest(folder: Path, manifest: Mapping[str, Any]) -> None:
+def _write_manifest(folder: Path | remote.Folder, manifest: dict[str, Any]) -> None:
+    if isinstance(folder, remote.Folder):
+        folder.write_manifest(manifest)
+        return
     with store.atomic_path(folder / store.MANIFEST_NAME, force=True) as tmp:
         tmp.write_text(json.dumps(manifest, sort_keys=True, indent=1) + "\n", encoding="utf-8")
 
@@ -228,25 +272,49 @@ def _remove_stale_temps(folder: Path) -> None:
         store.remove_stale_temps(folder / target)
 
 
-def _open(folder: Path, run: dict[str, Any], plan: Plan, resume: bool) -> dict[str, Any]:
+def _continued(folder: object, manifest: dict[str, Any], run: dict[str, Any], plan: Plan, resume: bool) -> None:
+    """Refuse to continue ``manifest`` without ``resume``, or when it is not this command's grid."""
+    done = len(manifest["done"])
+    if not resume:
+        raise ParameterError(
+            f"{folder} is a qcar-fast dataset already ({done} of {manifest['plan']['partitions']} partitions "
+            "done); pass --resume to continue it, or choose another folder"
+        )
+    mine, theirs = _comparable(run), _comparable(manifest["run"])
+    diff = first_difference(theirs, mine, "") or first_difference(manifest["plan"], plan.describe(), "plan.")
+    if diff is not None:
+        raise ParameterError(f"{folder}: --resume refused, the dataset is not this command's grid: {diff}")
+
+
+def _open_remote(folder: remote.Folder, run: dict[str, Any], plan: Plan, resume: bool) -> dict[str, Any]:
+    """``_open`` for a folder at a URL."""
+    manifest = folder.read_manifest()
+    if manifest is not None:
+        _continued(folder, manifest, run, plan, resume)
+        folder.remove_temps()
+        return manifest
+    if any(not n.startswith(".") for n in folder.names()):
+        raise ParameterError(
+            f"{folder} exists and is not a qcar-fast dataset (no {store.MANIFEST_NAME}); give a new or empty folder"
+        )
+    folder.remove_temps()
+    folder.make()
+    manifest = {"format": store.DATASET_FORMAT, "run": run, "plan": plan.describe(), "done": {}}
+    folder.write_manifest(manifest)
+    return manifest
+
+
+def _open(folder: Path | remote.Folder, run: dict[str, Any], plan: Plan, resume: bool) -> dict[str, Any]:
     """The manifest to continue: a new one in a new or empty folder, the folder's own with
     ``resume`` (its description and plan checked against this command's); anything else is
     refused with one line, and nothing in the folder is touched."""
+    if isinstance(folder, remote.Folder):
+        return _open_remote(folder, run, plan, resume)
     if folder.exists() and not folder.is_dir():
         raise ParameterError(f"{folder} is a file; a dataset (--out ending in /) needs a folder")
     if folder.is_dir() and (folder / store.MANIFEST_NAME).exists():
         manifest = store.read_manifest(folder)
-        done = len(manifest["done"])
-        if not resume:
-            raise ParameterError(
-                f"{folder} is a qcar-fast dataset already ({done} of {manifest['plan']['partitions']} partitions "
-                "done); pass --resume to continue it, or choose another folder"
-            )
-        mine = {k: v for k, v in run.items() if k != "command"}
-        theirs = {k: v for k, v in manifest["run"].items() if k != "command"}
-        diff = first_difference(theirs, mine, "") or first_difference(manifest["plan"], plan.describe(), "plan.")
-        if diff is not None:
-            raise ParameterError(f"{folder}: --resume refused, the dataset is not this command's grid: {diff}")
+        _continued(folder, manifest, run, plan, resume)
         _remove_stale_temps(folder)
         return manifest
     if folder.is_dir():
@@ -267,6 +335,18 @@ def _open(folder: Path, run: dict[str, Any], plan: Plan, resume: bool) -> dict[s
     return manifest
 
 
+STUDY_PROVENANCE = ("config", "config_file", "from_file")  # where a study's settings came from, not what they are
+
+
+def _comparable(run: Mapping[str, Any]) -> dict[str, Any]:
+    """A run description without what may differ between the runs of one dataset: the
+    command line and where its study's settings came from."""
+    out = {k: v for k, v in run.items() if k != "command"}
+    if isinstance(out.get("study"), Mapping):
+        out["study"] = {k: v for k, v in out["study"].items() if k not in STUDY_PROVENANCE}
+    return out
+
+
 def _check_disk(folder: Path, rows: int, row_bytes: int) -> None:
     try:
         stat = os.statvfs(folder)
@@ -284,7 +364,7 @@ def _check_disk(folder: Path, rows: int, row_bytes: int) -> None:
 
 def write_dataset(
     spec: GridSpec,
-    folder: str | os.PathLike[str],
+    folder: str | os.PathLike[str] | remote.Folder,
     solver: SolverConfig | None = None,
     *,
     resume: bool = False,
@@ -295,12 +375,16 @@ def write_dataset(
     command: str | None = None,
     progress: sweep.ProgressFn | None = None,
     runner: PartitionRunner | None = None,
+    study: Mapping[str, Any] | None = None,
 ) -> DatasetSummary:
     """Sweep ``spec`` into the dataset folder ``folder``: the partitions not yet done, each
     published as soon as it is complete, the manifest updated after each.
 
     Parameters
     ----------
+    folder : path or URL
+        A local folder (shared by the workers for Dask), or an fsspec URL (``s3://bucket/sweep/``,
+        needs fsspec and the protocol's package, e.g. s3fs; see ``remote.py``).
     resume : bool
         Continue the dataset already in ``folder`` (refused, naming the first difference, if its
         run description or plan is not this call's); a new or empty folder starts afresh.
@@ -314,26 +398,30 @@ def write_dataset(
     runner : PartitionRunner, optional
         Who computes the partitions (default ``LocalPartitions``, this process;
         ``dask_backend.DaskPartitions`` for a Dask cluster).
+    study : mapping, optional
+        The study to store in the run description (``sweep.run_description``); a ``resume``
+        compares its settings, not where they came from (config text, file names).
     """
     solver = solver or SolverConfig()
-    folder = Path(folder)
+    folder = _folder(folder)
     sweep.check(spec, solver, chunk_rows)
     plan = Plan(spec.size, partition_rows, chunk_rows, compression)
     runner = runner or LocalPartitions()
-    manifest = _open(folder, sweep.run_description(spec, solver, command), plan, resume)
+    manifest = _open(folder, sweep.run_description(spec, solver, command, study), plan, resume)
     job = Job(spec, solver, folder, plan, manifest["run"])
     run_json = job.schema().metadata[store.METADATA_KEY]
     results: dict[int, PartResult] = {}
     for key, entry in list(manifest["done"].items()):  # verify what the manifest says is done
         index = int(key)
-        found = verify_part(job.part_path(index), plan.bounds(index)[1] - plan.bounds(index)[0], run_json)
+        found = verify_job_part(job, index, run_json)
         if found is None or not isinstance(entry, dict) or entry.get("rows") != found.rows:
             del manifest["done"][key]
         else:
             results[index] = PartResult(index, found.rows, found.lifts_off, found.file_bytes)
     todo = [i for i in range(plan.partitions) if i not in results]
     rows_todo = sum(plan.bounds(i)[1] - plan.bounds(i)[0] for i in todo)
-    _check_disk(folder, rows_todo, store.bytes_per_row(spec.names, solver.metrics))
+    if isinstance(folder, Path):  # an object store has no free-space figure to check
+        _check_disk(folder, rows_todo, store.bytes_per_row(spec.names, solver.metrics))
     threads_before = numba.get_num_threads()
     threads = sweep.set_threads(threads)
     done_rows = sum(r.rows for r in results.values())

@@ -115,6 +115,26 @@ def check_suffix(path: Path, allowed: Sequence[str], what: str) -> None:
         raise ParameterError(f"{path}: {what} are written as {words}; give a name ending so")
 
 
+def csv_header(name: str, unit: str | None) -> str:
+    """A CSV column name with its unit, ``body_acc_rms [m/s^2]``, as every CSV qcar-fast writes
+    has them; dimensionless columns (unit ``1``) and columns without one stay bare."""
+    return name if unit in (None, "", "1") else f"{name} [{unit}]"
+
+
+def write_csv(table: pa.Table, path: Path) -> None:
+    """``table`` as CSV at ``path``: a header of names with the units of the fields' metadata
+    (``csv_header``), then pyarrow's rows (shortest exact floats, booleans ``true``/``false``,
+    text quoted only where needed).  Pandas reads it back with ``names`` stripped:
+    ``pd.read_csv(path).rename(columns=lambda c: c.split(" [")[0])``."""
+    import pyarrow.csv as pacsv
+
+    units = [(f.metadata or {}).get(b"unit", b"").decode() for f in table.schema]
+    header = [csv_header(n, u) for n, u in zip(table.column_names, units, strict=True)]
+    with open(path, "wb") as handle:  # the header written here: pyarrow would quote every name
+        handle.write((",".join(header) + "\n").encode())
+        pacsv.write_csv(table, handle, pacsv.WriteOptions(include_header=False, quoting_style="needed"))
+
+
 def _pid_alive(pid: int) -> bool:
     try:
         os.kill(pid, 0)
@@ -444,8 +464,18 @@ def read_manifest(path: Path) -> dict[str, Any]:
     if not file.is_file():
         raise ParameterError(f"{path}: is a folder, not a qcar-fast file or dataset (it has no {MANIFEST_NAME})")
     try:
-        manifest = json.loads(file.read_text(encoding="utf-8"))
-    except (OSError, ValueError, RecursionError) as err:
+        text = file.read_text(encoding="utf-8")
+    except (OSError, ValueError) as err:
+        raise ParameterError(f"{path}: damaged qcar-fast dataset: {MANIFEST_NAME} is not JSON ({err})") from None
+    return parse_manifest(text, path)
+
+
+def parse_manifest(text: str, where: object) -> dict[str, Any]:
+    """A manifest's JSON text, its layout checked (``where`` names the dataset in errors)."""
+    path = where
+    try:
+        manifest = json.loads(text)
+    except (ValueError, RecursionError) as err:
         raise ParameterError(f"{path}: damaged qcar-fast dataset: {MANIFEST_NAME} is not JSON ({err})") from None
     ok = isinstance(manifest, dict) and manifest.get("format") == DATASET_FORMAT
     ok = ok and isinstance(manifest.get("run"), dict) and isinstance(manifest.get("done"), dict)

@@ -64,6 +64,15 @@ def test_dask_writes_the_bytes_of_a_local_run(client, local: dict[str, bytes], t
     assert summary.backend == "dask"
 
 
+def test_dask_workers_write_to_an_fsspec_url(client, local: dict[str, bytes], tmp_path: Path) -> None:
+    # each worker opens the URL's filesystem itself (remote.Folder pickles as its URL): through
+    # fsspec's file:// filesystem the partitions are the bytes of a local run
+    backend = dask_backend.DaskPartitions(client=client, task_threads=1)
+    summary = _write(f"file://{tmp_path}/d/", backend)  # type: ignore[arg-type]
+    assert _bytes(tmp_path / "d") == local
+    assert (summary.computed, summary.backend) == (16, "dask")
+
+
 def test_a_killed_worker_changes_nothing(client, local: dict[str, bytes], tmp_path: Path) -> None:
     folder = tmp_path / "d"
     pids = client.run(os.getpid)
