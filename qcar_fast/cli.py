@@ -29,6 +29,7 @@ from qcar_fast import _entry, analysis, dataset, engine, store, sweep
 from qcar_fast import grid as grid_mod
 from qcar_fast import metrics as metrics_mod
 from qcar_fast import road as road_mod
+from qcar_fast import study as study_mod
 from qcar_fast._version import __version__
 from qcar_fast.model import (
     LAW_AXES,
@@ -188,8 +189,47 @@ def _sweep_inputs(
     return physics, texts
 
 
+# A study in a file (study.py): --config gives the options in TOML, --from-file repeats the study
+# stored in an output; options given on the command line override both (the file, then the options).
+ConfigOpt = Annotated[
+    Path | None,
+    typer.Option(
+        "--config",
+        metavar="TOML",
+        help="Study file (TOML): n, road, tire, road_class, road_seed (grid), road_file, out, an [axes] table "
+        "with the axis options' forms, and for grid a [solver] table (dt, t_end, method, metrics). Options given "
+        "override it.",
+    ),
+]
+FromFileOpt = Annotated[
+    Path | None,
+    typer.Option(
+        "--from-file",
+        metavar="FILE",
+        help="Repeat the study stored in this output file or dataset (its metadata), options given and "
+        "--config overriding it; give a new --out.",
+    ),
+]
+STUDY_OPTIONS = ("n", "road", "tire", "road_class", "road_seed", "road_file", "out", "dt", "t_end", "method", "metrics")
+
+
+def _study(
+    ctx: typer.Context, command: str, axes: dict[str, str | None], config: Path | None, from_file: Path | None
+) -> study_mod.Study:
+    """The run's study: the stored one (--from-file), the --config file, then the options the
+    user gave (click's parameter source tells a given option from its default)."""
+    options = {name: ctx.params[name] for name in STUDY_OPTIONS if name in ctx.params}
+    given = {
+        name: value
+        for name, value in options.items()
+        if getattr(ctx.get_parameter_source(name), "name", "DEFAULT") not in ("DEFAULT", "DEFAULT_MAP")
+    }
+    return study_mod.resolve(command, study_mod.from_options({**given, **axes}), config, from_file)
+
+
 @app.command()
 def grid(
+    ctx: typer.Context,
     n: Annotated[int, typer.Option("-n", "--n", min=1, help="Points per swept range (ends included).")] = 3,
     ms: MsOpt = None,
     mu: MuOpt = None,
@@ -255,20 +295,24 @@ def grid(
         str | None,
         typer.Option(help="Dataset: compute partitions on Dask, local:N (N worker processes) or tcp://HOST:8786."),
     ] = None,
+    config: ConfigOpt = None,
+    from_file: FromFileOpt = None,
 ) -> None:
     """Sweep a full-factorial grid and write one row of metrics per combination to Parquet.
 
     Each parameter option takes one value (255), a range swept with --n points, ends included
     (16000:24000), a range with its own count (16000:24000:5) or a list (16000,20000,24000).
     With no options this is the seed paper's 27-case study: k1, b1 and mu swept, 3 points each,
-    a 0.1 m step, the linear (glued) tire.
+    a 0.1 m step, the linear (glued) tire.  --config study.toml gives the same settings in a
+    file; --from-file OLD.parquet repeats the run stored in OLD's metadata; options given on
+    the command line override both.
 
     Examples:
 
     
-      qcar-fast grid -n 100 --tire contact
       qcar-fast grid --road bump --bump-height=-0.05 --speed 2:20:10 --tire contact
       qcar-fast grid --road iso8608 --road-class C --speed 10:30:5 --t-end 20 -o iso.parquet
+      qcar-fast grid --config study.toml -n 100 -o study.parquet
     """
     with user_errors():
         given = {
@@ -277,13 +321,18 @@ def grid(
             "sine_amplitude": sine_amplitude, "sine_freq": sine_freq, "gd0": gd0,
             "rebound_ratio": rebound_ratio, "stop_gap": stop_gap, "stop_k": stop_k,
         }  # fmt: skip
-        physics, texts = _sweep_inputs(road.value, tire.value, given, road_class, road_seed, road_file)
+        study = _study(ctx, "grid", given, config, from_file)
+        physics, texts = _sweep_inputs(
+            study.road, study.tire, study.axis_texts(), study.road_class, study.road_seed, study.road_file
+        )
+        n, out = study.n, study.out
         spec = grid_mod.GridSpec.from_strings(texts, n, physics)
-        solver = engine.SolverConfig(dt=dt, t_end=t_end, method=method.value, metrics=metrics_mod.select(metrics))
+        solver = study.solver()
+        record = study.record()
         path = Path(out) if out is not None else Path(f"qcar_grid_n{n}.parquet")
         show = not quiet and (True if progress is None else progress)
         if out is not None and dataset.is_dataset_target(out):
-            _grid_dataset(spec, path, solver, force, threads, resume, partition_rows, dask, show)
+            _grid_dataset(spec, path, solver, force, threads, resume, partition_rows, dask, show, record)
             return
         dataset_only = {
             "--resume": resume,
@@ -295,8 +344,9 @@ def grid(
                 raise ParameterError(f"{flag} needs a dataset: give --out a folder, e.g. --out {path.stem}/")
         with _progress_bar(spec.size, show) as advance:
             summary = sweep.write_grid(
-                spec, path, solver, force=force, threads=threads, command=_command_line(), progress=advance
-            )
+                spec, path, solver, force=force, threads=threads, command=_command_line(), progress=advance,
+                study=record,
+            )  # fmt: skip
     _print_summary(summary)
 
 
@@ -310,6 +360,7 @@ def _grid_dataset(
     partition_rows: int,
     dask: str | None,
     show: bool,
+    study: dict | None = None,
 ) -> None:
     """``grid --out DIR/``: a partitioned dataset, computed here or on Dask (dataset.py)."""
     if force:
@@ -325,7 +376,7 @@ def _grid_dataset(
     with _progress_bar(spec.size, show) as advance:
         summary = dataset.write_dataset(
             spec, path, solver, resume=resume, threads=threads, partition_rows=partition_rows,
-            command=_command_line(), progress=advance, runner=runner,
+            command=_command_line(), progress=advance, runner=runner, study=study,
         )  # fmt: skip
     _interrupted.pop("note", None)
     _print_summary(summary)
@@ -1009,6 +1060,23 @@ def _unit_suffix(name: str) -> str:
     return "" if unit == "1" else f" {unit}"
 
 
+def _describe_study(file: Path, study: object) -> None:
+    """The study stored in a file (study.py): the settings as TOML, and where they came from."""
+    if not isinstance(study, dict) or not isinstance(study.get("toml"), str):
+        typer.echo("study: none stored (the file cannot be repeated with --from-file)")
+        return
+    source = [f"--config {study['config_file']}"] if study.get("config_file") else []
+    source += [f"--from-file {study['from_file']}"] if study.get("from_file") else []
+    typer.echo(
+        f"study ({', '.join(source) or 'options only'}; repeat it with: "
+        f"qcar-fast {study.get('command', 'grid')} --from-file {file} -o NEW):"
+    )
+    for line in study["toml"].splitlines():
+        typer.echo(f"  {line}" if line else "")
+    if isinstance(study.get("config"), str):
+        typer.echo(f"  # the config file's own text is stored too ({len(study['config'].splitlines())} lines)")
+
+
 @app.command()
 def describe(file: FileArg) -> None:
     """What a grid file holds: its columns with units, the swept axes and their levels, the
@@ -1056,10 +1124,12 @@ def describe(file: FileArg) -> None:
         unit = meta.get(b"unit", b"").decode()
         text = meta.get(b"description", b"").decode()
         typer.echo(f"  {field.name.ljust(width)}  [{unit}]  {text}")
+    _describe_study(file, run.get("study"))
 
 
 @app.command()
 def frequency(
+    ctx: typer.Context,
     n: Annotated[int, typer.Option("-n", "--n", min=1, help="Points per swept range (ends included).")] = 3,
     ms: MsOpt = None,
     mu: MuOpt = None,
@@ -1092,6 +1162,8 @@ def frequency(
     progress: Annotated[
         bool | None, typer.Option(help="Progress bar on stderr [default: when stderr is a terminal].")
     ] = None,
+    config: ConfigOpt = None,
+    from_file: FromFileOpt = None,
 ) -> None:
     """The grid sweep in the frequency domain, in closed form (linear model only).
 
@@ -1100,7 +1172,8 @@ def frequency(
     8608 road (--road-class or --gd0, --speed) the exact stationary RMS of body acceleration,
     ISO 2631-1 Wk-weighted body acceleration, suspension travel, tire deflection and tire load,
     and the Gaussian lift-off fraction.  Axis options as in grid.  Nonlinear laws (--tire
-    contact, --rebound-ratio other than 1, a bump stop) are refused.
+    contact, --rebound-ratio other than 1, a bump stop) are refused.  --config and --from-file
+    as in grid (a frequency study has no [solver] table and no road_seed).
 
     Example: qcar-fast frequency --n 100 --road-class C --speed 20
     """
@@ -1113,13 +1186,19 @@ def frequency(
             "sine_amplitude": sine_amplitude, "sine_freq": sine_freq, "gd0": gd0,
             "rebound_ratio": rebound_ratio, "stop_gap": stop_gap, "stop_k": stop_k,
         }  # fmt: skip
-        physics, texts = _sweep_inputs(road.value, tire.value, given, road_class, None, road_file)
+        study = _study(ctx, "frequency", given, config, from_file)
+        physics, texts = _sweep_inputs(
+            study.road, study.tire, study.axis_texts(), study.road_class, None, study.road_file
+        )
+        n = study.n
         spec = grid_mod.GridSpec.from_strings(texts, n, physics)
         freq_mod.check(spec)
-        path = out if out is not None else Path(f"qcar_frequency_n{n}.parquet")
+        path = Path(study.out) if study.out is not None else Path(f"qcar_frequency_n{n}.parquet")
         show = sys.stderr.isatty() if progress is None else progress
         with _progress_bar(spec.size, show) as advance:
-            summary = freq_mod.write_frequency(spec, path, force=force, command=_command_line(), progress=advance)
+            summary = freq_mod.write_frequency(
+                spec, path, force=force, command=_command_line(), progress=advance, study=study.record()
+            )
     typer.echo(
         f"{summary.rows:,} combinations in {summary.wall_s:.2f} s: {summary.rows_per_s:,.0f} combinations/s "
         "(frequency domain, closed form, linear model)"

@@ -185,12 +185,13 @@ def metrics_of(spec: GridSpec) -> dict[str, Metric]:
     return FREQUENCY_METRICS if spec.physics.road == "iso8608" else MODE_METRICS
 
 
-def run_description(spec: GridSpec, command: str | None) -> dict[str, Any]:
+def run_description(spec: GridSpec, command: str | None, study: Mapping[str, Any] | None = None) -> dict[str, Any]:
     """The metadata of a frequency file (no timestamp: the same command writes the same bytes).
-    Has the ``axes`` and ``axis_order`` that ``store.read_run`` and ``analysis.load_grid`` read."""
+    Has the ``axes`` and ``axis_order`` that ``store.read_run`` and ``analysis.load_grid`` read;
+    ``study`` (``study.Study.record``) under the key ``study`` when given."""
     physics = spec.physics
     random_road = physics.road == "iso8608"
-    return {
+    run = {
         "format_version": store.FORMAT_VERSION,
         "package": "qcar-fast",
         "version": __version__,
@@ -223,9 +224,12 @@ def run_description(spec: GridSpec, command: str | None) -> dict[str, Any]:
         "grid_order": "row-major over " + ", ".join(spec.names) + " (last fastest)",
         "command": command,
     }
+    if study is not None:
+        run["study"] = dict(study)
+    return run
 
 
-def schema(spec: GridSpec, command: str | None = None) -> pa.Schema:
+def schema(spec: GridSpec, command: str | None = None, study: Mapping[str, Any] | None = None) -> pa.Schema:
     """Schema of a frequency file: axis columns (file order, ``spec.columns_order``), then the
     metrics; units and descriptions in each field's metadata, the run in the file's."""
     fields = [
@@ -241,7 +245,8 @@ def schema(spec: GridSpec, command: str | None = None) -> pa.Schema:
         pa.field(n, pa.float64(), nullable=False, metadata={"unit": m.unit, "description": m.description})
         for n, m in metrics_of(spec).items()
     ]
-    return pa.schema(fields, metadata={store.METADATA_KEY: json.dumps(run_description(spec, command), sort_keys=True)})
+    run = run_description(spec, command, study)
+    return pa.schema(fields, metadata={store.METADATA_KEY: json.dumps(run, sort_keys=True)})
 
 
 def chunk_table(spec: GridSpec, start: int, stop: int, table_schema: pa.Schema) -> pa.Table:
@@ -287,6 +292,7 @@ def write_frequency(
     command: str | None = None,
     progress: Any = None,
     compression: str = "snappy",
+    study: Mapping[str, Any] | None = None,
 ) -> FrequencySummary:
     """Sweep ``spec`` in the frequency domain and stream the rows to the Parquet file ``path``,
     one row group per chunk, published only when complete (``store.parquet_writer``: exclusive
@@ -296,6 +302,8 @@ def write_frequency(
     ----------
     progress : callable, optional
         Called with the number of rows finished after each chunk.
+    study : mapping, optional
+        The study to store in the metadata (``run_description``).
     """
     from qcar_fast.sweep import OutputError
 
@@ -305,7 +313,7 @@ def write_frequency(
     path = Path(path)
     n_metrics = len(metrics_of(spec))
     store.check_output(path, force, spec.size, 8 * n_metrics + len(spec.names))
-    table_schema = schema(spec, command)
+    table_schema = schema(spec, command, study)
     t0 = time.perf_counter()
     try:
         tables = (

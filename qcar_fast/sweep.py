@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol
@@ -88,12 +88,15 @@ def iter_tables(
     yield from (backend or LocalBackend()).map_chunks(spec, solver, chunk_bounds(spec.size, chunk_rows), schema)
 
 
-def run_description(spec: GridSpec, solver: SolverConfig, command: str | None) -> dict[str, Any]:
+def run_description(
+    spec: GridSpec, solver: SolverConfig, command: str | None, study: Mapping[str, Any] | None = None
+) -> dict[str, Any]:
     """What a file's metadata records about the run that made it (no timestamps, so the same
-    command gives the same file)."""
+    command gives the same file); ``study`` (``study.Study.record``: the settings as TOML, for
+    ``grid --from-file``) under the key ``study`` when given."""
     m = engine.method(solver.method)
     physics = spec.physics
-    return {
+    run = {
         "format_version": store.FORMAT_VERSION,
         "package": "qcar-fast",
         "version": __version__,
@@ -125,6 +128,9 @@ def run_description(spec: GridSpec, solver: SolverConfig, command: str | None) -
         "grid_order": "row-major over " + ", ".join(spec.names) + " (last fastest)",
         "command": command,
     }
+    if study is not None:
+        run["study"] = dict(study)
+    return run
 
 
 def grid_table(
@@ -197,6 +203,7 @@ def write_grid(
     progress: ProgressFn | None = None,
     compression: str = "snappy",
     backend: Backend | None = None,
+    study: Mapping[str, Any] | None = None,
 ) -> GridSummary:
     """Sweep ``spec`` and stream the rows to the Parquet file ``path``.
 
@@ -210,6 +217,8 @@ def write_grid(
         Called with the number of rows finished after each chunk.
     backend : Backend, optional
         Who computes the chunks (default: ``LocalBackend``, this process).
+    study : mapping, optional
+        The study to store in the metadata (``run_description``).
     """
     solver = solver or SolverConfig()
     path = Path(path)
@@ -218,7 +227,9 @@ def write_grid(
     threads_before = numba.get_num_threads()
     threads = set_threads(threads)
     try:
-        return _write_grid(spec, path, solver, threads, chunk_rows, command, progress, compression, force, backend)
+        return _write_grid(
+            spec, path, solver, threads, chunk_rows, command, progress, compression, force, backend, study
+        )
     except OSError as err:  # disk full, folder removed, ...: name the file; nothing was published
         raise OutputError(f"writing {path} failed: {err.strerror or err}; no file was written") from None
     finally:
@@ -236,8 +247,9 @@ def _write_grid(
     compression: str,
     force: bool,
     backend: Backend | None,
+    study: Mapping[str, Any] | None = None,
 ) -> GridSummary:
-    schema = store.schema(spec.columns_order, run_description(spec, solver, command), solver.metrics)
+    schema = store.schema(spec.columns_order, run_description(spec, solver, command, study), solver.metrics)
     t0 = time.perf_counter()
     compile_s = warm_up(spec, solver)
     lifts_off = 0
