@@ -13,6 +13,8 @@ from pathlib import Path
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from typer.testing import CliRunner
 
 from qcar_fast import engine, grid, metrics, store, study, sweep
@@ -336,3 +338,22 @@ def test_the_readme_study_runs(tmp_path: Path) -> None:
     assert len(table) == 3 * 5 * 4  # speed, k1 (n = 5), b1 (its own count)
     assert sorted(set(table["b1"].to_pylist())) == pytest.approx(np.geomspace(500, 4000, 4), rel=1e-15)
     assert "body_vdv" in table.column_names
+
+
+K1 = st.floats(min_value=1e-3, max_value=1e9, allow_nan=False, allow_infinity=False)
+
+
+@settings(max_examples=200, deadline=None)
+@given(values=st.lists(K1, min_size=1, max_size=6, unique=True), ends=st.tuples(K1, K1), count=st.integers(2, 50))
+def test_any_axis_written_as_toml_reads_back_to_the_same_floats(values, ends, count) -> None:
+    """A list, a single number and a range, written by to_toml and read by parse_toml, give the
+    same axis values bit for bit as the text the CLI would get."""
+    lo, hi = ends
+    texts = {"axes.k1": ",".join(repr(v) for v in values), "axes.b1": repr(values[0])}
+    if lo != hi:
+        texts["axes.k2"] = f"{lo!r}:{hi!r}:{count}:log"
+    back = study.parse_toml(study.to_toml(texts, "t"), "t.toml")
+    for key, text in texts.items():
+        name = key.partition(".")[2]
+        want = grid.Axis.parse(name, text, 3).values
+        assert grid.Axis.parse(name, back[key], 3).values == want
