@@ -783,18 +783,22 @@ def plot_surface(
         wanted = _parse_at(at)
         path = out or Path(f"surface_{z}_{x}_{y}.png")
         _check_figure(path, force)
-        grid = analysis.load_grid(file, [z])
+        plots = _plots()
+        ratio = plots.LIFT_METRIC
+        lift = [ratio] if z != ratio and ratio in analysis.file_metrics(file) else []
+        grid = analysis.load_grid(file, [z, *lift])  # the load ratio draws the lift-off boundary
         for name in (x, y):
             if name not in grid.swept:
                 raise ParameterError(f"{name!r} was not swept in this file; swept: {', '.join(grid.swept)}")
         for name in wanted:
             if name in (x, y):
                 raise ParameterError(f"--at {name}: {name} is already on an axis")
-        centre = {p: float(v[len(v) // 2]) for p, v in grid.levels.items() if p not in (x, y)}
+        centre = plots.centre_levels({p: v for p, v in grid.levels.items() if p not in (x, y)})
         chosen = {**centre, **analysis.nearest_levels(grid.levels, wanted)}
-        moved = [f"{p}={wanted[p]:g} -> {chosen[p]:g}" for p in wanted if wanted[p] != chosen[p]]
+        number = plots.number
+        moved = [f"{p}={number(wanted[p])} -> {number(chosen[p])}" for p in wanted if wanted[p] != chosen[p]]
         note = ("nearest grid level used: " + ", ".join(moved)) if moved else ""
-        fig = _plots().surface(grid, x, y, z, chosen, note)
+        fig = plots.surface(grid, x, y, z, chosen, note)
         _finish_plot(fig, path, force)
         if note:
             typer.echo(note)
@@ -986,7 +990,8 @@ def simulate(
                 a for a in spec.axes if not a.swept and (a.name in VEHICLE_AXES or a.name in ROAD_AXES[road.value])
             ]
             words = ", ".join(f"{a.name} = {a.values[0]:g} {analysis.unit(a.name)}" for a in fixed)
-            fig = _plots().histories(t, runs, labels, f"{road.value.capitalize()} road, {tire.value} tire ({words})")
+            title = f"{road.value.capitalize()} road, {tire.value} tire ({words})"
+            fig = _plots().histories(t, runs, labels, title, tire=tire.value)
             _finish_plot(fig, plot, force)
 
 

@@ -9,6 +9,7 @@ they survive greyscale printing.
 
 from __future__ import annotations
 
+import textwrap
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
@@ -18,11 +19,16 @@ matplotlib.use("Agg")
 
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib.cm import ScalarMappable  # noqa: E402
+from matplotlib.colors import ListedColormap, Normalize  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
+from matplotlib.lines import Line2D  # noqa: E402
+from matplotlib.patches import Patch  # noqa: E402
+from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter  # noqa: E402
 
 from qcar_fast import store  # noqa: E402
 from qcar_fast.analysis import GridArrays, main_effects, unit  # noqa: E402
-from qcar_fast.model import ParameterError  # noqa: E402
+from qcar_fast.model import PARAMETERS, ParameterError  # noqa: E402
 
 SURFACE_CMAP = "viridis"  # perceptually uniform, monotonic lightness
 FIG_DPI = 150  # PNG resolution
@@ -52,13 +58,29 @@ PRETTY = {
 
 
 def label(column: str) -> str:
-    """Axis label with unit, e.g. 'suspension stiffness k1 [N/m]'."""
+    """Axis label with unit, e.g. 'suspension stiffness k1 [N/m]'; '[-]' for a dimensionless column."""
     u = unit(column)
     return f"{PRETTY.get(column, column)} [{u}]" if u != "1" else f"{PRETTY.get(column, column)} [-]"
 
 
+def number(value: float, digits: int = 6) -> str:
+    """A number as engineers write it: never in exponent notation.
+
+    Whole numbers print whole (16000, 170000); others with ``digits`` significant digits, trailing
+    zeros dropped (40.0505, 0.1, 0.000015): the digits of ``:g`` without its ``e+04``.
+    """
+    value = float(value)
+    if not np.isfinite(value):
+        return "n/a"
+    if value == int(value) and abs(value) < 1e15:
+        return str(int(value))
+    return np.format_float_positional(value, precision=digits, unique=False, fractional=False, trim="-")
+
+
 def fixed_text(fixed: Mapping[str, float]) -> str:
-    return ", ".join(f"{k} = {v:g} {unit(k)}" for k, v in fixed.items())
+    """'mu = 40 kg, k2 = 170000 N/m, rebound_ratio = 1': names, values (``number``) and units,
+    no unit after a dimensionless value."""
+    return ", ".join(f"{k} = {number(v)}" + (f" {unit(k)}" if unit(k) != "1" else "") for k, v in fixed.items())
 
 
 def save(fig: Figure, path: str | Path, force: bool = False) -> Path:
@@ -75,38 +97,147 @@ def save(fig: Figure, path: str | Path, force: bool = False) -> Path:
     return path
 
 
-def surface(grid: GridArrays, x: str, y: str, z: str, at: Mapping[str, float], note: str = "") -> Figure:
-    """Heat map with contour lines of metric z over parameters x and y, the other swept
-    parameters held at the levels in ``at`` (already snapped to grid levels)."""
-    for name in (x, y):
-        if name not in grid.swept:
-            raise ParameterError(f"{name!r} was not swept in this file; swept: {', '.join(grid.swept)}")
-    if x == y:
-        raise ParameterError("--x and --y must be different parameters")
+LIFT_METRIC = "tire_load_ratio_peak"  # the lift-off boundary is its level 1 (dynamic unloading = static load)
+LIFT_COLOUR = "tab:red"  # lift-off, and only lift-off, is drawn in red
+SUBTITLE_WIDTH = 100  # characters per line of a surface's subtitle before it wraps
+
+
+def _wrap(text: str, width: int) -> str:
+    """``textwrap.fill`` that breaks lines only after the commas of 'name = value unit, ...'."""
+    groups = [g.replace(" ", "\u00a0") for g in text.split(", ")]
+    return textwrap.fill(", ".join(groups), width).replace("\u00a0", " ")
+
+
+def centre_levels(levels: Mapping[str, np.ndarray]) -> dict[str, float]:
+    """Per parameter, its middle grid level: of n sorted levels the ((n - 1) // 2)-th, i.e. the
+    centre for odd n and the lower of the two middle levels for even n (100 levels over 35..45 kg:
+    39.9495 kg; there is no level at 40).  Always a real level, never an interpolated value."""
+    return {p: float(np.sort(np.asarray(v, dtype=np.float64))[(len(v) - 1) // 2]) for p, v in levels.items()}
+
+
+def _held_words(p: str, value: float, levels: np.ndarray | None) -> str:
+    """'mu = 40 kg (middle of 3 levels)' when ``value`` is the middle level of ``levels``."""
+    text = fixed_text({p: value})
+    if levels is not None and len(levels) > 1 and value == centre_levels({p: levels})[p]:
+        n = len(levels)
+        text += f" (middle of {n} levels)" if n % 2 else f" (lower middle of {n} levels)"
+    return text
+
+
+def _log_spaced(v: np.ndarray) -> bool:
+    """True for an axis of >= 3 positive levels spaced evenly in log, not in linear scale."""
+    v = np.sort(v)
+    if len(v) < 3 or v[0] <= 0:
+        return False
+    return bool(np.allclose(np.diff(np.log(v)), np.log(v[1] / v[0])) and not np.allclose(np.diff(v), v[1] - v[0]))
+
+
+def _slice(grid: GridArrays, column: str, x: str, y: str, at: Mapping[str, float]) -> np.ndarray:
+    """``column`` over the levels of x (columns) and y (rows), the other swept parameters at ``at``."""
     index: list[int | slice] = []
     for p in grid.swept:
         if p in (x, y):
             index.append(slice(None))
         else:
-            index.append(int(np.flatnonzero(grid.levels[p] == at[p])[0]))
-    values = grid.metrics[z][tuple(index)]
-    if grid.swept.index(x) < grid.swept.index(y):
-        values = values.T  # rows follow y, columns follow x
-    fig, ax = plt.subplots(figsize=(6.4, 4.8))
-    xs, ys = grid.levels[x], grid.levels[y]
-    mesh = ax.pcolormesh(xs, ys, values, shading="nearest", cmap=SURFACE_CMAP)
+            hits = np.flatnonzero(grid.levels[p] == at[p])
+            if not hits.size:
+                raise ParameterError(f"{p} = {at[p]:g} is not a level of this grid (levels: {grid.levels[p]})")
+            index.append(int(hits[0]))
+    values = np.asarray(grid.metrics[column][tuple(index)], dtype=np.float64)
+    values = values.T if grid.swept.index(x) < grid.swept.index(y) else values  # rows follow y
+    return values[np.argsort(grid.levels[y], kind="stable")][:, np.argsort(grid.levels[x], kind="stable")]
+
+
+def _edges(v: np.ndarray, log: bool) -> np.ndarray:
+    """Cell edges around sorted levels ``v``: midway between neighbours (geometrically on a log
+    axis), the outer edges at the first and last level, so the cells cover exactly the swept range."""
+    mids = np.sqrt(v[1:] * v[:-1]) if log else 0.5 * (v[1:] + v[:-1])
+    return np.concatenate([[v[0]], mids, [v[-1]]])
+
+
+def surface(grid: GridArrays, x: str, y: str, z: str, at: Mapping[str, float] | None = None, note: str = "") -> Figure:
+    """Heat map with contour lines of metric z over parameters x and y, the other swept
+    parameters held at grid levels.
+
+    Parameters
+    ----------
+    grid : GridArrays
+        The file's grid (``analysis.load_grid``); if it holds ``tire_load_ratio_peak`` the
+        lift-off boundary (that ratio = 1) is drawn in red wherever the slice crosses it, and the
+        subtitle says so when every or no combination shown lifts off.
+    x, y : str
+        Swept parameters on the horizontal and vertical axis; the axes span exactly their
+        swept range (log-scaled for a log-spaced axis).
+    z : str
+        Metric shown in colour.
+    at : mapping, optional
+        Level of each other swept parameter (already a grid level, e.g. ``analysis.nearest_levels``);
+        a parameter not given is held at its middle level (``centre_levels``).
+    note : str
+        A line added to the subtitle (e.g. which requested values were snapped to grid levels).
+    """
+    for name in (x, y):
+        if name not in grid.swept:
+            raise ParameterError(f"{name!r} was not swept in this file; swept: {', '.join(grid.swept)}")
+    if x == y:
+        raise ParameterError("--x and --y must be different parameters")
+    held_levels = {p: grid.levels[p] for p in grid.swept if p not in (x, y)}
+    at = {**centre_levels(held_levels), **(at or {})}
+    values = _slice(grid, z, x, y, at)
+    fig, ax = plt.subplots(figsize=(6.8, 5.6), layout="constrained")
+    xs, ys = (np.sort(np.asarray(grid.levels[p], dtype=np.float64)) for p in (x, y))
+    logs = _log_spaced(xs), _log_spaced(ys)
+    mesh = ax.pcolormesh(_edges(xs, logs[0]), _edges(ys, logs[1]), values, shading="flat", cmap=SURFACE_CMAP)
     if min(len(xs), len(ys)) >= 3 and np.isfinite(values).all() and np.ptp(values) > 0:
         lines = ax.contour(xs, ys, values, levels=8, colors="white", linewidths=0.7)
-        ax.clabel(lines, fontsize=7, fmt="%.3g")
+        ax.clabel(lines, fontsize=7, fmt=lambda v: number(v, 3))
+    notes = [note] if note else []
+    handles = []
+    if LIFT_METRIC in grid.metrics:
+        ratio = np.ma.masked_invalid(_slice(grid, LIFT_METRIC, x, y, at))
+        finite = ratio.compressed()
+        lo, hi = (float(finite.min()), float(finite.max())) if finite.size else (np.nan, np.nan)
+        if lo < 1.0 <= hi:  # the boundary lies in the slice (contact tire: the ratio saturates at 1)
+            level = 1.0 if hi > 1.0 else 1.0 - 1e-9
+            boundary = ax.contour(xs, ys, ratio, levels=[level], colors=LIFT_COLOUR, linewidths=1.8, linestyles="--")
+            boundary.set_gid("lift-off")
+            with plt.rc_context({"hatch.color": LIFT_COLOUR, "hatch.linewidth": 0.6}):
+                side = ax.contourf(xs, ys, ratio, levels=[level, np.inf], colors="none", hatches=["///"])
+            side.set_gid("lift-off side")
+            handles += [
+                Line2D([], [], color=LIFT_COLOUR, linestyle="--", linewidth=1.8,
+                       label="lift-off boundary: peak tire load ratio = 1"),
+                Patch(facecolor="none", edgecolor=LIFT_COLOUR, hatch="///", linewidth=0,
+                      label="wheel leaves the ground (ratio > 1)"),
+            ]  # fmt: skip
+        elif lo >= 1.0:
+            notes.append(
+                f"every combination shown lifts the wheel off (peak tire load ratio {number(lo, 3)} to {number(hi, 3)})"
+            )
+        elif hi < 1.0:
+            notes.append(f"no combination shown lifts the wheel off (peak tire load ratio at most {number(hi, 3)})")
     cbar = fig.colorbar(mesh, ax=ax)
     cbar.set_label(label(z))
     ax.set_xlabel(label(x))
     ax.set_ylabel(label(y))
-    held = {**{p: at[p] for p in grid.swept if p not in (x, y)}, **grid.fixed}
-    title = f"{PRETTY.get(z, z)} over {x} and {y}"
-    ax.set_title(title + ("\n" + fixed_text(held) if held else ""), fontsize=9)
-    if note:
-        fig.text(0.01, 0.005, note, fontsize=7, ha="left", va="bottom")
+    for levels, log, axis, set_scale, set_lim in (
+        (xs, logs[0], ax.xaxis, ax.set_xscale, ax.set_xlim),
+        (ys, logs[1], ax.yaxis, ax.set_yscale, ax.set_ylim),
+    ):
+        if log:  # plain numbers at 1, 2 and 5 per decade, not 3x10^3
+            set_scale("log")
+            axis.set_major_locator(LogLocator(subs=(1.0, 2.0, 5.0)))
+            axis.set_major_formatter(FuncFormatter(lambda v, _: number(v, 3)))
+            axis.set_minor_formatter(NullFormatter())
+        set_lim(float(levels[0]), float(levels[-1]))  # the swept range: no padding beyond the data
+    held = [_held_words(p, at[p], held_levels[p]) for p in held_levels]
+    held += [fixed_text({p: v}) for p, v in grid.fixed.items()]
+    subtitle = _wrap(", ".join(held), SUBTITLE_WIDTH) if held else ""
+    lines_ = [subtitle, *(_wrap(n, SUBTITLE_WIDTH) for n in notes)]
+    fig.suptitle(f"{PRETTY.get(z, z)} over {x} and {y}", fontsize=10)
+    ax.set_title("\n".join(t for t in lines_ if t), fontsize=7.5)
+    if handles:
+        fig.legend(handles=handles, loc="outside lower center", ncol=len(handles), fontsize=7.5, frameon=False)
     return fig
 
 
@@ -199,56 +330,173 @@ def pareto(
 
 HISTORY_PANELS = (
     ("body_acc", "body acceleration x1''", "m/s^2"),
-    ("tire_defl", "tire deflection x2 - w", "m"),
+    ("tire_defl", "tire deflection x2 - w (< 0: compressed)", "m"),
     ("susp_travel", "suspension travel x1 - x2", "m"),
     ("x1", "body displacement x1", "m"),
 )
+HISTORY_ZOOM = 0.5  # [s] of the zoomed row after the road's last change (a step: the first 0.5 s)
+HISTORY_ZOOM_MAX = 0.6  # zoom only if the zoomed window is at most this fraction of the run
+HISTORY_CMAP = "viridis"  # runs of one parameter swept in order: dark (lowest) to light (highest)
+HISTORY_CMAP_TOP = 0.85  # top of the map used, so the highest value is not pale yellow on white
+HISTORY_COLOURBAR_RUNS = 7  # from this many ordered runs a colour bar replaces their legend entries
+HISTORY_CYCLE = ("C0", "C1", "C2", "C4", "C5", "C6", "C7", "C8", "C9")  # the default cycle without red (lift-off)
+LIFT_LABELS = {
+    "linear": "glued (linear) tire: F <= 0, where the wheel would leave the ground",
+    "contact": "wheel off the ground (contact tire: F = 0)",
+}
+LIFT_ALPHA = 0.25  # opacity of the lift-off shading where every run is off the ground; one run's band is lighter
 
 
 def _spans(t: np.ndarray, flag: np.ndarray) -> list[tuple[float, float]]:
-    """[t_start, t_end] of every run of True samples in ``flag``."""
-    edges = np.diff(np.concatenate([[0], flag.astype(np.int8), [0]]))
+    """[t_start, t_end] of every run of True samples in ``flag`` (times of its first and last sample)."""
+    edges = np.diff(np.concatenate([[0], np.asarray(flag, dtype=bool).astype(np.int8), [0]]))
     starts, stops = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1) - 1
     return [(float(t[a]), float(t[b])) for a, b in zip(starts, stops, strict=True)]
 
 
-def histories(t: np.ndarray, runs: Sequence[Mapping[str, np.ndarray]], labels: Sequence[str], title: str) -> Figure:
+def _zoom_window(t: np.ndarray, runs: Sequence[Mapping[str, np.ndarray]]) -> tuple[float, float] | None:
+    """The window where the runs differ most: from the road's first change to ``HISTORY_ZOOM``
+    after its last (a step changes only at t = 0+: [0, 0.5 s]); None when the road keeps changing
+    (sine, random road) so that the window would be most of the run."""
+    changes = [np.flatnonzero(np.diff(np.asarray(r["w"])) != 0) for r in runs if "w" in r]
+    changes = [c for c in changes if c.size]
+    first = min(int(c[0]) for c in changes) if changes else 0
+    last = max(int(c[-1]) + 1 for c in changes) if changes else 0
+    lo = max(float(t[0]), float(t[first]) - 0.1 * HISTORY_ZOOM)
+    hi = float(t[last]) + HISTORY_ZOOM
+    span = float(t[-1] - t[0])
+    return (lo, hi) if span > 0 and hi - lo <= HISTORY_ZOOM_MAX * span else None
+
+
+def _swept_in_order(runs: Sequence[Mapping[str, object]]) -> str | None:
+    """The one model or road parameter (``model.PARAMETERS``) that differs between the runs, if
+    exactly one does."""
+    scalars = [k for k in runs[0] if k in PARAMETERS]
+    varying = [k for k in scalars if len({float(r[k]) for r in runs}) > 1]
+    return varying[0] if len(varying) == 1 else None
+
+
+def histories(
+    t: np.ndarray,
+    runs: Sequence[Mapping[str, np.ndarray]],
+    labels: Sequence[str],
+    title: str,
+    tire: str | None = None,
+) -> Figure:
     """Time histories of several runs overlaid, one panel per quantity (the paper's Figs 6-11).
 
-    The body panel shows the road w under it; intervals in which a wheel is off the ground (the
-    tire force F <= 0: with the linear tire, where it would be) are shaded in every panel, with
-    one legend entry.
+    Parameters
+    ----------
+    t : ndarray, shape (n,)
+        Sample times [s].
+    runs : sequence of mapping
+        Per run, arrays of shape (n,) under the keys of ``HISTORY_PANELS``, the road ``w`` [m],
+        ``airborne`` (bool) or ``tire_force`` [N], and its parameters as floats
+        (``simulate.simulate``).
+    labels : sequence of str
+        Legend text of each run.
+    title : str
+        Figure title (wrapped to the figure's width).
+    tire : {"linear", "contact"}, optional
+        Tire law, for the wording of the lift-off shading; inferred when not given (a negative
+        tire force can only come from the glued linear tire).
+
+    Returns
+    -------
+    Figure
+        For a road that changes once (a step, a bump) two rows: the window where the runs differ
+        (``_zoom_window``) on top, the whole run below; otherwise one row of four panels' 2x2.
+        Intervals where a wheel is off the ground (F <= 0; with the linear tire, where the
+        model says it would be) are shaded in every panel with one legend entry; the body panel
+        shows the road w; one legend for the figure.  Runs of one parameter swept in order are
+        drawn in value order on a sequential colour map (a colour bar from
+        ``HISTORY_COLOURBAR_RUNS`` runs on), others in the default colour cycle.
     """
-    fig, axes = plt.subplots(2, 2, figsize=(10, 6.4), sharex=True)
-    for ax, (key, name, u) in zip(axes.flat, HISTORY_PANELS, strict=True):
-        for i, (run, lab) in enumerate(zip(runs, labels, strict=True)):
-            ax.plot(t, run[key], LINESTYLES[i % len(LINESTYLES)], linewidth=1.0, label=lab)
-        ax.set_ylabel(f"{name} [{u}]")
-        ax.grid(alpha=0.3)
-    ws = [np.asarray(r["w"]) for r in runs if "w" in r]
-    distinct = [w for i, w in enumerate(ws) if not any(np.array_equal(w, v) for v in ws[:i])]
-    for j, w in enumerate(distinct):  # the road under the body, once per distinct road
-        axes[1, 1].plot(t, w, color="0.5", linewidth=0.8, linestyle="--", label="road w" if j == 0 else None)
-    shaded = False
-    for run in runs:
-        if "airborne" not in run:
-            continue
-        for a, b in _spans(t, np.asarray(run["airborne"], dtype=bool)):
-            for ax in axes.flat:
-                ax.axvspan(a, b, color="tab:red", alpha=0.12, linewidth=0, label=None if shaded else AIRBORNE_LABEL)
-                shaded = True
-    for ax in axes[-1]:
-        ax.set_xlabel("time t [s]")
-    handles, names = [], []
-    for ax in axes.flat:
-        for h, lab in zip(*ax.get_legend_handles_labels(), strict=True):
-            if lab not in names:
-                handles.append(h)
-                names.append(lab)
-    fig.legend(handles, names, loc="lower center", ncol=min(len(names), 4), fontsize=7, frameon=False)
-    fig.suptitle(title, fontsize=10)
-    fig.tight_layout(rect=(0, 0.06, 1, 1))
+    param = _swept_in_order(runs) if len(runs) > 1 else None
+    order = sorted(range(len(runs)), key=lambda i: float(runs[i][param])) if param else list(range(len(runs)))
+    if param:  # colour follows the value (as on the colour bar), on the map's part below HISTORY_CMAP_TOP
+        cmap = ListedColormap(plt.get_cmap(HISTORY_CMAP)(np.linspace(0.0, HISTORY_CMAP_TOP, 256)))
+        norm = Normalize(min(float(r[param]) for r in runs), max(float(r[param]) for r in runs))
+        colours = [cmap(norm(float(runs[i][param]))) for i in order]
+    else:
+        colours = [HISTORY_CYCLE[i % len(HISTORY_CYCLE)] for i in range(len(runs))]
+    with_bar = param is not None and len(runs) >= HISTORY_COLOURBAR_RUNS
+    zoom = _zoom_window(t, runs)
+    if zoom:
+        fig, grid_axes = plt.subplots(
+            2, 4, figsize=(15, 7.2), height_ratios=(2.2, 1.0), sharex="row", layout="constrained"
+        )
+        rows = [grid_axes[0], grid_axes[1]]
+    else:
+        fig, grid_axes = plt.subplots(2, 2, figsize=(10, 7.0), sharex=True, layout="constrained")
+        rows = [list(grid_axes.flat)]
+    for r, row in enumerate(rows):
+        for ax, (key, name, u) in zip(row, HISTORY_PANELS, strict=True):
+            for j, i in enumerate(order):
+                ax.plot(t, runs[i][key], "-" if with_bar else LINESTYLES[j % len(LINESTYLES)], color=colours[j], lw=1.0,
+                        label=None if with_bar else labels[i])  # fmt: skip
+            ax.set_ylabel(f"{name} [{u}]" if r == 0 else f"[{u}]", fontsize=8 if r == 0 else 7)
+            ax.grid(alpha=0.3)
+            if r == 1:
+                ax.set_title(f"{name.split(' (')[0]}: whole run", fontsize=7.5)
+            if key == "x1":
+                ws = [np.asarray(runs[i]["w"]) for i in order if "w" in runs[i]]
+                distinct = [w for k, w in enumerate(ws) if not any(np.array_equal(w, v) for v in ws[:k])]
+                for k, w in enumerate(distinct):  # the road under the body, once per distinct road
+                    ax.plot(t, w, color="0.5", linewidth=0.8, linestyle="--", label="road w" if k == 0 else None)
+        if zoom and r == 0:
+            row[0].set_xlim(*zoom)
+            for ax in row:
+                _fit_y(ax, t, zoom)
+        else:
+            row[0].set_xlim(float(t[0]), float(t[-1]))  # the whole run, no margin beyond it
+        for ax in row[-2:] if not zoom else row:
+            ax.set_xlabel(f"time t [s], zoom: {zoom[0]:.3g} to {zoom[1]:.3g} s" if zoom and not r else "time t [s]")
+    flags = [
+        np.asarray(run["airborne"], dtype=bool) if "airborne" in run else np.asarray(run["tire_force"]) <= 0
+        for run in runs
+        if "airborne" in run or "tire_force" in run
+    ]
+    spans = [s for flag in flags for s in _spans(t, flag)]
+    lifting = sum(1 for flag in flags if flag.any())
+    alpha = 1.0 - (1.0 - LIFT_ALPHA) ** (1.0 / max(lifting, 1))  # bands of all runs stacked reach LIFT_ALPHA
+    for a, b in spans:
+        for ax in fig.axes:
+            ax.axvspan(a, b, color=LIFT_COLOUR, alpha=alpha, linewidth=0)
+    handles: list = []
+    names: list[str] = []
+    for h, lab in zip(*fig.axes[0].get_legend_handles_labels(), strict=True):
+        handles.append(h)
+        names.append(lab)
+    if spans:
+        if tire is None:
+            glued = any(np.min(np.asarray(run["tire_force"])) < 0 for run in runs if "tire_force" in run)
+            tire = "linear" if glued else "contact"
+        handles.append(Patch(color=LIFT_COLOUR, alpha=LIFT_ALPHA, linewidth=0))
+        names.append(LIFT_LABELS.get(tire, AIRBORNE_LABEL) + (" (darker: more runs)" if lifting > 1 else ""))
+    road_ax = rows[0][3]
+    for h, lab in zip(*road_ax.get_legend_handles_labels(), strict=True):
+        if lab not in names:
+            handles.append(h)
+            names.append(lab)
+    if with_bar:
+        bar = fig.colorbar(ScalarMappable(norm=norm, cmap=cmap), ax=fig.axes, shrink=0.6, pad=0.01)
+        bar.set_label(label(param), fontsize=8)
+    fig.legend(handles, names, loc="outside lower center", ncol=min(len(names), 4), fontsize=7.5, frameon=False)
+    fig.suptitle(_wrap(title, int(fig.get_figwidth() * 12)), fontsize=10)
     return fig
+
+
+def _fit_y(ax: plt.Axes, t: np.ndarray, window: tuple[float, float]) -> None:
+    """Y limits of ``ax`` to its lines' data inside the time window (5 % margin)."""
+    inside = (t >= window[0]) & (t <= window[1])
+    ys = [np.asarray(line.get_ydata())[inside] for line in ax.lines if len(line.get_ydata()) == len(t)]
+    ys = [y[np.isfinite(y)] for y in ys if y.size]
+    if not ys or not any(y.size for y in ys):
+        return
+    lo, hi = min(float(y.min()) for y in ys if y.size), max(float(y.max()) for y in ys if y.size)
+    pad = 0.05 * (hi - lo) if hi > lo else max(abs(hi), 1.0) * 0.05
+    ax.set_ylim(lo - pad, hi + pad)
 
 
 TRANSMISSIBILITY_PANELS = (

@@ -91,13 +91,17 @@ def test_histories_panels_and_lift_off_level() -> None:
     t, runs = simulate(spec, SolverConfig(t_end=1.0))
     fig = plots.histories(t, runs, ["a", "b"], "title")
     labels = [ax.get_ylabel() for ax in fig.axes]
-    assert labels == [
+    assert labels == [  # the zoomed row (first 0.5 s of 1 s) names the quantities, the whole-run row repeats units
         "body acceleration x1'' [m/s^2]",
-        "tire deflection x2 - w [m]",
+        "tire deflection x2 - w (< 0: compressed) [m]",
         "suspension travel x1 - x2 [m]",
         "body displacement x1 [m]",
+        "[m/s^2]",
+        "[m]",
+        "[m]",
+        "[m]",
     ]
-    assert all(ax.get_xlabel() == "time t [s]" for ax in fig.axes[2:])
+    assert all(ax.get_xlabel().startswith("time t [s]") for ax in fig.axes)
     # the road under the body, and the intervals in which a wheel is off the ground shaded in
     # every panel: exactly where a run says it is airborne, one legend entry for all
     road = [line for line in fig.axes[3].lines if line.get_label() == "road w"]
@@ -109,7 +113,7 @@ def test_histories_panels_and_lift_off_level() -> None:
     first = min(plots._spans(t, runs[0]["airborne"]))
     assert t[np.argmax(runs[0]["airborne"])] == first[0]
     names = [text.get_text() for text in fig.legends[0].get_texts()]
-    assert names == ["a", "b", plots.AIRBORNE_LABEL, "road w"]
+    assert names == ["a", "b", plots.LIFT_LABELS["linear"] + " (darker: more runs)", "road w"]
     plt.close(fig)
 
 
