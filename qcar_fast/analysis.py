@@ -34,7 +34,7 @@ import numpy as np
 import pyarrow as pa
 
 from qcar_fast import store
-from qcar_fast.metrics import FREQUENCY_METRICS, METRIC_NAMES, METRICS
+from qcar_fast.metrics import FREQUENCY_METRICS, ISO2631, METRIC_NAMES, METRICS
 from qcar_fast.model import PARAMETERS, ParameterError
 
 # Metrics that sensitivity analysis covers: continuous ones (lifts_off is a flag).
@@ -49,6 +49,14 @@ EFFECT_METRICS = (
     "tire_defl_rms",
     "tire_load_ratio_peak",
 )  # default panels of `plot effects`
+FREQUENCY_EFFECT_METRICS = (
+    "body_freq",
+    "wheel_freq",
+    "body_acc_wk_rms",
+    "susp_travel_rms",
+    "tire_load_ratio_rms",
+    "lift_off_fraction",
+)  # default panels of `plot effects` on a frequency file (those of them it has)
 
 QUERY_BATCH_ROWS = 1 << 16  # rows per batch read from the file and handed on (one row group)
 QUERY_MEMORY_LIMIT = "256MiB"  # DuckDB's memory_limit; a sort beyond it spills to a private temp folder
@@ -764,28 +772,24 @@ def pareto_mask(x: np.ndarray, y: np.ndarray) -> np.ndarray:
     """True where (x, y) is not dominated when both are minimised.
 
     A point dominates another if it is no worse in both and better in one; equal points do not
-    dominate each other.  O(n log n): sort by x, then y, and keep points whose y beats every
-    point with smaller x.
+    dominate each other; a point with NaN in x or y is never on the front and dominates
+    nothing.  O(n log n) and vectorised: sort by x, then y; within each run of equal x only the
+    smallest y can be on the front, and it is if it beats every point with smaller x (the
+    running minimum of the runs before).
     """
     x = np.asarray(x, dtype=np.float64)
     y = np.asarray(y, dtype=np.float64)
-    order = np.lexsort((y, x))
-    xs, ys = x[order], y[order]
-    mask_sorted = np.zeros(len(x), dtype=bool)
-    best_y = math.inf  # smallest y among points with strictly smaller x
-    i = 0
-    n = len(xs)
-    while i < n:
-        j = i
-        while j < n and xs[j] == xs[i]:
-            j += 1
-        group_min = ys[i]  # sorted by y within equal x
-        if group_min < best_y:
-            mask_sorted[i:j] = ys[i:j] == group_min
-        best_y = min(best_y, group_min)
-        i = j
     mask = np.zeros(len(x), dtype=bool)
-    mask[order] = mask_sorted
+    valid = np.flatnonzero(~(np.isnan(x) | np.isnan(y)))
+    if len(valid) == 0:
+        return mask
+    order = valid[np.lexsort((y[valid], x[valid]))]
+    xs, ys = x[order], y[order]
+    new_x = np.concatenate([[True], xs[1:] != xs[:-1]])  # first point of each run of equal x
+    run = np.cumsum(new_x) - 1  # run index of every sorted point
+    run_min = ys[new_x]  # smallest y of each run (sorted by y within a run)
+    before = np.concatenate([[math.inf], np.minimum.accumulate(run_min)[:-1]])  # min y over smaller x
+    mask[order] = (run_min < before)[run] & (ys == run_min[run])
     return mask
 
 
@@ -804,6 +808,135 @@ def pareto_front(path: str | Path, x: str = PARETO_X, y: str = "tire_defl_rms") 
         start += batch.num_rows
     front = pa.Table.from_batches(parts) if parts else store.read_table(path, columns).slice(0, 0)
     return front.sort_by(x)
+
+
+def default_effect_metrics(path: str | Path) -> list[str]:
+    """The panels `plot effects` draws without --metrics: ``EFFECT_METRICS`` for a grid file,
+    ``FREQUENCY_EFFECT_METRICS`` for a frequency file (one with ``body_freq``), those the file has."""
+    names = set(store.read_schema(path).names)
+    wanted = FREQUENCY_EFFECT_METRICS if "body_freq" in names else EFFECT_METRICS
+    return [m for m in wanted if m in names] or list(EFFECT_METRICS)
+
+
+@dataclass(frozen=True)
+class ConflictPoints:
+    """The rows of a comfort vs road-holding diagram: two metrics, the swept parameters and the
+    Pareto front, one entry per row of the file (file order)."""
+
+    x_name: str  # comfort metric column (minimised)
+    y_name: str  # road-holding metric column (minimised)
+    x: np.ndarray  # shape (n,), the x column [its unit]
+    y: np.ndarray  # shape (n,), the y column [its unit]
+    params: dict[str, np.ndarray]  # swept parameter name -> column of shape (n,) [its unit]
+    levels: dict[str, np.ndarray]  # swept parameter name -> its grid levels (the file's axes)
+    front: np.ndarray  # shape (n,), bool: not dominated (``pareto_mask(x, y)``)
+    lifts_off: np.ndarray | None  # shape (n,), bool; None where the file has no such column (frequency files)
+
+
+@dataclass(frozen=True)
+class Carpet:
+    """Lines of constant a and of constant b through the (x, y) points of a two-parameter slice
+    of a grid, the other swept parameters held at one level each (the paper's Figure 1)."""
+
+    a: str  # parameter of the first family of lines (constant a), e.g. "k1"
+    b: str  # parameter of the second family (constant b), e.g. "b1"
+    a_levels: np.ndarray  # shape (n_a,), increasing [unit of a]
+    b_levels: np.ndarray  # shape (n_b,), increasing [unit of b]
+    x: np.ndarray  # shape (n_a, n_b): x at (a_levels[i], b_levels[j]); NaN where the file has no row
+    y: np.ndarray  # shape (n_a, n_b), likewise
+    rows: np.ndarray  # shape (n_a, n_b), int: the row of each point in ``ConflictPoints``; -1 where none
+    held: dict[str, float]  # the other swept parameters and the level each is held at
+
+
+def conflict_points(path: str | Path, x: str, y: str) -> ConflictPoints:
+    """Read the two metrics, the swept parameter columns and ``lifts_off`` (if the file has it)
+    of a grid or frequency file, and mark the Pareto front of (x, y), both minimised.
+
+    Only these columns are read (8 bytes a row each).  Rows are taken as they are: the file's
+    axes give the levels, but the rows are not checked against them.
+    """
+    path = Path(path)
+    run = store.read_run(path)
+    names = store.read_schema(path).names
+    metrics = [m for m in SENSITIVITY_METRICS if m in names]
+    for name, what in ((x, "--x"), (y, "--y")):
+        if name not in names:
+            hint = " (grid files have it with --metrics iso2631)" if name in ISO2631 else ""
+            raise ParameterError(f"{what} {name!r} is not a column of {path}{hint}; its metrics: {', '.join(metrics)}")
+    axes = {n: np.asarray(run["axes"][n], dtype=np.float64) for n in store.axis_order(run)}
+    swept = [n for n, v in axes.items() if len(v) > 1]
+    xs, ys = store.read_column(path, x), store.read_column(path, y)
+    return ConflictPoints(
+        x_name=x,
+        y_name=y,
+        x=xs,
+        y=ys,
+        params={n: store.read_column(path, n) for n in swept},
+        levels={n: np.unique(axes[n]) for n in swept},
+        front=pareto_mask(xs, ys),
+        lifts_off=store.read_column(path, "lifts_off") if "lifts_off" in names else None,
+    )
+
+
+def carpet_slice(points: ConflictPoints, a: str, b: str, at: Mapping[str, float] | None = None) -> Carpet:
+    """The carpet of lines of constant ``a`` and constant ``b`` through ``points``, every other
+    swept parameter held at its level in ``at`` (snapped to the nearest grid level,
+    ``nearest_levels``) or, if not given, at its centre level (index n // 2, as ``plot surface``).
+
+    Raises ParameterError if a or b was not swept, if they are the same, if ``at`` names a or b,
+    or if two rows of the slice share an (a, b) pair (the file sweeps something else as well).
+    """
+    for name in (a, b):
+        if name not in points.levels:
+            raise ParameterError(f"{name!r} was not swept in this file; swept: {', '.join(points.levels) or 'none'}")
+    if a == b:
+        raise ParameterError(f"the carpet needs two different parameters, not {a} twice")
+    at = dict(at or {})
+    for name in at:
+        if name in (a, b):
+            raise ParameterError(f"--at {name}: {name} is already a family of carpet lines")
+    centre = {p: float(v[len(v) // 2]) for p, v in points.levels.items() if p not in (a, b)}
+    held = {**centre, **nearest_levels(points.levels, at)}
+    mask = np.ones(len(points.x), dtype=bool)
+    for p, level in held.items():
+        mask &= points.params[p] == level
+    idx = np.flatnonzero(mask)
+    a_levels, b_levels = points.levels[a], points.levels[b]
+    ia = np.searchsorted(a_levels, points.params[a][idx]).clip(0, len(a_levels) - 1)
+    ib = np.searchsorted(b_levels, points.params[b][idx]).clip(0, len(b_levels) - 1)
+    on_level = (a_levels[ia] == points.params[a][idx]) & (b_levels[ib] == points.params[b][idx])
+    idx, ia, ib = idx[on_level], ia[on_level], ib[on_level]
+    rows = np.full((len(a_levels), len(b_levels)), -1, dtype=np.int64)
+    if len(np.unique(ia * len(b_levels) + ib)) != len(idx):
+        raise ParameterError(f"several rows share one ({a}, {b}) pair at {held}: the carpet needs one row per pair")
+    rows[ia, ib] = idx
+    present = rows >= 0
+    x = np.where(present, points.x[rows.clip(0)], np.nan)
+    y = np.where(present, points.y[rows.clip(0)], np.nan)
+    return Carpet(a=a, b=b, a_levels=a_levels, b_levels=b_levels, x=x, y=y, rows=rows, held=held)
+
+
+def conflict_table(points: ConflictPoints, rows: np.ndarray | None = None, front: np.ndarray | None = None) -> pa.Table:
+    """The plotted points as a table: the swept parameters, x, y, ``on_front`` and ``lifts_off``
+    (where the file has it), with each column's unit in its field metadata.
+
+    ``rows`` selects (and orders) the rows written, all of them by default; ``front``, of the
+    same length, replaces ``points.front`` (the front of those rows alone, for a slice).
+    """
+    take = slice(None) if rows is None else np.asarray(rows, dtype=np.int64)
+    columns: dict[str, np.ndarray] = {p: v[take] for p, v in points.params.items()}
+    columns[points.x_name] = points.x[take]
+    columns[points.y_name] = points.y[take]
+    columns["on_front"] = points.front[take] if front is None else np.asarray(front, dtype=bool)
+    if points.lifts_off is not None:
+        columns["lifts_off"] = points.lifts_off[take]
+    fields = []
+    for name, values in columns.items():
+        unit_text = "1" if name == "on_front" else unit(name)
+        kind = pa.bool_() if values.dtype == bool else pa.float64()
+        fields.append(pa.field(name, kind, nullable=False, metadata={"unit": unit_text}))
+    schema = pa.schema(fields, metadata={b"qcar_fast_conflict": json.dumps({"x": points.x_name, "y": points.y_name})})
+    return pa.Table.from_arrays([pa.array(v) for v in columns.values()], schema=schema)
 
 
 def nearest_levels(levels: Mapping[str, np.ndarray], at: Mapping[str, float]) -> dict[str, float]:

@@ -54,6 +54,17 @@ PRETTY = {
     "tire_load_ratio_peak": "peak dynamic tire load / static load",
     "body_overshoot": "body overshoot",
     "settling_time": "settling time (2 %)",
+    # the conflict diagram's other metrics: ISO 2631-1 and the frequency domain (carpet, pareto)
+    "airborne_time": "time off the ground",
+    "body_acc_wk_rms": "weighted body acceleration a_w",  # RMS of the ISO 2631-1 Wk-weighted x1''
+    "body_vdv": "vibration dose value (ISO 2631-1)",
+    "tire_load_ratio_rms": "RMS dynamic tire load / static load",
+    "susp_travel_rms": "RMS suspension travel",
+    "lift_off_fraction": "time share off the ground (Gaussian)",
+    "body_freq": "body mode frequency",
+    "wheel_freq": "wheel-hop mode frequency",
+    "body_damping_ratio": "body mode damping ratio",
+    "wheel_damping_ratio": "wheel-hop mode damping ratio",
 }
 
 
@@ -276,56 +287,303 @@ def effects(grid: GridArrays, metrics: Sequence[str]) -> Figure:
     return fig
 
 
-def pareto(
-    x: np.ndarray,
-    y: np.ndarray,
-    front: np.ndarray,
-    lifts_off: np.ndarray,
-    x_name: str,
-    y_name: str,
-    title_note: str = "",
-) -> Figure:
-    """The conflict diagram (the paper's Figure 1, from data): every combination, the Pareto
-    front highlighted, combinations that lift the wheel off drawn as crosses."""
-    fig, ax = plt.subplots(figsize=(6.4, 4.8))
-    on = ~lifts_off
-    groups = [
-        (on, "0.3", "o", f"wheel stays on the ground ({on.sum():,})", "Greys"),
-        (lifts_off, "tab:red", "x", f"linear model predicts lift-off ({lifts_off.sum():,})", "Reds"),
-    ]
-    handles = []
-    if len(x) <= SCATTER_MAX_POINTS:
-        for mask, colour, marker, text, _ in groups:
-            if mask.any():
-                handles.append(ax.scatter(x[mask], y[mask], s=10, c=colour, marker=marker, linewidths=0.6, label=text))
-    else:  # a million markers take seconds and hide each other: draw point density instead
-        from matplotlib.colors import LogNorm
-        from matplotlib.patches import Patch
+LABEL_MAX_POINTS = 30  # at most this many points: each is labelled with its parameter values
+HEXBIN_GRIDSIZE = 47  # hexagons across the x range of the density view (prime: no beat with a grid's n)
+DENSITY_CMAP = "Greys"  # density of combinations, light to dark; colour is kept for lines and lift-off
+CARPET_MAX_LINES = 9  # lines drawn per family at most; a larger grid shows every k-th level, both ends kept
+CARPET_COLOURS = ("tab:blue", "tab:orange")  # lines of constant a, of constant b
+CARPET_STYLES = ("-", "--")  # and their line styles, so the families differ in greyscale too
+LIFT_OFF_COLOUR = "tab:red"  # used for lift-off only, and only where some but not all combinations lift off
+FRONT_COLOUR = "black"
+LABEL_BOX = {"boxstyle": "round,pad=0.1", "facecolor": "white", "edgecolor": "none", "alpha": 0.75}  # behind labels
 
-        edges = (np.linspace(x.min(), x.max(), DENSITY_BINS + 1), np.linspace(y.min(), y.max(), DENSITY_BINS + 1))
-        for mask, colour, _, text, cmap in groups:
-            if mask.any():
-                counts, _, _ = np.histogram2d(x[mask], y[mask], bins=edges)
-                image = np.ma.masked_equal(counts.T, 0)
-                ax.pcolormesh(edges[0], edges[1], image, cmap=cmap, norm=LogNorm(vmin=1), alpha=0.8, rasterized=True)
-                handles.append(Patch(color=colour, label=text + ", density"))
-    order = np.argsort(x[front])
+
+def _thin(n: int, most: int) -> np.ndarray:
+    """Indices of at most ``most`` of ``n`` levels, evenly spaced, first and last included."""
+    if n <= most:
+        return np.arange(n)
+    return np.unique(np.round(np.linspace(0, n - 1, most)).astype(int))
+
+
+def _lift_off_note(lifts_off: np.ndarray | None) -> tuple[bool, str]:
+    """Whether lift-off is worth a colour (some but not all combinations), and the sentence for
+    the title when it is not (all, or none, lift off)."""
+    if lifts_off is None or len(lifts_off) == 0:
+        return False, ""
+    n_lift = int(np.count_nonzero(lifts_off))
+    if n_lift == len(lifts_off):
+        return False, f"every one of the {n_lift:,} combinations lifts the wheel off (linear model: lifts_off)"
+    if n_lift == 0:
+        return False, "no combination lifts the wheel off"
+    return True, ""
+
+
+def point_labels(params: Mapping[str, np.ndarray], rows: np.ndarray | None = None) -> tuple[list[str], str]:
+    """Short labels of points, their parameter values joined by '/' (``16000/1000/35``), and
+    the key that says what they are (``k1 / b1 / mu [N/m / N*s/m / kg]``)."""
+    names = list(params)
+    take = slice(None) if rows is None else rows
+    columns = [np.asarray(params[p])[take] for p in names]
+    texts = ["/".join(f"{v:g}" for v in values) for values in zip(*columns, strict=True)]
+    key = " / ".join(names) + " [" + " / ".join(unit(p) for p in names) + "]"
+    return texts, key
+
+
+def _label_points(ax: plt.Axes, x: np.ndarray, y: np.ndarray, texts: Sequence[str], fontsize: float = 6.0) -> None:
+    """Annotate each point with its text, choosing for each (left to right) the first of six
+    offsets whose box overlaps neither a label already placed nor a point."""
+    ax.autoscale_view()
+    ax.figure.canvas.draw()  # limits and transforms as they will be drawn
+    to_px = ax.transData.transform
+    points = to_px(np.column_stack([x, y]))
+    scale = ax.figure.dpi / 72.0  # pixels per point
+    renderer = ax.figure.canvas.get_renderer()
+    placed = [tuple(t.get_window_extent(renderer).extents) for t in ax.texts if t.get_visible()]  # carpet labels
+    offsets = (
+        (4, 2, "left", "bottom"),
+        (4, -2, "left", "top"),
+        (-4, 2, "right", "bottom"),
+        (-4, -2, "right", "top"),
+        (0, 5, "center", "bottom"),
+        (0, -5, "center", "top"),
+    )
+    for k in np.argsort(x, kind="stable"):
+        px, py = points[k]
+        w, h = 0.6 * fontsize * len(texts[k]) * scale, 1.2 * fontsize * scale
+        choice = offsets[0]
+        for dx, dy, ha, va in offsets:
+            x0 = px + dx * scale - {"right": w, "center": w / 2}.get(ha, 0.0)
+            y0 = py + dy * scale - (h if va == "top" else 0.0)
+            box = (x0, y0, x0 + w, y0 + h)
+            hits_label = any(box[0] < b[2] and b[0] < box[2] and box[1] < b[3] and b[1] < box[3] for b in placed)
+            others = np.delete(points, k, axis=0)
+            inside_x = (others[:, 0] > box[0]) & (others[:, 0] < box[2])
+            hits_point = bool(np.any(inside_x & (others[:, 1] > box[1]) & (others[:, 1] < box[3])))
+            if not (hits_label or hits_point):
+                choice = (dx, dy, ha, va)
+                break
+        dx, dy, ha, va = choice
+        x0 = px + dx * scale - {"right": w, "center": w / 2}.get(ha, 0.0)
+        y0 = py + dy * scale - (h if va == "top" else 0.0)
+        placed.append((x0, y0, x0 + w, y0 + h))
+        ax.annotate(texts[k], (x[k], y[k]), xytext=(dx, dy), textcoords="offset points", ha=ha, va=va,
+                    fontsize=fontsize, color="0.25", gid="point-label")  # fmt: skip
+
+
+def _level_text(levels: np.ndarray, i: int) -> str:
+    """Level i of a grid axis as a carpet label: rounded to a tenth of the spacing between
+    levels, as an engineer reads a carpet (16000, 17030, not 17025.6; the exact values are in
+    --data), never in exponent notation."""
+    value = float(levels[i])
+    steps = np.diff(np.sort(levels))
+    step = float(steps[steps > 0].min()) if np.any(steps > 0) else abs(value) or 1.0
+    digits = -int(np.floor(np.log10(step / 10.0)))  # decimals kept (negative: tens, hundreds dropped)
+    text = f"{round(value, digits):.{max(0, digits)}f}"
+    return text.rstrip("0").rstrip(".") if "." in text else text
+
+
+def _end_label(ax: plt.Axes, xs: np.ndarray, ys: np.ndarray, text: str, colour: str, gid: str) -> object | None:
+    """Label a line at its first finite point, pushed outwards along the line's direction there."""
+    ok = np.flatnonzero(np.isfinite(xs) & np.isfinite(ys))
+    if len(ok) == 0:
+        return None
+    x0, y0 = xs[ok[0]], ys[ok[0]]
+    dx = dy = 0.0
+    if len(ok) > 1:  # direction from the second point to the first, in axes fractions
+        (x_lo, x_hi), (y_lo, y_hi) = ax.get_xlim(), ax.get_ylim()
+        dx = (x0 - xs[ok[1]]) / ((x_hi - x_lo) or 1.0)
+        dy = (y0 - ys[ok[1]]) / ((y_hi - y_lo) or 1.0)
+    norm = float(np.hypot(dx, dy)) or 1.0
+    dx, dy = 5.0 * dx / norm, 5.0 * dy / norm
+    return ax.annotate(text, (x0, y0), xytext=(dx, dy), textcoords="offset points", fontsize=7, color=colour,
+                       ha="right" if dx < -1 else ("left" if dx > 1 else "center"),
+                       va="top" if dy < -1 else ("bottom" if dy > 1 else "center"), gid=gid, zorder=6,
+                       bbox=LABEL_BOX)  # fmt: skip
+
+
+def _hide_overlaps(ax: plt.Axes, texts: Sequence[object]) -> None:
+    """Hide labels that overlap one already kept, trying them ends first (the first and last
+    label of each family stay), so that no label overprints another."""
+    ax.figure.canvas.draw()
+    renderer = ax.figure.canvas.get_renderer()
+    kept: list = []
+    for text in texts:
+        box = text.get_window_extent(renderer).padded(2.0)  # [px] a gap between labels
+        if any(box.overlaps(other) for other in kept):
+            text.set_visible(False)
+        else:
+            kept.append(box)
+
+
+def _draw_carpet(
+    ax: plt.Axes, x: np.ndarray, y: np.ndarray, a: np.ndarray, b: np.ndarray, names: Sequence[str]
+) -> tuple[list, list]:
+    """Lines of constant a (through x[i, :]) and of constant b (through x[:, j]), at most
+    ``CARPET_MAX_LINES`` of each, each labelled with its level at one end (constant-a lines at
+    their lowest b, constant-b lines at their highest a; the lowest level of each family says
+    the parameter's name, ``k1 = 16000``).  Returns the two legend handles and the labels, in
+    the order ``_hide_overlaps`` should try them once the figure's layout is final."""
+    ax.margins(0.06)
+    ax.autoscale_view()
+    families = (
+        (names[0], a, _thin(len(a), CARPET_MAX_LINES), lambda i: (x[i, :], y[i, :])),
+        (names[1], b, _thin(len(b), CARPET_MAX_LINES), lambda j: (x[::-1, j], y[::-1, j])),
+    )
+    handles, ends, middles = [], [], []
+    for (name, levels, chosen, line), colour, style in zip(families, CARPET_COLOURS, CARPET_STYLES, strict=True):
+        labels = []
+        for k, i in enumerate(chosen):
+            xs, ys = line(i)
+            ax.plot(xs, ys, style, color=colour, linewidth=1.1, zorder=3, gid=f"carpet:{name}")
+            value = _level_text(levels, i)
+            labels.append(_end_label(ax, xs, ys, f"{name} = {value}" if k == 0 else value, colour,
+                                     f"carpet-label:{name}"))  # fmt: skip
+        labels = [t for t in labels if t is not None]
+        ends += labels[:1] + labels[-1:] if len(labels) > 1 else labels
+        middles += labels[1:-1]
+        every = "" if len(chosen) == len(levels) else f", {len(chosen)} of {len(levels)} levels"
+        (handle,) = ax.plot([], [], style, color=colour, label=f"constant {name} [{unit(name)}]{every}")
+        handles.append(handle)
+    return handles, ends + middles  # the first and last label of each family have precedence
+
+
+def _draw_front(ax: plt.Axes, x: np.ndarray, y: np.ndarray, front: np.ndarray) -> plt.Line2D:
+    import matplotlib.patheffects as pe
+
+    order = np.argsort(x[front], kind="stable")
     (line,) = ax.plot(
         x[front][order],
         y[front][order],
         "-",
-        color="black",
-        linewidth=1.6,
-        marker="o",
-        markersize=3,
-        label=f"Pareto front ({front.sum():,})",
+        color=FRONT_COLOUR,
+        linewidth=1.8,
+        marker="o" if front.sum() <= 60 else None,
+        markersize=3.5,
+        zorder=5,
+        label=f"Pareto front ({int(front.sum()):,})",
+        path_effects=[pe.Stroke(linewidth=3.4, foreground="white"), pe.Normal()],
+        gid="pareto-front",
     )
+    return line
+
+
+def _axis_labels(ax: plt.Axes, x_name: str, y_name: str) -> None:
     ax.set_xlabel(label(x_name) + "   (better comfort <-)")
     ax.set_ylabel(label(y_name) + "   (better road holding <-)")
-    ax.set_title("Comfort vs road holding" + (f"\n{title_note}" if title_note else ""), fontsize=9)
     ax.grid(alpha=0.3)
-    ax.legend(handles=[*handles, line], fontsize=7, loc="upper right")
+
+
+def pareto(
+    x: np.ndarray,
+    y: np.ndarray,
+    front: np.ndarray,
+    lifts_off: np.ndarray | None,
+    x_name: str,
+    y_name: str,
+    title_note: str = "",
+    *,
+    carpet: object | None = None,
+    labels: Sequence[str] | None = None,
+    labels_key: str = "",
+) -> Figure:
+    """The conflict diagram (the paper's Figure 1) from data, as engineers draw it: every
+    combination, a carpet of lines of constant a and constant b (``analysis.Carpet``, the
+    other swept parameters held at one level), the Pareto front highlighted.
+
+    Up to ``LABEL_MAX_POINTS`` points are labelled (``labels``, explained by ``labels_key``);
+    above ``SCATTER_MAX_POINTS`` the points are drawn as their density (hexagonal bins, log
+    scale, with a colourbar: hexagons do not line up with a regular grid's spacing, so no
+    moiré).  Lift-off is drawn in red only where some but not all combinations lift off
+    (crosses; in the density view a hatched region where at least half of a bin's
+    combinations do); if all or none do, the title says so once.
+
+    Parameters
+    ----------
+    x, y : ndarray, shape (n,)
+        Comfort and road-holding metric of every combination (both minimised) [their units].
+    front : ndarray of bool, shape (n,)
+        The Pareto front (``analysis.pareto_mask``).
+    lifts_off : ndarray of bool, shape (n,), or None
+        Combinations whose wheel leaves (would leave) the ground; None if unknown.
+    x_name, y_name : str
+        Column names (labels and units).
+    carpet : analysis.Carpet, optional
+        Lines of constant a and b to draw over the points.
+    """
+    x, y, front = np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64), np.asarray(front, dtype=bool)
+    finite = np.isfinite(x) & np.isfinite(y)
+    missing = "" if finite.all() else f"{int((~finite).sum()):,} combinations without a finite value left out"
+    if missing:  # NaN (settling never reached) has no place on the axes
+        x, y, front = x[finite], y[finite], front[finite]
+        lifts_off = None if lifts_off is None else np.asarray(lifts_off)[finite]
+        labels = None if labels is None else [t for t, ok in zip(labels, finite, strict=True) if ok]
+    fig = plt.figure(figsize=(7.2, 5.8), layout="constrained")
+    ax = fig.add_subplot()
+    n = len(x)
+    colour_lift, lift_note = _lift_off_note(lifts_off)
+    lifts = np.zeros(n, dtype=bool) if lifts_off is None else np.asarray(lifts_off, dtype=bool)
+    handles: list = []
+    if n > SCATTER_MAX_POINTS:  # a million markers take seconds and hide each other: draw their density
+        from matplotlib.colors import LogNorm
+
+        cmap = matplotlib.colors.LinearSegmentedColormap.from_list(
+            "density", matplotlib.colormaps[DENSITY_CMAP](np.linspace(0.25, 0.9, 256))
+        )
+        hexes = ax.hexbin(x, y, gridsize=HEXBIN_GRIDSIZE, mincnt=1, cmap=cmap, norm=LogNorm(), linewidths=0.2,
+                          edgecolors="face", zorder=1, gid="density")  # fmt: skip
+        fig.colorbar(hexes, ax=ax, label="combinations per hexagon (log scale)", shrink=0.85)
+        if colour_lift:
+            handles.append(_lift_off_region(ax, x, y, lifts))
+    else:
+        size = 18 if n <= LABEL_MAX_POINTS else (8 if n <= 2000 else 3)
+        on = ~lifts if colour_lift else np.ones(n, dtype=bool)
+        text = "wheel stays on the ground" if colour_lift else "combinations"
+        handles.append(ax.scatter(x[on], y[on], s=size, c="0.35", marker="o", linewidths=0, zorder=2,
+                                  label=f"{text} ({int(on.sum()):,})"))  # fmt: skip
+        if colour_lift:
+            handles.append(ax.scatter(x[lifts], y[lifts], s=size * 1.3, c=LIFT_OFF_COLOUR, marker="x",
+                                      linewidths=0.8, zorder=2,
+                                      label=f"linear model predicts lift-off ({int(lifts.sum()):,})"))  # fmt: skip
+    line = _draw_front(ax, x, y, front)
+    held, carpet_labels = "", []
+    if carpet is not None:
+        more, carpet_labels = _draw_carpet(ax, carpet.x, carpet.y, carpet.a_levels, carpet.b_levels,
+                                           (carpet.a, carpet.b))  # fmt: skip
+        handles += more
+        if carpet.held:
+            held = f"lines of constant {carpet.a} and {carpet.b} at " + fixed_text(carpet.held)
+    point_texts = labels is not None and n <= LABEL_MAX_POINTS
+    if point_texts and labels_key:
+        held = "; ".join(t for t in (held, f"points: {labels_key}") if t)
+    _axis_labels(ax, x_name, y_name)
+    lines = ["Comfort vs road holding" + (f": {title_note}" if title_note else ""), lift_note, held, missing]
+    ax.set_title("\n".join(t for t in lines if t), fontsize=9)
+    fig.legend(handles=[*handles, line], fontsize=7, loc="outside lower center", ncols=2, frameon=False)
+    # labels last: their overlaps are judged in the final layout (title and legend take room)
+    _hide_overlaps(ax, carpet_labels)
+    if point_texts:
+        _label_points(ax, x, y, labels)
     return fig
+
+
+def _lift_off_region(ax: plt.Axes, x: np.ndarray, y: np.ndarray, lifts: np.ndarray) -> object:
+    """Hatch, in red, where at least half of the combinations in a bin lift off (bins of a
+    coarse histogram, ``HEXBIN_GRIDSIZE`` across), and outline it; returns the legend handle."""
+    from matplotlib.patches import Patch
+
+    bins = (np.linspace(x.min(), x.max(), HEXBIN_GRIDSIZE + 1), np.linspace(y.min(), y.max(), HEXBIN_GRIDSIZE + 1))
+    total, xe, ye = np.histogram2d(x, y, bins=bins)
+    lifted, _, _ = np.histogram2d(x[lifts], y[lifts], bins=bins)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        share = np.ma.masked_invalid(lifted / total).T
+    xc, yc = 0.5 * (xe[1:] + xe[:-1]), 0.5 * (ye[1:] + ye[:-1])
+    region = ax.contourf(xc, yc, share, levels=[0.5, 1.0 + 1e-9], colors="none", hatches=["////"], zorder=2)
+    region.set_edgecolor(LIFT_OFF_COLOUR)
+    region.set_linewidth(0.0)
+    ax.contour(xc, yc, share, levels=[0.5], colors=LIFT_OFF_COLOUR, linewidths=1.0, zorder=2)
+    n_lift = int(lifts.sum())
+    return Patch(facecolor="none", edgecolor=LIFT_OFF_COLOUR, hatch="////",
+                 label=f"linear model predicts lift-off ({n_lift:,}): at least half of a bin")  # fmt: skip
 
 
 HISTORY_PANELS = (
@@ -547,37 +805,62 @@ def transmissibility(
 
 
 def carpet(
-    x: np.ndarray, y: np.ndarray, a: np.ndarray, b: np.ndarray, names: tuple[str, str, str, str], title: str
+    x: np.ndarray,
+    y: np.ndarray,
+    a: np.ndarray,
+    b: np.ndarray,
+    names: tuple[str, str, str, str],
+    title: str,
+    *,
+    front: np.ndarray | None = None,
+    lifts_off: np.ndarray | None = None,
+    note: str = "",
 ) -> Figure:
     """Conflict diagram as engineers draw it (the paper's Figure 1): the points of a grid over two
     parameters a and b, joined by lines of constant a and lines of constant b (a carpet), each
-    line labelled with its level.
+    line labelled with its level (at most ``CARPET_MAX_LINES`` per family; a finer grid shows
+    every k-th level, both ends included, and the legend says how many).
 
     Parameters
     ----------
     x, y : ndarray, shape (n_a, n_b)
-        Comfort and road-holding metric at every (a, b) level pair.
+        Comfort and road-holding metric at every (a, b) level pair [their units]; NaN where
+        there is no point.
     a, b : ndarray, shape (n_a,), (n_b,)
         The levels.
     names : tuple of str
         Column names of x, y, a and b (for labels and units).
+    title : str
+        First line of the title.
+    front : ndarray of bool, shape (n_a, n_b), optional
+        Points on the Pareto front of these points, highlighted.
+    lifts_off : ndarray of bool, shape (n_a, n_b), optional
+        Points whose wheel leaves the ground: red crosses where some but not all do; if all
+        or none do, the title says so instead.
+    note : str
+        A further title line (what is held fixed).
     """
-    fig, ax = plt.subplots(figsize=(7.2, 5.4))
-    for i, level in enumerate(a):
-        ax.plot(x[i, :], y[i, :], "-", color="tab:blue", linewidth=1.0)
-        ax.annotate(f"{names[2]} = {level:g}", (x[i, 0], y[i, 0]), fontsize=7, color="tab:blue",
-                    xytext=(2, 5), textcoords="offset points", rotation=20)  # fmt: skip
-    for j, level in enumerate(b):
-        ax.plot(x[:, j], y[:, j], "--", color="tab:orange", linewidth=1.0)
-        ax.annotate(f"{names[3]} = {level:g}", (x[-1, j], y[-1, j]), fontsize=7, color="tab:orange",
-                    xytext=(0, -10), textcoords="offset points")  # fmt: skip
-    ax.plot(x.ravel(), y.ravel(), "o", color="0.2", markersize=3)
+    fig = plt.figure(figsize=(7.2, 5.8), layout="constrained")
+    ax = fig.add_subplot()
+    present = np.isfinite(x) & np.isfinite(y)
+    colour_lift, lift_note = _lift_off_note(None if lifts_off is None else np.asarray(lifts_off)[present])
+    lifts = np.zeros(x.shape, dtype=bool) if lifts_off is None else np.asarray(lifts_off, dtype=bool)
+    nodes = np.zeros(x.shape, dtype=bool)  # where drawn lines cross: every point unless the lines are thinned
+    nodes[np.ix_(_thin(len(a), CARPET_MAX_LINES), _thin(len(b), CARPET_MAX_LINES))] = True
+    plain = present & nodes & ~(lifts & colour_lift)
+    ax.plot(x[plain], y[plain], "o", color="0.2", markersize=3, zorder=4, gid="carpet-points")
+    handles, carpet_labels = _draw_carpet(ax, x, y, a, b, names[2:])
+    if colour_lift:
+        lifted, count = lifts & present & nodes, int((lifts & present).sum())
+        handles.append(ax.scatter(x[lifted], y[lifted], s=24, c=LIFT_OFF_COLOUR, marker="x", linewidths=0.9,
+                                  zorder=4, label=f"linear model predicts lift-off ({count:,})"))  # fmt: skip
+    if front is not None:
+        on_front = np.asarray(front, dtype=bool).ravel() & present.ravel()
+        handles.append(_draw_front(ax, x.ravel(), y.ravel(), on_front))
     ax.set_xlabel(label(names[0]))
     ax.set_ylabel(label(names[1]))
-    ax.set_title(title, fontsize=10)
     ax.grid(alpha=0.3)
-    ax.plot([], [], "-", color="tab:blue", label=f"constant {names[2]} [{unit(names[2])}]")
-    ax.plot([], [], "--", color="tab:orange", label=f"constant {names[3]} [{unit(names[3])}]")
-    ax.legend(fontsize=8, loc="upper right")
-    fig.tight_layout()
+    ax.set_title("\n".join(t for t in (title, lift_note, note) if t), fontsize=9)
+    fig.legend(handles=handles, fontsize=7, loc="outside lower center", ncols=min(len(handles), 3), frameon=False)
+    _hide_overlaps(ax, carpet_labels)  # in the final layout
     return fig

@@ -77,7 +77,7 @@ def test_pareto_marks_front_and_lift_off() -> None:
     front = analysis.pareto_mask(x, y)
     fig = plots.pareto(x, y, front, lifts, "body_acc_rms", "tire_load_ratio_peak")
     ax = fig.axes[0]
-    labels = [t.get_text() for t in ax.get_legend().get_texts()]
+    labels = [t.get_text() for t in fig.legends[0].get_texts()]  # one figure legend, below the axes
     assert any("lift-off" in t for t in labels) and any("Pareto front" in t for t in labels)
     assert ax.get_xlabel().startswith("RMS body acceleration [m/s^2]")
     assert ax.get_ylabel().startswith("peak dynamic tire load / static load [-]")
@@ -123,10 +123,10 @@ def test_pareto_of_a_million_points_draws_density() -> None:
     lifts = x > 0.5
     fig = plots.pareto(x, y, analysis.pareto_mask(x, y), lifts, "body_acc_rms", "tire_defl_rms")
     ax = fig.axes[0]
-    assert len(ax.collections) == 2  # two density images, no scatter of 30000 markers
-    labels = [t.get_text() for t in ax.get_legend().get_texts()]
-    assert labels[0] == f"wheel stays on the ground ({(~lifts).sum():,}), density"
-    assert any("lift-off" in t and "density" in t for t in labels)
+    density = [c for c in ax.collections if c.get_gid() == "density"]
+    assert len(density) == 1 and len(fig.axes) == 2  # one density image and its colourbar, no 30000 markers
+    labels = [t.get_text() for t in fig.legends[0].get_texts()]
+    assert any("lift-off" in t for t in labels)  # some lift off: the region is marked
     plt.close(fig)
 
 
@@ -140,6 +140,6 @@ def test_carpet_draws_lines_of_constant_a_and_b() -> None:
     dashed = [line for line in ax.lines if line.get_linestyle() == "--" and len(line.get_xdata()) == 3]
     assert len(solid) == 3 and len(dashed) == 2  # one line per level of each parameter
     np.testing.assert_array_equal(solid[1].get_xdata(), x[1, :])
-    assert {t.get_text() for t in ax.texts} == {"k1 = 1", "k1 = 2", "k1 = 3", "b1 = 10", "b1 = 20"}
+    assert {t.get_text() for t in ax.texts} == {"k1 = 1", "2", "3", "b1 = 10", "20"}  # the first names it
     assert ax.get_xlabel().endswith("[m/s^2]")
     plt.close(fig)
