@@ -200,10 +200,13 @@ def _write_all(d: Path) -> list[str]:
         plots.save(plots.surface(grid, "k1", "b1", z), d / f"surface_{z}.png")
     fig = plots.effects(grid, list(EFFECTS_PANELS))
     plots.save(fig, d / "effects.png")
-    x = table[COMFORT].to_numpy()
-    y = table[ROAD_HOLDING].to_numpy()
-    lifts = table["lifts_off"].to_numpy(zero_copy_only=False)
-    fig = plots.pareto(x, y, analysis.pareto_mask(x, y), lifts, COMFORT, ROAD_HOLDING, "the paper's 27 cases")
+    # the paper's Figure 1 as `plot pareto` draws it: the 27 points labelled k1/b1/mu, the front, and the
+    # carpet of constant k1 and constant b1 at mu = 40 kg
+    points = analysis.conflict_points(grid_path, COMFORT, ROAD_HOLDING)
+    carpet = analysis.carpet_slice(points, "k1", "b1", {"mu": 40.0})
+    labels, key = plots.point_labels({p: points.params[p] for p in PAPER_SWEPT})
+    fig = plots.pareto(points.x, points.y, points.front, points.lifts_off, COMFORT, ROAD_HOLDING,
+                       "the paper's 27 cases", carpet=carpet, labels=labels, labels_key=key)  # fmt: skip
     plots.save(fig, d / "pareto.png")
     written += [f"surface_{COMFORT}.png", f"surface_{ROAD_HOLDING}.png", "effects.png", "pareto.png"]
 
@@ -330,8 +333,8 @@ def _report(table: pa.Table, sens: pa.Table, grid: analysis.GridArrays, airborne
         _figure(f"surface_{COMFORT}.png", f"{COMFORT} over k1 and b1"),
         _figure(f"surface_{ROAD_HOLDING}.png", f"{ROAD_HOLDING} over k1 and b1"),
         "",
-        f"Comfort against road holding (the paper's Figure 1), `{COMFORT}` against `{ROAD_HOLDING}`, with the "
-        "Pareto front:",
+        f"Comfort against road holding (the paper's Figure 1), `{COMFORT}` against `{ROAD_HOLDING}`: every case "
+        f"labelled k1/b1/mu, lines of constant k1 and constant b1 at mu = {quantity(40, 'kg')}, and the Pareto front:",
         "",
         _figure("pareto.png", "Comfort vs road holding, the 27 cases"),
         "",
