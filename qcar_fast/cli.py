@@ -14,7 +14,7 @@ import signal
 import sys
 import threading
 import time
-from collections.abc import Iterable, Iterator, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from contextlib import contextmanager, redirect_stdout
 from enum import Enum
 from pathlib import Path
@@ -53,9 +53,21 @@ EXIT_INTERRUPTED = 130  # 128 + SIGINT, as shells report it
 INTERRUPTED_NOTE = "no output file was written or changed"  # the end of an interrupted command's line
 _interrupted: dict[str, str] = {}  # "note": what to say instead (a dataset keeps its finished partitions)
 
+# The one rule for outputs, said in `qcar-fast --help` and the README's "Command line" section.
+OUT_RULE = (
+    "Outputs: -o/--out FILE is the one thing a command makes (grid's table, query's rows, sensitivity's table, "
+    "a plot's figure, simulate's histories, paper's folder, bench's records, explore's page) and its extension "
+    "picks the format (.parquet, .csv, .json; .png, .svg, .pdf; a folder for grid's dataset and paper). query "
+    "and sensitivity print their table unless -o writes it instead; bench prints its summary either way. A "
+    "second product has a name "
+    "of its own: simulate --plot FIGURE, plot --data FILE. -f/--force overwrites what -o names; --format "
+    "(table, csv, json) is what is printed when there is no -o. CSV headers carry units, body_acc_rms [m/s^2] "
+    "(dimensionless columns bare); booleans are true/false."
+)
+APP_HELP = "Dense parameter sweeps of the 2-DOF quarter-car suspension: roads, tire and damper laws, metrics."
 app = typer.Typer(
     name="qcar-fast",
-    help="Dense parameter sweeps of the 2-DOF quarter-car suspension: roads, tire and damper laws, metrics.",
+    help=APP_HELP + "\n\n" + OUT_RULE,
     no_args_is_help=True,
     add_completion=True,  # --install-completion / --show-completion for bash, zsh, fish
     context_settings={"help_option_names": ["-h", "--help"]},
@@ -147,6 +159,88 @@ GapOpt = Annotated[str | None, typer.Option(metavar=RANGE, help=_axis_help("stop
 StopKOpt = Annotated[
     str | None, typer.Option(metavar=RANGE, help=_axis_help("stop_k", "no stop") + " Needs --stop-gap.")
 ]
+
+
+# --- names that list themselves: shell completion of metric, parameter and column options --------
+# Each is a typer autocompletion callback (ctx, incomplete; typer wraps it as click's shell_complete,
+# whose own spelling typer deprecates): the names of the FILE already
+# on the command line where there is one (ctx.params["file"]), else every name qcar-fast knows.
+# A wrong name is refused by the library with one line that lists the valid ones (exit 2).
+KNOWN_METRICS = tuple(dict.fromkeys([*metrics_mod.METRICS, *metrics_mod.FREQUENCY_METRICS]))
+
+
+COMPLETION_WORDS = ("COMP_WORDS", "_TYPER_COMPLETE_ARGS")  # the command line as bash / zsh, fish give it
+
+
+def _completion_files(ctx: typer.Context) -> list[Path]:
+    """Candidates for the FILE argument given so far: ``ctx.params["file"]``, else the existing
+    paths among the shell's words (while an option's value is being completed, click's
+    resilient parse stops at that option, before it assigns the positional arguments)."""
+    if ctx.params.get("file") is not None:
+        return [Path(ctx.params["file"])]
+    import os
+
+    for var in COMPLETION_WORDS:
+        if var in os.environ:
+            try:
+                words = shlex.split(os.environ[var])
+            except ValueError:  # an open quote in the word being completed
+                words = os.environ[var].split()
+            return [Path(w) for w in words[1:] if not w.startswith("-") and Path(w).exists()]
+    return []
+
+
+def _file_names(ctx: typer.Context, pick: str) -> tuple[str, ...] | None:
+    """``pick`` ("columns", "metrics" or "swept") of the file on the command line; None without
+    one, or if it cannot be read (completion must never fail)."""
+    for file in _completion_files(ctx):
+        try:
+            if pick == "metrics":
+                return analysis.file_metrics(file)
+            if pick == "swept":
+                run = store.read_run(file)
+                return tuple(n for n in store.axis_order(run) if len(run["axes"][n]) > 1)
+            return tuple(store.read_schema(file).names)
+        except (ParameterError, OSError, ValueError, KeyError, TypeError):
+            continue
+    return None
+
+
+def _matching(names: Iterable[str], incomplete: str, comma_list: bool = False) -> list[str]:
+    """The ``names`` that start with ``incomplete``; for a comma list, the last item completed
+    and the items before it kept (``body_acc_rms,ti`` -> ``body_acc_rms,tire_defl_rms``, ...)."""
+    head, sep, last = incomplete.rpartition(",") if comma_list else ("", "", incomplete)
+    done = set(head.split(",")) if sep else set()
+    prefix = head + sep
+    return [prefix + n for n in names if n.startswith(last) and n not in done]
+
+
+def complete_metric(ctx: typer.Context, incomplete: str) -> list[str]:
+    """A metric: the file's continuous metrics, or every metric and frequency column."""
+    return _matching(_file_names(ctx, "metrics") or KNOWN_METRICS, incomplete)
+
+
+def complete_metrics(ctx: typer.Context, incomplete: str) -> list[str]:
+    """A comma list of metrics (``--metrics``); grid's also takes the sets basic and iso2631."""
+    if "file" not in ctx.params:  # grid --metrics SET: a set's name, or the optional metrics
+        sets = () if "," in incomplete else ("basic", "iso2631")
+        return _matching((*sets, *metrics_mod.ISO2631), incomplete, comma_list=True)
+    return _matching(_file_names(ctx, "metrics") or KNOWN_METRICS, incomplete, comma_list=True)
+
+
+def complete_column(ctx: typer.Context, incomplete: str) -> list[str]:
+    """A column of the file (``--sort``, ``--best``), or every metric without one."""
+    return _matching(_file_names(ctx, "columns") or (*PARAMETERS, *KNOWN_METRICS), incomplete)
+
+
+def complete_columns(ctx: typer.Context, incomplete: str) -> list[str]:
+    """A comma list of the file's columns (``--columns``)."""
+    return _matching(_file_names(ctx, "columns") or (*PARAMETERS, *KNOWN_METRICS), incomplete, comma_list=True)
+
+
+def complete_parameter(ctx: typer.Context, incomplete: str) -> list[str]:
+    """A swept parameter of the file (plot surface --x, --y), or every parameter without one."""
+    return _matching(_file_names(ctx, "swept") or tuple(PARAMETERS), incomplete)
 
 
 def _sweep_inputs(
@@ -263,6 +357,7 @@ def grid(
         str,
         typer.Option(
             metavar="SET",
+            autocompletion=complete_metrics,
             help="Metric columns: basic (the default set), iso2631 (basic plus the ISO 2631-1 weighted comfort "
             "metrics and RMS values, about 1.4x the run time) or a comma list of names: "
             + ", ".join(metrics_mod.ISO2631)
@@ -532,18 +627,46 @@ def _pieces(batches: Iterable[pa.RecordBatch]) -> Iterator[pa.RecordBatch]:
             yield batch.slice(start, TEXT_ROWS)
 
 
-def _emit(batches: Iterable[pa.RecordBatch], names: Sequence[str], fmt: Format, table_rows: int | None = None) -> None:
+def _file_units(file: Path) -> dict[str, str]:
+    """Column name -> unit, from the field metadata of a qcar-fast file (grid, frequency or
+    simulate's histories)."""
+    return {f.name: (f.metadata or {}).get(b"unit", b"").decode() for f in store.read_schema(file)}
+
+
+def _units(names: Sequence[str], known: Mapping[str, str] | None) -> list[str | None]:
+    """Each column's unit: from ``known`` (a file's own metadata), else qcar-fast's tables of
+    parameters and metrics, else None (a column of a derived table, e.g. sensitivity's)."""
+    out: list[str | None] = []
+    for name in names:
+        unit = (known or {}).get(name) or None
+        if unit is None:
+            try:
+                unit = analysis.unit(name)
+            except ParameterError:
+                unit = None
+        out.append(unit)
+    return out
+
+
+def _emit(
+    batches: Iterable[pa.RecordBatch],
+    names: Sequence[str],
+    fmt: Format,
+    table_rows: int | None = None,
+    units: Mapping[str, str] | None = None,
+) -> None:
     """Print rows batch by batch as they come, so memory does not grow with their number: CSV
-    (true/false, NaN as empty), JSON (one list of records written incrementally; NaN and
-    infinities as null), or an aligned table with units in the header, of the first
-    ``table_rows`` rows (all if None), followed by how many more there are."""
+    (units in the header, true/false, NaN as empty), JSON (one list of records written
+    incrementally; NaN and infinities as null), or an aligned table with units in the header,
+    of the first ``table_rows`` rows (all if None), followed by how many more there are.
+    ``units`` (column -> unit, e.g. ``_file_units``) overrides the units qcar-fast knows."""
     try:
         if fmt is Format.json:
             _emit_json(batches, names)
         elif fmt is Format.csv:
-            _emit_csv(batches, names)
+            _emit_csv(batches, names, units)
         else:
-            _emit_table(batches, names, table_rows)
+            _emit_table(batches, names, table_rows, units)
     except BrokenPipeError:  # the reader went away (| head): stop quietly, as Unix tools do
         import os
 
@@ -566,20 +689,23 @@ def _emit_json(batches: Iterable[pa.RecordBatch], names: Sequence[str]) -> None:
     typer.echo("\n]" if opened else "[]")
 
 
-def _emit_csv(batches: Iterable[pa.RecordBatch], names: Sequence[str]) -> None:
-    typer.echo(",".join(_csv_text(n) for n in names))
+def _emit_csv(batches: Iterable[pa.RecordBatch], names: Sequence[str], units: Mapping[str, str] | None = None) -> None:
+    """CSV: a header of names with units (``body_acc_rms [m/s^2]``; dimensionless and unit-less
+    columns bare, ``store.csv_header``), then the rows as ``_csv_column`` writes them."""
+    header = [store.csv_header(n, u) for n, u in zip(names, _units(names, units), strict=True)]
+    typer.echo(",".join(_csv_text(h) for h in header))
     for batch in _pieces(batches):
         columns = [_csv_column(c) for c in batch.columns]
         typer.echo("".join(",".join(row) + "\n" for row in zip(*columns, strict=True)), nl=False)
 
 
-def _emit_table(batches: Iterable[pa.RecordBatch], names: Sequence[str], table_rows: int | None) -> None:
-    header = []
-    for name in names:
-        try:
-            header.append(f"{name} [{analysis.unit(name)}]")
-        except ParameterError:
-            header.append(name)
+def _emit_table(
+    batches: Iterable[pa.RecordBatch],
+    names: Sequence[str],
+    table_rows: int | None,
+    units: Mapping[str, str] | None = None,
+) -> None:
+    header = [name if u is None else f"{name} [{u}]" for name, u in zip(names, _units(names, units), strict=True)]
     cells: list[list[str]] = []
     total = 0
     for batch in batches:
@@ -613,7 +739,29 @@ FileArg = Annotated[
         "literally (never a pattern).",
     ),
 ]
-FormatOpt = Annotated[Format, typer.Option("--format", help="Output: aligned table, CSV or JSON.")]
+FormatOpt = Annotated[
+    Format | None,
+    typer.Option(
+        "--format",
+        help="What is printed: aligned table, CSV or JSON [default: table; with -o, the format its extension names].",
+    ),
+]
+
+
+def _out_format(out: Path | None, fmt: Format | None, suffixes: Sequence[str], what: str) -> Format | None:
+    """The format of ``-o FILE`` by its extension (None for .parquet), refusing one that is not
+    in ``suffixes`` or that contradicts an explicit ``--format``; with no ``-o``, ``--format``
+    (table by default).  Asked before any work."""
+    if out is None:
+        return fmt or Format.table
+    store.check_suffix(out, suffixes, what)
+    named = {".csv": Format.csv, ".json": Format.json}.get(out.suffix.lower())
+    if fmt is not None and fmt is not named:
+        raise ParameterError(
+            f"--format {fmt.value} and -o {out.name} disagree: -o writes the format its extension names "
+            f"({', '.join(suffixes)}); drop --format"
+        )
+    return named
 
 
 @app.command()
@@ -628,18 +776,32 @@ def query(
             "table functions."
         ),
     ] = None,
-    columns: Annotated[str | None, typer.Option(help="Comma-separated columns to show [default: all].")] = None,
-    sort: Annotated[str | None, typer.Option(help="Column to sort by.")] = None,
+    columns: Annotated[
+        str | None,
+        typer.Option(
+            metavar="COLUMNS", help="Comma-separated columns to show [default: all].", autocompletion=complete_columns
+        ),
+    ] = None,
+    sort: Annotated[
+        str | None, typer.Option(metavar="COLUMN", help="Column to sort by.", autocompletion=complete_column)
+    ] = None,
     desc: Annotated[bool, typer.Option(help="Sort descending.")] = False,
     limit: Annotated[int | None, typer.Option(min=0, help="Output at most this many rows.")] = None,
     best: Annotated[
-        str | None, typer.Option(help="Metric to minimise subject to --where (one row unless --limit).")
+        str | None,
+        typer.Option(
+            metavar="COLUMN",
+            help="Metric to minimise subject to --where (one row unless --limit).",
+            autocompletion=complete_column,
+        ),
     ] = None,
     maximize: Annotated[bool, typer.Option(help="With --best: maximise instead.")] = False,
-    fmt: FormatOpt = Format.table,
+    fmt: FormatOpt = None,
     out: Annotated[
         Path | None,
-        typer.Option("-o", "--out", help="Write the rows here (.csv or .json, as --format) instead of to stdout."),
+        typer.Option(
+            "-o", "--out", help="Write the rows here instead of printing them, as .csv or .json (by extension)."
+        ),
     ] = None,
     force: Annotated[bool, typer.Option("-f", "--force", help="Overwrite --out if it exists.")] = False,
 ) -> None:
@@ -653,37 +815,47 @@ def query(
 
     
       qcar-fast query g.parquet --where "k1 > 20000 and not lifts_off" --sort body_acc_rms --limit 10
-      qcar-fast query g.parquet --best body_acc_rms --where "tire_load_ratio_peak < 0.8" --format json
+      qcar-fast query g.parquet --best body_acc_rms --where "tire_load_ratio_peak < 2" --format json
+      qcar-fast query g.parquet --where "b1 >= 1400" -o rows.csv
     """
     with user_errors():
-        if out is not None:  # checked before the query runs
-            if fmt is Format.table:
-                raise ParameterError("--out writes rows as csv or json: give --format csv or --format json")
-            store.check_suffix(out, (f".{fmt.value}",), f"{fmt.value} rows")
+        chosen = _out_format(out, fmt, (".csv", ".json"), "query rows")  # checked before the query runs
+        if out is not None:
             store.check_writable(out, force)
         with analysis.query_batches(file, where, _split(columns), sort, desc, limit, best, maximize) as result:
             batches = iter(result)
             first = next(batches, None)
             if first is None and best is not None:
                 raise ParameterError(f"no row satisfies --where {where!r}")
+            units = _file_units(file)
             if out is None:
-                _emit(_chain(first, batches), result.schema.names, fmt, TABLE_ROWS)
+                _emit(_chain(first, batches), result.schema.names, chosen, TABLE_ROWS, units)
                 return
             with store.atomic_path(out, force) as tmp, open(tmp, "w") as handle, redirect_stdout(handle):
-                _emit(_chain(first, batches), result.schema.names, fmt, TABLE_ROWS)
+                _emit(_chain(first, batches), result.schema.names, chosen, TABLE_ROWS, units)
     typer.echo(f"wrote {out}", err=True)
 
 
 @app.command()
 def sensitivity(
     file: FileArg,
-    metrics: Annotated[str | None, typer.Option(help="Comma-separated metrics [default: all].")] = None,
-    fmt: FormatOpt = Format.table,
+    metrics: Annotated[
+        str | None,
+        typer.Option(
+            metavar="METRICS", help="Comma-separated metrics [default: all].", autocompletion=complete_metrics
+        ),
+    ] = None,
+    fmt: FormatOpt = None,
     curves: Annotated[
         bool, typer.Option(help="Show the main-effect curves (mean at every level) instead of the indices.")
     ] = False,
-    out: Annotated[Path | None, typer.Option(help="Also write the table to .parquet or .json.")] = None,
-    force: Annotated[bool, typer.Option(help="Overwrite --out if it exists.")] = False,
+    out: Annotated[
+        Path | None,
+        typer.Option(
+            "-o", "--out", help="Write the table here instead of printing it: .csv, .json or .parquet, by extension."
+        ),
+    ] = None,
+    force: Annotated[bool, typer.Option("-f", "--force", help="Overwrite --out if it exists.")] = False,
 ) -> None:
     """How much each swept parameter matters, per metric.
 
@@ -696,21 +868,24 @@ def sensitivity(
     
       qcar-fast sensitivity g.parquet
       qcar-fast sensitivity g.parquet --metrics body_acc_rms,airborne_time --format csv
-      qcar-fast sensitivity g.parquet --curves
+      qcar-fast sensitivity g.parquet --curves -o curves.parquet
     """
     with user_errors():
         chosen = _split(metrics)
-        if out is not None:  # refused before any work
-            store.check_suffix(out, (".parquet", ".json"), "sensitivity tables")
+        fmt_out = _out_format(out, fmt, (".csv", ".json", ".parquet"), "sensitivity tables")  # before any work
+        if out is not None:
             store.check_writable(out, force)
         table = analysis.main_effect_curves(file, chosen) if curves else analysis.sensitivity(file, chosen)
-        if out is not None:
-            with store.atomic_path(out, force) as tmp:
-                if out.suffix == ".parquet":
-                    pq.write_table(table, tmp)
-                else:
-                    tmp.write_text(json.dumps(table.to_pylist(), indent=1) + "\n")
-    _emit(table.to_batches(), table.column_names, fmt)
+        if out is None:
+            _emit(table.to_batches(), table.column_names, fmt_out)
+            return
+        with store.atomic_path(out, force) as tmp:
+            if fmt_out is None:  # .parquet
+                pq.write_table(table, tmp)
+            else:
+                with open(tmp, "w") as handle, redirect_stdout(handle):
+                    _emit(table.to_batches(), table.column_names, fmt_out)
+    typer.echo(f"wrote {out}", err=True)
 
 
 plot_app = typer.Typer(
@@ -719,8 +894,8 @@ plot_app = typer.Typer(
     context_settings={"help_option_names": ["-h", "--help"]},
 )
 app.add_typer(plot_app, name="plot")
-OutFig = Annotated[Path | None, typer.Option(help="Figure file (.png, .svg or .pdf).")]
-ForceOpt = Annotated[bool, typer.Option(help="Overwrite the figure if it exists.")]
+OutFig = Annotated[Path | None, typer.Option("-o", "--out", help="Figure file (.png, .svg or .pdf, by extension).")]
+ForceOpt = Annotated[bool, typer.Option("-f", "--force", help="Overwrite the figure if it exists.")]
 
 
 def _parse_at(text: str | None) -> dict[str, float]:
@@ -758,9 +933,9 @@ def _finish_plot(fig: object, out: Path, force: bool) -> None:
 @plot_app.command("surface")
 def plot_surface(
     file: FileArg,
-    x: Annotated[str, typer.Option(help="Parameter on the horizontal axis.")] = "k1",
-    y: Annotated[str, typer.Option(help="Parameter on the vertical axis.")] = "b1",
-    z: Annotated[str, typer.Option(help="Metric shown in colour.")] = "body_acc_rms",
+    x: Annotated[str, typer.Option(help="Parameter on the horizontal axis.", autocompletion=complete_parameter)] = "k1",
+    y: Annotated[str, typer.Option(help="Parameter on the vertical axis.", autocompletion=complete_parameter)] = "b1",
+    z: Annotated[str, typer.Option(help="Metric shown in colour.", autocompletion=complete_metric)] = "body_acc_rms",
     at: Annotated[
         str | None, typer.Option(help="Levels of the other swept parameters, e.g. mu=40 [default: centre].")
     ] = None,
@@ -807,7 +982,10 @@ def plot_surface(
 @plot_app.command("effects")
 def plot_effects(
     file: FileArg,
-    metrics: Annotated[str | None, typer.Option(help="Comma-separated metrics [default: six main ones].")] = None,
+    metrics: Annotated[
+        str | None,
+        typer.Option(help="Comma-separated metrics [default: six main ones].", autocompletion=complete_metrics),
+    ] = None,
     out: OutFig = None,
     force: ForceOpt = False,
 ) -> None:
@@ -832,8 +1010,12 @@ def plot_effects(
 @plot_app.command("pareto")
 def plot_pareto(
     file: FileArg,
-    x: Annotated[str, typer.Option(help="Comfort metric (minimised).")] = analysis.PARETO_X,
-    y: Annotated[str, typer.Option(help="Road-holding metric (minimised).")] = "tire_defl_rms",
+    x: Annotated[
+        str, typer.Option(help="Comfort metric (minimised).", autocompletion=complete_metric)
+    ] = analysis.PARETO_X,
+    y: Annotated[
+        str, typer.Option(help="Road-holding metric (minimised).", autocompletion=complete_metric)
+    ] = "tire_defl_rms",
     out: OutFig = None,
     force: ForceOpt = False,
 ) -> None:
@@ -918,7 +1100,7 @@ def plot_transmissibility(
 
 @app.command()
 def simulate(
-    n: Annotated[int, typer.Option(min=1, help="Points per swept range.")] = 3,
+    n: Annotated[int, typer.Option("-n", "--n", min=1, help="Points per swept range.")] = 3,
     ms: MsOpt = None,
     mu: Annotated[str | None, typer.Option(metavar=RANGE, help=_axis_help("mu", "40"))] = None,
     k1: Annotated[str | None, typer.Option(metavar=RANGE, help=_axis_help("k1", "20000"))] = None,
@@ -943,9 +1125,17 @@ def simulate(
     stop_k: StopKOpt = None,
     t_end: Annotated[float, typer.Option(help="Simulated time [s].")] = 2.0,
     dt: Annotated[float, typer.Option(help="RK4 step [s].")] = PAPER_DT,
-    out: Annotated[Path | None, typer.Option(help="Time histories to .parquet or .csv.")] = None,
+    out: Annotated[
+        Path | None,
+        typer.Option(
+            "-o",
+            "--out",
+            help="Time histories to .parquet (with the metadata of grid files: query and describe read it) or "
+            ".csv (units in the header), by extension.",
+        ),
+    ] = None,
     plot: Annotated[Path | None, typer.Option(help="Figure of the histories (.png, .svg, .pdf).")] = None,
-    force: Annotated[bool, typer.Option(help="Overwrite --out and --plot if they exist.")] = False,
+    force: Annotated[bool, typer.Option("-f", "--force", help="Overwrite --out and --plot if they exist.")] = False,
 ) -> None:
     """Full time histories of one or a few combinations, overlaid (the paper's Figures 6-11).
 
@@ -958,6 +1148,7 @@ def simulate(
     
       qcar-fast simulate --k1 16000,20000,24000 --out histories.csv --plot histories.png
       qcar-fast simulate --road bump --bump-height=-0.05 --speed 8 --tire contact
+      qcar-fast simulate -o h.parquet && qcar-fast query h.parquet --where "t < 0.01"
     """
     from qcar_fast import simulate as sim
 
@@ -979,9 +1170,10 @@ def simulate(
             store.check_writable(out, force)
         if plot is not None:
             _check_figure(plot, force)
-        t, runs = sim.simulate(spec, engine.SolverConfig(dt=dt, t_end=t_end))
+        solver = engine.SolverConfig(dt=dt, t_end=t_end)
+        t, runs = sim.simulate(spec, solver)
         if out is not None:
-            sim.write_histories(sim.histories_table(t, runs, spec.columns_order), out, force)
+            sim.write_histories(sim.histories_table(t, runs, spec, solver, _command_line()), out, force)
             typer.echo(f"wrote {out} ({len(runs)} runs x {len(t)} samples)")
         if plot is not None:
             swept = spec.swept
@@ -997,8 +1189,10 @@ def simulate(
 
 @app.command()
 def paper(
-    out: Annotated[Path, typer.Option(help="Folder for the report, figures and tables.")] = Path("paper_out"),
-    force: Annotated[bool, typer.Option(help="Replace the folder if it exists.")] = False,
+    out: Annotated[Path, typer.Option("-o", "--out", help="Folder for the report, figures and tables.")] = Path(
+        "paper_out"
+    ),
+    force: Annotated[bool, typer.Option("-f", "--force", help="Replace the folder if it exists.")] = False,
 ) -> None:
     """Reproduce the seed study in one command: the 27-case grid, time-history figures for the
     three values of each parameter, the metrics table, sensitivity indices and a Markdown report.
@@ -1019,9 +1213,14 @@ def paper(
 
 @app.command()
 def bench(
-    quick: Annotated[bool, typer.Option(help="About 30 s: fewer combinations, two rounds, 3 processes.")] = False,
-    json_path: Annotated[Path | None, typer.Option("--json", help="Write the records as JSON here.")] = None,
-    force: Annotated[bool, typer.Option(help="Overwrite --json if it exists.")] = False,
+    quick: Annotated[bool, typer.Option(help="About 1 minute: fewer combinations, two rounds, 3 processes.")] = False,
+    out: Annotated[
+        Path | None, typer.Option("-o", "--out", help="Write the records as JSON here (.json) as well as the table.")
+    ] = None,
+    json_path: Annotated[
+        Path | None, typer.Option("--json", metavar="PATH", help="Deprecated spelling of -o/--out (one more release).")
+    ] = None,
+    force: Annotated[bool, typer.Option("-f", "--force", help="Overwrite --out if it exists.")] = False,
     check: Annotated[
         bool,
         typer.Option(help="Exit 1 if engine-rk4 is below 8x numba-naive (median over the run's processes; CI)."),
@@ -1040,11 +1239,18 @@ def bench(
 
     
       qcar-fast bench --quick
-      qcar-fast bench --quick --json bench.json --check
+      qcar-fast bench --quick -o bench.json --check
     """
     from qcar_fast import bench as bench_mod
 
     with user_errors():
+        if json_path is not None:
+            if out is not None:
+                raise ParameterError("give -o/--out, not --json as well (--json is its old spelling)")
+            typer.echo(f"Warning: --json is deprecated and goes in the next release; use -o {json_path}", err=True)
+        if out is not None:
+            store.check_suffix(out, (".json",), "bench records")
+            json_path = out
         if json_path is not None:
             store.check_writable(json_path, force)
         result = bench_mod.run_suite(quick, progress=lambda what: typer.echo(f"  {what}", err=True))
@@ -1084,24 +1290,29 @@ def _describe_study(file: Path, study: object) -> None:
 
 @app.command()
 def describe(file: FileArg) -> None:
-    """What a grid file holds: its columns with units, the swept axes and their levels, the
-    solver, road and laws, the version and command that wrote it, its rows, and lift-off.
+    """What a grid file holds (or a frequency file, or simulate's histories): its columns with
+    units, the swept axes and their levels, the solver, road and laws, the version and command
+    that wrote it, its rows, and lift-off.
 
     Examples:
 
     
       qcar-fast describe qcar_grid_n100.parquet
+      qcar-fast simulate -o h.parquet && qcar-fast describe h.parquet
     """
     with user_errors():
         run = store.read_run(file)
         schema = store.read_schema(file)
         rows = store.count_rows(file)
+        # the lift-off flag: lifts_off per combination (grid), airborne per sample (simulate's histories)
+        flag = next((name for name in ("lifts_off", "airborne") if name in schema.names), None)
         lifts = 0
-        for batch in store.iter_batches(file, ["lifts_off"]):
+        for batch in store.iter_batches(file, [flag]) if flag else ():
             lifts += int(np.count_nonzero(batch.column(0).to_numpy(zero_copy_only=False)))
     axes = run["axes"]
     solver = run.get("solver", {})
-    typer.echo(f"{file}: {rows:,} rows, written by qcar-fast {run.get('version', '?')}")
+    kind = f" ({run['kind']})" if isinstance(run.get("kind"), str) else ""  # frequency, histories (simulate)
+    typer.echo(f"{file}: {rows:,} rows{kind}, written by qcar-fast {run.get('version', '?')}")
     typer.echo(f"command: {run.get('command') or '(library call)'}")
     typer.echo(
         f"solver: {solver.get('method', '?')}, dt = {solver.get('dt_s', '?')} s, "
@@ -1121,7 +1332,7 @@ def describe(file: FileArg) -> None:
         )
     typer.echo("fixed  " + ", ".join(f"{n} = {axes[n][0]:g}{_unit_suffix(n)}" for n in fixed))
     share = f"{lifts:,} of {rows:,} rows ({100 * lifts / max(rows, 1):.1f} %)"
-    typer.echo(f"lift-off: {share}" + (" (column lifts_off)" if lifts else ""))
+    typer.echo(f"lift-off: {share}" + (f" (column {flag})" if lifts else ""))
     typer.echo("columns:")
     width = max(len(n) for n in schema.names)
     for field in schema:

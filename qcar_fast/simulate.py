@@ -4,17 +4,21 @@ Drives ``kernels.cpu.trajectory_kernel`` (the sweep's arithmetic, one combinatio
 every road and force law) and turns its states into the quantities an engineer plots: body
 acceleration, tire deflection and force, suspension travel, body and wheel displacement, the
 road, and whether the wheel is off the ground.  Memory grows with combinations x steps, so both
-are capped before any work.
+are capped before any work.  The files it writes carry the metadata of grid files (units and
+descriptions per field and in the file-level ``qcar_fast`` JSON, with ``kind = "histories"``),
+so ``query`` and ``describe`` read them; CSV headers carry units, ``x1 [m]``.  It is not for
+metrics over many combinations (``sweep``) and never draws (``plots``).
 """
 
 from __future__ import annotations
 
+import json
 from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pyarrow as pa
-import pyarrow.csv as pacsv
 import pyarrow.parquet as pq
 
 from qcar_fast import store, sweep
@@ -29,6 +33,7 @@ MAX_RUNS = 64  # combinations simulate keeps in memory at once
 # dt = 1 ms, or one run of 2000 s.
 MAX_SAMPLES = 2_000_000
 HISTORY_SUFFIXES = (".parquet", ".csv")  # formats of write_histories, chosen by extension
+HISTORY_KIND = "histories"  # the run description's "kind" (grid files have none)
 HISTORY_UNITS = {
     "t": "s",
     "x1": "m",
@@ -41,6 +46,20 @@ HISTORY_UNITS = {
     "susp_travel": "m",
     "tire_force": "N",
     "airborne": "1",
+}
+HISTORY_DESCRIPTIONS = {  # the other columns' descriptions; parameters have theirs in model.PARAMETERS
+    "run": "index of the combination (grid order), 0-based",
+    "t": "sample time t_k = k*dt, k = 0..n_steps (t = 0+ just after a step)",
+    "x1": "body (sprung mass) displacement, upward",
+    "x2": "wheel (unsprung mass) displacement, upward",
+    "w": "road elevation under the tire",
+    "v1": "body velocity x1'",
+    "v2": "wheel velocity x2'",
+    "body_acc": "body acceleration x1''",
+    "tire_defl": "tire deflection x2 - w (negative: tire compressed)",
+    "susp_travel": "suspension travel x1 - x2 (negative: compression)",
+    "tire_force": "tire force F on the wheel from the road, with the model's tire law (static Fs = (ms + mu)*g)",
+    "airborne": "tire force F <= 0: the contact tire is off the ground (the linear tire would be pulling)",
 }
 
 
@@ -107,9 +126,41 @@ def simulate(spec: GridSpec, solver: SolverConfig) -> tuple[np.ndarray, list[dic
     return t, runs
 
 
-def histories_table(t: np.ndarray, runs: Sequence[Mapping[str, np.ndarray]], names: Sequence[str]) -> pa.Table:
-    """Long table: one row per (combination, sample), parameters ``names`` repeated, units in
-    metadata."""
+def history_columns(names: Sequence[str]) -> dict[str, dict[str, str]]:
+    """Unit and description of every column of a histories table with parameter columns
+    ``names``, for the field metadata, the file-level JSON and the CSV header."""
+    out = {"run": {"unit": "1", "description": HISTORY_DESCRIPTIONS["run"]}}
+    out |= {n: {"unit": PARAMETERS[n].unit, "description": PARAMETERS[n].description} for n in names}
+    out |= {n: {"unit": u, "description": HISTORY_DESCRIPTIONS[n]} for n, u in HISTORY_UNITS.items()}
+    return out
+
+
+def run_description(spec: GridSpec, solver: SolverConfig, command: str | None = None) -> dict[str, Any]:
+    """What a histories file records about the run that made it: a grid file's description
+    (``sweep.run_description``: spec, solver, road, laws, version, command line) with
+    ``kind = "histories"``, the columns of a histories table and no metrics."""
+    run = sweep.run_description(spec, solver, command)
+    run["kind"] = HISTORY_KIND
+    run["columns"] = history_columns(spec.columns_order)
+    run["metrics"] = []
+    run["solver"]["samples"] = "t_k = k*dt, k = 0..n_steps (t = 0 included)"
+    run["grid_order"] = "one run per combination, row-major over " + ", ".join(spec.names) + " (last fastest)"
+    return run
+
+
+def histories_table(
+    t: np.ndarray,
+    runs: Sequence[Mapping[str, np.ndarray]],
+    spec: GridSpec,
+    solver: SolverConfig,
+    command: str | None = None,
+) -> pa.Table:
+    """Long table: one row per (combination, sample), the parameters of ``spec`` repeated.
+
+    Each field carries its ``unit`` and ``description``; the schema carries the run
+    description (``run_description``) under the file-level key ``qcar_fast``, as grid files do.
+    """
+    names = spec.columns_order
     n = len(t)
     data: dict[str, np.ndarray] = {"run": np.repeat(np.arange(len(runs)), n)}
     for name in names:
@@ -118,20 +169,21 @@ def histories_table(t: np.ndarray, runs: Sequence[Mapping[str, np.ndarray]], nam
     for key in HISTORY_UNITS:
         if key != "t":
             data[key] = np.concatenate([r[key] for r in runs])
-    units = {**{k: v.unit for k, v in PARAMETERS.items()}, **HISTORY_UNITS}
-    fields = [pa.field("run", pa.int64())] + [
-        pa.field(k, pa.bool_() if k == "airborne" else pa.float64(), metadata={"unit": units[k]})
-        for k in list(data)[1:]
-    ]
-    return pa.Table.from_pydict(data, schema=pa.schema(fields))
+    columns = history_columns(names)
+    kinds = {"run": pa.int64(), "airborne": pa.bool_()}
+    fields = [pa.field(k, kinds.get(k, pa.float64()), nullable=False, metadata=columns[k]) for k in data]
+    meta = {store.METADATA_KEY: json.dumps(run_description(spec, solver, command), sort_keys=True)}
+    return pa.Table.from_pydict(data, schema=pa.schema(fields, metadata=meta))
 
 
 def write_histories(table: pa.Table, path: Path, force: bool) -> None:
-    """Write to .parquet or .csv by extension, refusing to overwrite without ``force``."""
+    """Write to .parquet (with the table's metadata) or .csv (units in the header,
+    ``tire_force [N]``; booleans ``true``/``false``) by extension, refusing to overwrite without
+    ``force``."""
     store.check_suffix(path, HISTORY_SUFFIXES, "histories")
     store.check_writable(path, force)
     with store.atomic_path(path, force) as tmp:
         if path.suffix.lower() == ".parquet":
             pq.write_table(table, tmp)
         else:
-            pacsv.write_csv(table, tmp)
+            store.write_csv(table, tmp)

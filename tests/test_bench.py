@@ -181,7 +181,7 @@ def test_bench_cli_writes_json(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) 
     monkeypatch.setattr(bench, "SPREAD_PROCESSES", {True: 2, False: 2})
     monkeypatch.setattr(bench, "RATIO_FLOOR", 1e9)  # no engine is that fast: --check must fail
     out = tmp_path / "b.json"
-    result = CliRunner().invoke(app, ["bench", "--quick", "--check", "--json", str(out)])
+    result = CliRunner().invoke(app, ["bench", "--quick", "--check", "-o", str(out)])
     assert result.exit_code == 1, result.output
     problems = [line for line in result.stderr.splitlines() if not line.startswith("  ")]  # progress is indented
     assert len(problems) == 1 and problems[0].startswith("FAIL: engine-rk4 is only"), problems
@@ -202,5 +202,5 @@ def test_bench_cli_writes_json(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) 
     assert (
         "| engine-rk4 |" in result.stdout and "| engine-rk4, 2 fresh processes: min / median / max |" in result.stdout
     )
-    again = CliRunner().invoke(app, ["bench", "--quick", "--json", str(out)])
+    again = CliRunner().invoke(app, ["bench", "--quick", "-o", str(out)])
     assert again.exit_code == 2 and "exists" in again.output

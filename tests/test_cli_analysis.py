@@ -62,7 +62,7 @@ def test_query_formats(grid_file: Path) -> None:
     want = df[df.k1 > 20000].sort_values("body_acc_rms").head(3)
     assert [r["body_acc_rms"] for r in rows] == want.body_acc_rms.tolist()
     csv_out = ok(["query", str(grid_file), "--best", "body_acc_rms", "--columns", "k1,body_acc_rms", "--format", "csv"])
-    assert csv_out.splitlines()[0] == "k1,body_acc_rms"
+    assert csv_out.splitlines()[0] == "k1 [N/m],body_acc_rms [m/s^2]"
     assert float(csv_out.splitlines()[1].split(",")[1]) == df.body_acc_rms.min()
     table = ok(["query", str(grid_file), "--columns", "k1,body_acc_rms", "--limit", "2"])
     assert "k1 [N/m]" in table.splitlines()[0] and "body_acc_rms [m/s^2]" in table.splitlines()[0]
@@ -111,7 +111,7 @@ def test_sensitivity_outputs(grid_file: Path, tmp_path: Path) -> None:
 
     out = tmp_path / "s.json"
     text = ok(["sensitivity", str(grid_file), "--metrics", "body_acc_rms", "--out", str(out)])
-    assert "first_order" in text
+    assert "first_order" not in text  # -o writes the table instead of printing it
     assert json.loads(out.read_text()) == [r for r in rows if r["metric"] == "body_acc_rms"]
     pq_out = tmp_path / "s.parquet"
     ok(["sensitivity", str(grid_file), "--out", str(pq_out)])
@@ -160,7 +160,7 @@ def test_plot_commands(grid_file: Path, tmp_path: Path) -> None:
 def test_simulate_writes_histories(tmp_path: Path) -> None:
     out = tmp_path / "h.csv"
     ok(["simulate", "--k1", "16000,24000", "--t-end", "0.5", "--out", str(out), "--plot", str(tmp_path / "h.png")])
-    df = pd.read_csv(out)
+    df = pd.read_csv(out).rename(columns=lambda c: c.split(" [")[0])  # headers carry units
     assert len(df) == 2 * 501 and set(df.k1) == {16000.0, 24000.0}
     assert {"t", "x1", "x2", "w", "body_acc", "tire_defl", "susp_travel"} <= set(df.columns)
     assert (tmp_path / "h.png").stat().st_size > 10_000
@@ -285,7 +285,7 @@ def test_query_streams_valid_json_and_csv_in_pieces(grid_file: Path, monkeypatch
     assert [r["lifts_off"] for r in rows] == df.lifts_off.tolist()
     assert [r["settling_time"] for r in rows] == [None if np.isnan(v) else v for v in df.settling_time]
     text = ok(["query", str(grid_file), "--format", "csv"])
-    back = pd.read_csv(io.StringIO(text))
+    back = pd.read_csv(io.StringIO(text)).rename(columns=lambda c: c.split(" [")[0])  # headers carry units
     assert back.lifts_off.dtype == bool and back.lifts_off.tolist() == df.lifts_off.tolist()
     assert set(text.splitlines()[1].split(",")) & {"true", "false"}
     pd.testing.assert_frame_equal(back.drop(columns="lifts_off"), df.drop(columns="lifts_off"))
@@ -315,7 +315,7 @@ def test_query_to_a_closed_pipe_stops_quietly(tmp_path: Path) -> None:
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
     )
-    assert proc.stdout.readline().startswith(b"ms,mu,k1")
+    assert proc.stdout.readline().startswith(b"ms [kg],mu [kg],k1 [N/m]")
     proc.stdout.close()  # like `| head -1`
     err = proc.stderr.read().decode()
     assert proc.wait(timeout=60) == 0 and err == "", err
@@ -332,8 +332,9 @@ def test_query_out_writes_the_rows_to_a_file(grid_file: Path, tmp_path: Path) ->
     assert again.exit_code == 2 and "exists; pass --force" in again.output
     assert runner.invoke(app, [*args, "-f"]).exit_code == 0
     for bad, words in (
-        (["--format", "table", "-o", str(tmp_path / "t.csv")], "give --format csv or --format json"),
-        (["--format", "json", "-o", str(tmp_path / "t.csv")], "json rows are written as .json"),
+        (["--format", "table", "-o", str(tmp_path / "t.csv")], "--format table and -o t.csv disagree"),
+        (["--format", "json", "-o", str(tmp_path / "t.csv")], "--format json and -o t.csv disagree"),
+        (["-o", str(tmp_path / "t.txt")], "query rows are written as .csv or .json"),
     ):
         r = runner.invoke(app, ["query", str(grid_file), *bad])
         assert r.exit_code == 2 and words in r.output, r.output

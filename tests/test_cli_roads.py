@@ -107,7 +107,7 @@ def test_simulate_every_road_with_the_airborne_column(tmp_path: Path) -> None:
     args = ["simulate", "--road", "bump", "--bump-height", "-0.05", "--bump-length", "0.5", "--speed", "8"]
     result = runner.invoke(app, [*args, "--tire", "contact", "--t-end", "1", "--out", str(out), "--plot", str(fig)])
     assert result.exit_code == 0, result.output
-    df = pd.read_csv(out)
+    df = pd.read_csv(out).rename(columns=lambda c: c.split(" [")[0])  # headers carry units
     assert df["airborne"].any() and {"w", "tire_force", "bump_height"} <= set(df.columns)
     assert (df.loc[df["airborne"], "tire_force"] <= 1e-9).all()  # off the ground: no force
     assert fig.stat().st_size > 10_000

@@ -187,7 +187,7 @@ def test_legitimate_conditions_match_pandas(grid_file: Path, where: str, want) -
 def test_the_documented_examples_run(grid_file: Path, where: str) -> None:
     result = runner.invoke(app, ["query", str(grid_file), "--where", where, "--format", "csv"])
     assert result.exit_code == 0, result.output
-    assert result.stdout.splitlines()[0].startswith("ms,mu,k1")
+    assert result.stdout.splitlines()[0].startswith("ms [kg],mu [kg],k1 [N/m]")
 
 
 def test_where_is_rebuilt_from_its_tree_with_quoted_names(grid_file: Path) -> None:
