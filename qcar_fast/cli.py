@@ -896,6 +896,10 @@ plot_app = typer.Typer(
 app.add_typer(plot_app, name="plot")
 OutFig = Annotated[Path | None, typer.Option("-o", "--out", help="Figure file (.png, .svg or .pdf, by extension).")]
 ForceOpt = Annotated[bool, typer.Option("-f", "--force", help="Overwrite the figure if it exists.")]
+DATA_SUFFIXES = (".csv", ".parquet")  # formats of a figure's --data, by extension
+DataOpt = Annotated[
+    Path | None, typer.Option(help="Also write the plotted points here (.csv or .parquet, by extension).")
+]
 
 
 def _parse_at(text: str | None) -> dict[str, float]:
@@ -998,7 +1002,7 @@ def plot_effects(
       qcar-fast plot effects g.parquet --metrics body_acc_rms,airborne_time --out effects.pdf
     """
     with user_errors():
-        chosen = _split(metrics) or list(analysis.EFFECT_METRICS)
+        chosen = _split(metrics) or analysis.default_effect_metrics(file)
         for m in chosen:
             analysis.require_metric(m, "--metrics")
         path = out or Path("effects.png")
@@ -1016,30 +1020,161 @@ def plot_pareto(
     y: Annotated[
         str, typer.Option(help="Road-holding metric (minimised).", autocompletion=complete_metric)
     ] = "tire_defl_rms",
+    lines: Annotated[
+        str | None,
+        typer.Option(
+            help="Two swept parameters, A,B: the carpet's lines of constant A and of constant B [default: k1,b1, "
+            "drawn when both are swept]."
+        ),
+    ] = None,
+    at: Annotated[
+        str | None,
+        typer.Option(help="Levels of the other swept parameters for the carpet lines, e.g. mu=40 [default: centre]."),
+    ] = None,
     out: OutFig = None,
     force: ForceOpt = False,
+    data: DataOpt = None,
 ) -> None:
-    """Comfort vs road holding for every combination, the Pareto front highlighted (the
-    paper's Figure 1 from data); lift-off combinations are drawn as crosses.
+    """Comfort vs road holding for every combination (the paper's Figure 1 from data): a carpet
+    of lines of constant k1 and constant b1 (the other swept parameters at their centre level,
+    or --at), the Pareto front highlighted; points labelled with their parameters on small
+    grids (<= 30 points), point density with a colourbar on large ones (> 20000 points).  Red
+    marks lift-off only where some but not all combinations lift off; if all or none do, the
+    title says so.  --data writes the points (parameters, x, y, on_front, lifts_off).
 
     Examples:
 
     
       qcar-fast plot pareto g.parquet
+      qcar-fast plot pareto g.parquet --y tire_load_ratio_peak --at mu=35 --data pareto.csv
       qcar-fast plot pareto g.parquet --y airborne_time --out pareto.png
     """
     with user_errors():
         analysis.require_metric(x, "--x")
         analysis.require_metric(y, "--y")
+        a, b = _carpet_lines(lines)
+        wanted = _parse_at(at)
         path = out or Path(f"pareto_{x}_{y}.png")
         _check_figure(path, force)
-        store.read_run(file)
-        xs, ys = store.read_column(file, x), store.read_column(file, y)
-        lifts = store.read_column(file, "lifts_off")
-        front = analysis.pareto_mask(xs, ys)
-        fig = _plots().pareto(xs, ys, front, lifts, x, y, f"{file.name}: {len(xs):,} combinations")
+        _check_data(data, force)
+        points = analysis.conflict_points(file, x, y)
+        n = len(points.x)
+        carpet = None
+        if lines is not None or wanted or (a in points.levels and b in points.levels):
+            carpet = analysis.carpet_slice(points, a, b, wanted)
+        plots = _plots()
+        labels, key = None, ""
+        if n <= plots.LABEL_MAX_POINTS:  # the carpet's parameters first: k1/b1/mu
+            first = [p for p in (a, b) if p in points.params]
+            order = {p: points.params[p] for p in [*first, *(q for q in points.params if q not in first)]}
+            labels, key = plots.point_labels(order)
+        fig = plots.pareto(points.x, points.y, points.front, points.lifts_off, x, y, f"{file.name}, {n:,} combinations",
+                           carpet=carpet, labels=labels, labels_key=key)  # fmt: skip
         _finish_plot(fig, path, force)
-        typer.echo(f"Pareto front: {int(front.sum())} of {len(xs):,} combinations")
+        if data is not None:
+            _write_data(analysis.conflict_table(points), data, force)
+        typer.echo(f"Pareto front: {int(points.front.sum())} of {n:,} combinations")
+        if carpet is not None:
+            _echo_snapped(wanted, carpet.held)
+
+
+@plot_app.command("carpet")
+def plot_carpet(
+    file: FileArg,
+    x: Annotated[
+        str, typer.Option(help="Comfort metric (minimised).", autocompletion=complete_metric)
+    ] = "body_acc_wk_rms",
+    y: Annotated[
+        str, typer.Option(help="Road-holding metric (minimised).", autocompletion=complete_metric)
+    ] = "tire_load_ratio_rms",
+    lines: Annotated[
+        str | None,
+        typer.Option(help="Two swept parameters, A,B: lines of constant A and of constant B [default: k1,b1]."),
+    ] = None,
+    at: Annotated[
+        str | None, typer.Option(help="Levels of the other swept parameters, e.g. mu=40 [default: centre].")
+    ] = None,
+    out: OutFig = None,
+    force: ForceOpt = False,
+    data: DataOpt = None,
+) -> None:
+    """The conflict diagram as engineers draw it: comfort against road holding over two swept
+    parameters, lines of constant k1 and of constant b1 through the points, each labelled with
+    its level (at most 9 per family; finer grids show every k-th level, both ends kept), the
+    slice's Pareto front highlighted, the other swept parameters at their centre level (--at).
+    The default metrics are those of a frequency file (qcar-fast frequency); grid files have
+    them with --metrics iso2631.  --data writes the plotted points.
+
+    Examples:
+
+    
+      qcar-fast plot carpet qcar_frequency_n100.parquet
+      qcar-fast plot carpet f.parquet --at mu=35 --data carpet.csv --out carpet.png
+      qcar-fast plot carpet g.parquet --x body_acc_rms --y tire_load_ratio_peak
+    """
+    with user_errors():
+        analysis.require_metric(x, "--x")
+        analysis.require_metric(y, "--y")
+        a, b = _carpet_lines(lines)
+        wanted = _parse_at(at)
+        path = out or Path(f"carpet_{x}_{y}.png")
+        _check_figure(path, force)
+        _check_data(data, force)
+        points = analysis.conflict_points(file, x, y)
+        carpet = analysis.carpet_slice(points, a, b, wanted)
+        present = carpet.rows >= 0
+        rows = carpet.rows[present]
+        front = np.zeros(present.shape, dtype=bool)
+        front[present] = analysis.pareto_mask(points.x[rows], points.y[rows])
+        lifts = None
+        if points.lifts_off is not None:
+            lifts = np.zeros(present.shape, dtype=bool)
+            lifts[present] = points.lifts_off[rows]
+        plots = _plots()
+        note = ("other swept parameters held at " + plots.fixed_text(carpet.held)) if carpet.held else ""
+        fig = plots.carpet(carpet.x, carpet.y, carpet.a_levels, carpet.b_levels, (x, y, a, b),
+                           f"Comfort vs road holding: {file.name}, {len(rows):,} of {len(points.x):,} combinations",
+                           front=front,
+                           lifts_off=lifts, note=note)  # fmt: skip
+        _finish_plot(fig, path, force)
+        if data is not None:
+            _write_data(analysis.conflict_table(points, rows, front[present]), data, force)
+        typer.echo(f"Pareto front of the slice: {int(front.sum())} of {len(rows):,} points")
+        _echo_snapped(wanted, carpet.held)
+
+
+def _carpet_lines(text: str | None) -> tuple[str, str]:
+    """``--lines A,B`` as two parameter names (default k1, b1)."""
+    names = _split(text) or ["k1", "b1"]
+    if len(names) != 2 or names[0] not in PARAMETERS or names[1] not in PARAMETERS:
+        raise ParameterError(f"--lines {text!r}: give two parameters as A,B, e.g. k1,b1")
+    return names[0], names[1]
+
+
+def _check_data(path: Path | None, force: bool) -> None:
+    """Refuse a --data name before any work: wrong extension, existing file, missing folder."""
+    if path is not None:
+        store.check_suffix(path, DATA_SUFFIXES, "figure data")
+        store.check_writable(path, force)
+
+
+def _write_data(table: pa.Table, path: Path, force: bool) -> None:
+    """Write a figure's points to .parquet (units in the field metadata) or .csv as ``query``
+    writes it (units in the header, ``body_acc_rms [m/s^2]``; booleans true/false)."""
+    with store.atomic_path(path, force) as tmp:
+        if path.suffix.lower() == ".parquet":
+            pq.write_table(table, tmp)
+        else:
+            units = {f.name: (f.metadata or {}).get(b"unit", b"").decode() for f in table.schema}
+            with open(tmp, "w") as handle, redirect_stdout(handle):
+                _emit_csv(table.to_batches(), table.column_names, units)
+    typer.echo(f"wrote {path}")
+
+
+def _echo_snapped(wanted: dict[str, float], held: dict[str, float]) -> None:
+    moved = [f"{p}={wanted[p]:g} -> {held[p]:g}" for p in wanted if wanted[p] != held[p]]
+    if moved:
+        typer.echo("nearest grid level used: " + ", ".join(moved))
 
 
 TRANSMISSIBILITY_MAX_CURVES = 16  # combinations plot transmissibility overlays at most

@@ -1,0 +1,390 @@
+"""The conflict diagram (``plot pareto``, ``plot carpet``) and frequency-only columns in
+``plot surface``, ``plot effects`` and ``sensitivity``.
+
+Figures are inspected as Figure objects (captured from ``plots.save``); numbers are checked
+against independent recomputations: an O(n^2) brute-force Pareto front, rows selected with
+pandas, the modes from ``numpy.linalg.eigvals`` of each combination's state matrix, and a
+pandas group-by ANOVA.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import matplotlib.pyplot as plt
+import numpy as np
+import pandas as pd
+import pytest
+from matplotlib.colors import LogNorm, to_rgba
+from scipy.special import erfc
+from typer.testing import CliRunner
+
+from qcar_fast import analysis, frequency, plots
+from qcar_fast.cli import app
+from qcar_fast.engine import Physics, SolverConfig
+from qcar_fast.grid import GridSpec
+from qcar_fast.sweep import write_grid
+
+runner = CliRunner()
+RED = to_rgba(plots.LIFT_OFF_COLOUR)
+
+
+# --- independent references ---------------------------------------------------------------------
+
+
+def brute_front(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Not dominated (both minimised), by comparing every pair: O(n^2)."""
+    n = len(x)
+    keep = np.ones(n, dtype=bool)
+    for i in range(n):
+        for j in range(n):
+            if j != i and x[j] <= x[i] and y[j] <= y[i] and (x[j] < x[i] or y[j] < y[i]):
+                keep[i] = False
+                break
+    return keep
+
+
+def eig_modes(ms: float, mu: float, k1: float, k2: float, b1: float, b2: float) -> tuple[float, float]:
+    """(body, wheel) natural frequencies [Hz]: |lambda|/(2 pi) of the slower and the faster
+    complex pole pair of the quarter car's state matrix (states x1, v1, x2, v2; road w = 0)."""
+    a = np.array(
+        [
+            [0.0, 1.0, 0.0, 0.0],
+            [-k1 / ms, -b1 / ms, k1 / ms, b1 / ms],
+            [0.0, 0.0, 0.0, 1.0],
+            [k1 / mu, b1 / mu, -(k1 + k2) / mu, -(b1 + b2) / mu],
+        ]
+    )
+    lam = np.linalg.eigvals(a)
+    upper = sorted(lam[lam.imag > 0], key=abs)
+    assert len(upper) == 2  # both modes underdamped on these grids
+    return abs(upper[0]) / (2 * math.pi), abs(upper[1]) / (2 * math.pi)
+
+
+def strip_units(frame: pd.DataFrame) -> pd.DataFrame:
+    return frame.rename(columns=lambda c: c.split(" [")[0])
+
+
+def colours(fig: plt.Figure) -> list[tuple[float, ...]]:
+    """Every face, edge, line and text colour drawn in the figure's axes."""
+    out: list[tuple[float, ...]] = []
+    for ax in fig.axes:
+        for c in ax.collections:
+            out += [tuple(v) for v in np.atleast_2d(c.get_facecolor())]
+            out += [tuple(v) for v in np.atleast_2d(c.get_edgecolor())]
+        out += [to_rgba(line.get_color()) for line in ax.lines]
+        out += [to_rgba(line.get_markerfacecolor()) for line in ax.lines if line.get_marker() not in (None, "None")]
+        out += [to_rgba(t.get_color()) for t in ax.texts]
+    return out
+
+
+def has_red(fig: plt.Figure) -> bool:
+    return any(np.allclose(c[:3], RED[:3]) for c in colours(fig) if len(c) == 4 and c[3] > 0)
+
+
+def by_gid(fig: plt.Figure, gid: str) -> list:
+    return [a for a in fig.axes[0].get_children() if a.get_gid() == gid]
+
+
+# --- fixtures -----------------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def small_grid(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """24 combinations: mu at 2 levels, k1 at 3, b1 at 4 (step road, every wheel lifts off)."""
+    path = tmp_path_factory.mktemp("pc") / "g.parquet"
+    spec = GridSpec.from_strings({"mu": "35,45", "k1": "16000:24000:3", "b1": "1000:1800:4"}, 3)
+    write_grid(spec, path, SolverConfig(t_end=0.5))
+    return path
+
+
+@pytest.fixture(scope="module")
+def freq_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """60 combinations in closed form on an ISO 8608 class C road at 20 m/s: mu 3, k1 4, b1 5."""
+    path = tmp_path_factory.mktemp("pcf") / "f.parquet"
+    physics = Physics(road="iso8608", road_class="C")
+    spec = GridSpec.from_strings(
+        {"mu": "35:45:3", "k1": "16000:24000:4", "b1": "1000:1800:5", "speed": "20"}, 3, physics
+    )
+    frequency.write_frequency(spec, path, command="test")
+    return path
+
+
+@pytest.fixture
+def captured(monkeypatch: pytest.MonkeyPatch) -> list[plt.Figure]:
+    """The figures the CLI saves, kept open for inspection."""
+    figures: list[plt.Figure] = []
+    real_savefig = plt.Figure.savefig
+
+    def save(fig: plt.Figure, path: str | Path, force: bool = False) -> Path:
+        figures.append(fig)
+        real_savefig(fig, path)
+        return Path(path)
+
+    monkeypatch.setattr(plots, "save", save)
+    yield figures
+    for fig in figures:
+        plt.close(fig)
+
+
+def invoke(args: list[str]) -> str:
+    result = runner.invoke(app, args)
+    assert result.exit_code == 0, result.output
+    return result.output
+
+
+# --- plot pareto --------------------------------------------------------------------------------
+
+
+def test_pareto_carpet_has_one_line_per_level_through_the_slice(
+    small_grid: Path, tmp_path: Path, captured: list
+) -> None:
+    df = pd.read_parquet(small_grid)
+    invoke(["plot", "pareto", str(small_grid), "--y", "tire_load_ratio_peak", "--out", str(tmp_path / "p.png")])
+    fig = captured[0]
+    k1_lines, b1_lines = by_gid(fig, "carpet:k1"), by_gid(fig, "carpet:b1")
+    assert len(k1_lines) == 3 and len(b1_lines) == 4  # the grid's levels
+    held = df[df.mu == 45.0]  # the centre level of (35, 45): index 2 // 2
+    for line, k1 in zip(k1_lines, sorted(df.k1.unique()), strict=True):
+        want = held[held.k1 == k1].sort_values("b1")
+        np.testing.assert_array_equal(line.get_xdata(), want.body_acc_rms)
+        np.testing.assert_array_equal(line.get_ydata(), want.tire_load_ratio_peak)
+    for line, b1 in zip(b1_lines, sorted(df.b1.unique()), strict=True):
+        want = held[held.b1 == b1].sort_values("k1", ascending=False)
+        np.testing.assert_array_equal(line.get_xdata(), want.body_acc_rms)
+    carpet_labels = {t.get_text() for t in fig.axes[0].texts if str(t.get_gid()).startswith("carpet-label")}
+    assert carpet_labels == {
+        "k1 = 16000",
+        "20000",
+        "24000",
+        "b1 = 1000",
+        "1270",
+        "1530",
+        "1800",
+    }  # to a tenth of the step
+    assert "at mu = 45 kg" in fig.axes[0].get_title()
+
+
+def test_pareto_labels_points_on_small_grids_only(small_grid: Path, tmp_path: Path, captured: list) -> None:
+    df = pd.read_parquet(small_grid)
+    invoke(["plot", "pareto", str(small_grid), "--out", str(tmp_path / "p.png")])
+    texts = {t.get_text() for t in by_gid(captured[0], "point-label")}
+    assert texts == {f"{r.k1:g}/{r.b1:g}/{r.mu:g}" for r in df.itertuples()}  # one per point, k1/b1/mu
+    assert "points: k1 / b1 / mu [N/m / N*s/m / kg]" in captured[0].axes[0].get_title()
+    rng = np.random.default_rng(3)
+    x, y = rng.random(31), rng.random(31)
+    fig = plots.pareto(x, y, analysis.pareto_mask(x, y), None, "body_acc_rms", "tire_defl_rms", labels=["a"] * 31)
+    assert by_gid(fig, "point-label") == []  # above LABEL_MAX_POINTS: no labels
+    plt.close(fig)
+
+
+def test_pareto_colourbar_for_density_on_large_grids_and_not_on_small() -> None:
+    g = np.linspace(0.0, 1.0, 200)
+    kk, bb = np.meshgrid(g, g)
+    x, y = kk.ravel(), 0.7 * bb.ravel() + 0.3 * kk.ravel()  # a sheared regular grid, 40000 points
+    fig = plots.pareto(x, y, analysis.pareto_mask(x, y), None, "body_acc_rms", "tire_defl_rms")
+    assert len(fig.axes) == 2 and "combinations per hexagon" in fig.axes[1].get_ylabel()
+    (density,) = by_gid(fig, "density")
+    assert isinstance(density.norm, LogNorm)
+    assert density.get_array().sum() == len(x)  # every point in one hexagon
+    # no moire: inside the cloud every hexagon holds about as many points (a 300-bin histogram
+    # of the same points, the earlier view, leaves stripes of empty bins)
+    centres, counts = density.get_offsets(), density.get_array()
+    u, v = centres[:, 0], (centres[:, 1] - 0.3 * centres[:, 0]) / 0.7
+    inner = counts[(u > 0.1) & (u < 0.9) & (v > 0.1) & (v < 0.9)]
+    assert inner.min() > 0.7 * inner.max() and inner.std() / inner.mean() < 0.15
+    old, _, _ = np.histogram2d(x, y, bins=300)
+    assert (old[100:200, 150:200] == 0).mean() > 0.3  # the test can fail: the old bins do show it
+    plt.close(fig)
+    small = plots.pareto(
+        x[:500], y[:500], analysis.pareto_mask(x[:500], y[:500]), None, "body_acc_rms", "tire_defl_rms"
+    )
+    assert len(small.axes) == 1 and by_gid(small, "density") == []
+    plt.close(small)
+
+
+@pytest.mark.parametrize("n", [24, 30_000])
+def test_pareto_red_only_where_some_but_not_all_lift_off(n: int) -> None:
+    rng = np.random.default_rng(n)
+    x, y = rng.random(n), rng.random(n)
+    front = analysis.pareto_mask(x, y)
+    for lifts, sentence in ((np.ones(n, bool), "every one of the"), (np.zeros(n, bool), "no combination lifts")):
+        fig = plots.pareto(x, y, front, lifts, "body_acc_rms", "tire_load_ratio_peak")
+        assert not has_red(fig)
+        assert sentence in fig.axes[0].get_title()
+        plt.close(fig)
+    fig = plots.pareto(x, y, front, x > 0.5, "body_acc_rms", "tire_load_ratio_peak")
+    assert has_red(fig)
+    assert any("lift-off" in t.get_text() for t in fig.legends[0].get_texts())
+    plt.close(fig)
+
+
+@pytest.mark.parametrize("suffix", [".csv", ".parquet"])
+def test_pareto_data_file_equals_a_brute_force_front(small_grid: Path, tmp_path: Path, suffix: str) -> None:
+    data = tmp_path / f"d{suffix}"
+    text = invoke(["plot", "pareto", str(small_grid), "--y", "tire_load_ratio_peak", "--out", str(tmp_path / "p.png"),
+                   "--data", str(data)])  # fmt: skip
+    df = pd.read_parquet(small_grid)
+    got = strip_units(pd.read_csv(data)) if suffix == ".csv" else pd.read_parquet(data)
+    assert list(got.columns) == ["mu", "k1", "b1", "body_acc_rms", "tire_load_ratio_peak", "on_front", "lifts_off"]
+    for c in ("mu", "k1", "b1", "body_acc_rms", "tire_load_ratio_peak", "lifts_off"):
+        np.testing.assert_array_equal(got[c].to_numpy(), df[c].to_numpy(), err_msg=c)
+    want = brute_front(df.body_acc_rms.to_numpy(), df.tire_load_ratio_peak.to_numpy())
+    np.testing.assert_array_equal(got.on_front.to_numpy(dtype=bool), want)
+    assert f"Pareto front: {want.sum()} of 24 combinations" in text
+    if suffix == ".csv":
+        header = data.read_text().splitlines()[0]
+        assert "body_acc_rms [m/s^2]" in header and "k1 [N/m]" in header
+        assert data.read_text().splitlines()[1].endswith(("true", "false"))
+
+
+def test_pareto_data_refused_before_work_without_force(small_grid: Path, tmp_path: Path) -> None:
+    data, fig = tmp_path / "d.csv", tmp_path / "p.png"
+    data.write_text("mine\n")
+    result = runner.invoke(app, ["plot", "pareto", str(small_grid), "--out", str(fig), "--data", str(data)])
+    assert result.exit_code == 2 and "exists" in result.output
+    assert data.read_text() == "mine\n" and not fig.exists()  # nothing done
+    result = runner.invoke(
+        app, ["plot", "pareto", str(small_grid), "--out", str(fig), "--data", str(tmp_path / "d.txt")]
+    )
+    assert result.exit_code == 2 and ".csv or .parquet" in result.output
+    invoke(["plot", "pareto", str(small_grid), "--out", str(fig), "--data", str(data), "--force"])
+    assert data.read_text().startswith("mu [kg],k1 [N/m]")
+
+
+def test_pareto_front_mask_matches_brute_force_with_ties_and_nan() -> None:
+    rng = np.random.default_rng(7)
+    for _ in range(200):
+        n = int(rng.integers(0, 30))
+        x, y = rng.integers(0, 5, n).astype(float), rng.integers(0, 5, n).astype(float)
+        if n:
+            x[rng.integers(0, n)] = np.nan
+        want = brute_front(x, y)  # NaN compares false: never dominates, never kept below
+        want &= ~(np.isnan(x) | np.isnan(y))
+        np.testing.assert_array_equal(analysis.pareto_mask(x, y), want)
+
+
+# --- plot carpet --------------------------------------------------------------------------------
+
+
+def test_carpet_of_a_frequency_file(freq_file: Path, tmp_path: Path, captured: list) -> None:
+    data = tmp_path / "c.parquet"
+    text = invoke(["plot", "carpet", str(freq_file), "--out", str(tmp_path / "c.png"), "--data", str(data)])
+    df = pd.read_parquet(freq_file)
+    fig = captured[0]
+    k1_lines, b1_lines = by_gid(fig, "carpet:k1"), by_gid(fig, "carpet:b1")
+    assert len(k1_lines) == 4 and len(b1_lines) == 5
+    held = df[df.mu == 40.0].sort_values(["k1", "b1"])
+    for line, k1 in zip(k1_lines, sorted(df.k1.unique()), strict=True):
+        np.testing.assert_array_equal(line.get_xdata(), held[held.k1 == k1].body_acc_wk_rms)
+        np.testing.assert_array_equal(line.get_ydata(), held[held.k1 == k1].tire_load_ratio_rms)
+    ax = fig.axes[0]
+    assert ax.get_xlabel() == "weighted body acceleration a_w [m/s^2]"
+    assert ax.get_ylabel() == "RMS dynamic tire load / static load [-]"
+    assert "mu = 40 kg" in ax.get_title() and not has_red(fig)  # no lifts_off column: nothing in red
+    got = pd.read_parquet(data)
+    np.testing.assert_array_equal(got[["mu", "k1", "b1"]].to_numpy(), held[["mu", "k1", "b1"]].to_numpy())
+    np.testing.assert_array_equal(got.body_acc_wk_rms, held.body_acc_wk_rms)
+    want = brute_front(held.body_acc_wk_rms.to_numpy(), held.tire_load_ratio_rms.to_numpy())
+    np.testing.assert_array_equal(got.on_front.to_numpy(), want)  # the slice's own front
+    assert f"Pareto front of the slice: {want.sum()} of 20 points" in text
+    (front,) = by_gid(fig, "pareto-front")
+    assert len(front.get_xdata()) == want.sum()
+
+
+def test_carpet_at_snaps_to_a_level(freq_file: Path, tmp_path: Path) -> None:
+    data = tmp_path / "c.csv"
+    text = invoke(["plot", "carpet", str(freq_file), "--at", "mu=36", "--out", str(tmp_path / "c.png"),
+                   "--data", str(data)])  # fmt: skip
+    assert "nearest grid level used: mu=36 -> 35" in text
+    got = strip_units(pd.read_csv(data))
+    assert len(got) == 20 and (got.mu == 35.0).all()
+
+
+def test_carpet_thins_lines_on_fine_grids_keeping_both_ends() -> None:
+    a, b = np.linspace(1.0, 2.0, 40), np.linspace(10.0, 20.0, 3)
+    x = a[:, None] + 0.01 * b[None, :]
+    y = 1.0 / x
+    fig = plots.carpet(x, y, a, b, ("body_acc_rms", "tire_defl_rms", "k1", "b1"), "t")
+    lines = by_gid(fig, "carpet:k1")
+    assert len(lines) == plots.CARPET_MAX_LINES and len(by_gid(fig, "carpet:b1")) == 3
+    np.testing.assert_array_equal(lines[0].get_xdata(), x[0])
+    np.testing.assert_array_equal(lines[-1].get_xdata(), x[-1])
+    assert any(f"{plots.CARPET_MAX_LINES} of 40 levels" in t.get_text() for t in fig.legends[0].get_texts())
+    plt.close(fig)
+
+
+def test_carpet_refusals(small_grid: Path, freq_file: Path, tmp_path: Path) -> None:
+    result = runner.invoke(app, ["plot", "carpet", str(small_grid), "--out", str(tmp_path / "c.png")])
+    assert result.exit_code == 2 and "--metrics iso2631" in result.output
+    result = runner.invoke(
+        app, ["plot", "carpet", str(freq_file), "--lines", "k1,k2", "--out", str(tmp_path / "c.png")]
+    )
+    assert result.exit_code == 2 and "'k2' was not swept" in result.output
+    result = runner.invoke(app, ["plot", "carpet", str(freq_file), "--at", "k1=2e4", "--out", str(tmp_path / "c.png")])
+    assert result.exit_code == 2 and "already a family of carpet lines" in result.output
+    assert not (tmp_path / "c.png").exists()
+
+
+# --- frequency-only columns in plot surface, plot effects and sensitivity -----------------------
+
+
+@pytest.fixture(scope="module")
+def freq_frame(freq_file: Path) -> pd.DataFrame:
+    """The frequency file's rows with the modes recomputed from numpy.linalg.eigvals."""
+    df = pd.read_parquet(freq_file)
+    modes = [eig_modes(r.ms, r.mu, r.k1, r.k2, r.b1, r.b2) for r in df.itertuples()]
+    df["body_eig"], df["wheel_eig"] = np.array(modes).T
+    return df
+
+
+def test_frequency_modes_equal_eigvals(freq_frame: pd.DataFrame) -> None:
+    np.testing.assert_allclose(freq_frame.body_freq, freq_frame.body_eig, rtol=1e-9)
+    np.testing.assert_allclose(freq_frame.wheel_freq, freq_frame.wheel_eig, rtol=1e-9)
+
+
+def test_surface_of_body_freq_equals_eigvals(
+    freq_file: Path, freq_frame: pd.DataFrame, tmp_path: Path, captured: list
+) -> None:
+    invoke(["plot", "surface", str(freq_file), "--z", "body_freq", "--at", "mu=35", "--out", str(tmp_path / "s.png")])
+    (mesh,) = [c for c in captured[0].axes[0].collections if type(c).__name__ == "QuadMesh"]
+    held = freq_frame[freq_frame.mu == 35.0]
+    want = held.pivot(index="b1", columns="k1", values="body_eig").to_numpy()  # rows follow b1, columns k1
+    np.testing.assert_allclose(np.asarray(mesh.get_array()).reshape(want.shape), want, rtol=1e-9)
+
+
+def test_effects_of_frequency_columns(
+    freq_file: Path, freq_frame: pd.DataFrame, tmp_path: Path, captured: list
+) -> None:
+    invoke(["plot", "effects", str(freq_file), "--metrics", "wheel_freq,lift_off_fraction",
+            "--out", str(tmp_path / "e.png")])  # fmt: skip
+    wheel_ax, lift_ax = captured[0].axes[:2]
+    gaussian = 0.5 * erfc(1.0 / (math.sqrt(2.0) * freq_frame.tire_load_ratio_rms))  # independent of the column
+    for ax, values in ((wheel_ax, freq_frame.wheel_eig), (lift_ax, gaussian)):
+        curves = [line for line in ax.lines if len(line.get_xdata()) > 1]
+        for line, p in zip(curves, ("mu", "k1", "b1"), strict=True):
+            want = values.groupby(freq_frame[p]).mean().to_numpy()
+            np.testing.assert_allclose(line.get_ydata(), want, rtol=1e-9, err_msg=p)
+    # without --metrics a frequency file gets its own default panels (the grid defaults are not in it)
+    invoke(["plot", "effects", str(freq_file), "--out", str(tmp_path / "e2.png")])
+    ylabels = [ax.get_ylabel() for ax in captured[1].axes if ax.get_visible()]
+    assert len(ylabels) == len(analysis.FREQUENCY_EFFECT_METRICS)
+    assert ylabels[0] == "body mode frequency [Hz]"
+
+
+def test_sensitivity_of_frequency_columns(freq_file: Path, freq_frame: pd.DataFrame) -> None:
+    text = invoke(["sensitivity", str(freq_file), "--metrics", "body_freq,wheel_freq", "--format", "json"])
+    rows = {(r["metric"], r["parameter"]): r for r in json.loads(text)}
+    assert len(rows) == 6
+    for metric, column in (("body_freq", "body_eig"), ("wheel_freq", "wheel_eig")):
+        values = freq_frame[column]
+        for p in ("mu", "k1", "b1"):
+            means = values.groupby(freq_frame[p]).mean()
+            row = rows[(metric, p)]
+            assert row["first_order"] == pytest.approx(means.var(ddof=0) / values.var(ddof=0), rel=1e-9)
+            assert row["main_effect_low"] == pytest.approx(means.iloc[0], rel=1e-9)
+            assert row["main_effect_high"] == pytest.approx(means.iloc[-1], rel=1e-9)
+    # k1 sets the body mode, mu the wheel mode
+    assert rows[("body_freq", "k1")]["first_order"] > 0.9 and rows[("wheel_freq", "mu")]["first_order"] > 0.9
