@@ -2,8 +2,11 @@
 
 Reads result files through ``store``, computes, returns pyarrow tables and plain dicts; it
 never integrates (``grid``) and never draws (``plots``).  Memory stays bounded whatever the
-file's size: a query streams row groups through DuckDB and hands its result on in batches,
-and sensitivity reads one metric column at a time.
+file's size: a query streams row groups through DuckDB and hands its result on in batches;
+sensitivity, main effects and the report's optima stream the rows in blocks and keep only the
+sums of the exact ANOVA (``stream_sums``: 16 * sum_i N / n_i bytes per metric for N rows and
+n_i levels of axis i); a surface reads only its slice (``load_slice``).  ``load_grid``'s arrays
+(one whole column on access) are for grids that fit in memory.
 
 A query's ``where`` is user text, treated as data: DuckDB's parser turns it into a tree, every
 node of which must be one of a short list of expression kinds over the file's own columns
@@ -615,17 +618,27 @@ class GridArrays:
     metrics: Mapping[str, np.ndarray]  # each of shape tuple(len(levels[p]) for p in swept), read on access
 
 
+def _check_order_batch(
+    path: Path, layout: GridLayout, start: int, columns: Sequence[np.ndarray], rows: np.ndarray | None = None
+) -> None:
+    """Each swept column of one batch (rows ``start ...``) equals its axis at the levels the row
+    index gives in row-major grid order."""
+    if rows is None:
+        rows = np.arange(start, start + len(columns[0]), dtype=np.int64)
+    for i, name in enumerate(layout.swept):
+        want = layout.levels[name][layout.level_index(rows, i)]
+        if not np.array_equal(columns[i], want):
+            raise ParameterError(f"{path}: column {name} is not in full-factorial grid order")
+
+
 def _check_grid_order(path: Path, swept: Sequence[str], axes: Mapping[str, np.ndarray], shape: tuple[int, ...]) -> None:
     """Each swept column equals its axis repeated in row-major grid order, batch by batch (the
     full-size index grids are never built)."""
-    strides = [math.prod(shape[i + 1 :]) for i in range(len(shape))]
+    layout = GridLayout(tuple(swept), {n: np.asarray(axes[n]) for n in swept}, {}, tuple(shape))
     start = 0
     for batch in store.iter_batches(path, list(swept)):
-        index = np.arange(start, start + batch.num_rows, dtype=np.int64)
-        for i, name in enumerate(swept):
-            want = axes[name][(index // strides[i]) % shape[i]]
-            if not np.array_equal(batch.column(i).to_numpy(zero_copy_only=False), want):
-                raise ParameterError(f"{path}: column {name} is not in full-factorial grid order")
+        columns = [batch.column(i).to_numpy(zero_copy_only=False) for i in range(len(swept))]
+        _check_order_batch(path, layout, start, columns)
         start += batch.num_rows
 
 
@@ -636,9 +649,50 @@ def file_metrics(path: str | Path) -> tuple[str, ...]:
     return tuple(m for m in SENSITIVITY_METRICS if m in names)
 
 
-def load_grid(path: str | Path, metrics: Sequence[str] | None = None) -> GridArrays:
-    """A full-factorial grid file as grid-shaped arrays, checking that its rows are the grid its
-    metadata describes; the metrics are read when asked for, one column at a time."""
+@dataclass(frozen=True)
+class GridLayout:
+    """Where each row of a full-factorial grid file sits: rows are in row-major (C) order over
+    the swept axes, so a row index gives its level indices by arithmetic."""
+
+    swept: tuple[str, ...]  # swept parameter names, in grid order
+    levels: dict[str, np.ndarray]  # values of each swept parameter
+    fixed: dict[str, float]  # parameters held at one value
+    shape: tuple[int, ...]  # levels per swept axis
+
+    @property
+    def rows(self) -> int:
+        return math.prod(self.shape)
+
+    def stride(self, i: int) -> int:
+        """Rows between neighbouring levels of axis ``i``."""
+        return math.prod(self.shape[i + 1 :])
+
+    def level_index(self, rows: np.ndarray, i: int) -> np.ndarray:
+        """Level index of axis ``i`` of each row."""
+        return (rows // self.stride(i)) % self.shape[i]
+
+    def cell_index(self, rows: np.ndarray, i: int) -> np.ndarray:
+        """Index, in ``[0, rows / shape[i])``, of each row's levels of all the other axes (its
+        cell for axis ``i``: the rows that differ from it in axis ``i`` only)."""
+        s = self.stride(i)
+        return (rows // (self.shape[i] * s)) * s + rows % s
+
+    def row(self, index: Sequence[int]) -> int:
+        """Row of the grid point with these level indices."""
+        return sum(int(k) * self.stride(i) for i, k in enumerate(index))
+
+    def combination(self, row: int) -> dict[str, float]:
+        """The swept parameters' values at ``row``."""
+        return {p: float(self.levels[p][(row // self.stride(i)) % self.shape[i]]) for i, p in enumerate(self.swept)}
+
+    def grid_arrays(self, metrics: Mapping[str, Any]) -> GridArrays:
+        return GridArrays(swept=self.swept, levels=dict(self.levels), fixed=dict(self.fixed), metrics=metrics)
+
+
+def grid_layout(path: str | Path, metrics: Sequence[str] = ()) -> GridLayout:
+    """The layout of a full-factorial grid file or dataset from its metadata and footers only
+    (nothing else is read): its axes, the columns ``metrics`` checked to exist, and its row
+    count checked against the axes."""
     path = Path(path)
     run = store.read_run(path)
     names = store.axis_order(run)
@@ -647,23 +701,40 @@ def load_grid(path: str | Path, metrics: Sequence[str] | None = None) -> GridArr
     if not swept:
         raise ParameterError(f"{path}: no parameter was swept; nothing to compare")
     shape = tuple(len(axes[n]) for n in swept)
-    metrics = file_metrics(path) if metrics is None else metrics
     _known_columns(store.read_schema(path).names, [*swept, *metrics])
     n_rows = math.prod(shape)
     rows = store.count_rows(path)
     if rows != n_rows:
         raise ParameterError(f"{path}: {rows} rows, but its axes describe {n_rows}")
-    _check_grid_order(path, swept, axes, shape)
-    return GridArrays(
-        swept=swept,
-        levels={n: axes[n] for n in swept},
-        fixed={n: float(axes[n][0]) for n in names if n not in swept},
-        metrics=_MetricColumns(path, metrics, shape),
-    )
+    fixed = {n: float(axes[n][0]) for n in names if n not in swept}
+    return GridLayout(swept, {n: axes[n] for n in swept}, fixed, shape)
 
 
-def main_effects(y: np.ndarray) -> list[np.ndarray]:
-    """Mean of ``y`` at each level of each axis, averaged over all the other axes."""
+def load_grid(path: str | Path, metrics: Sequence[str] | None = None) -> GridArrays:
+    """A full-factorial grid file as grid-shaped arrays, checking that its rows are the grid its
+    metadata describes; the metrics are read when asked for, one column at a time (8 bytes a
+    row each: for files that fit; ``stream_sums`` and ``load_slice`` never hold a column)."""
+    path = Path(path)
+    metrics = file_metrics(path) if metrics is None else metrics
+    layout = grid_layout(path, metrics)
+    _check_grid_order(path, layout.swept, layout.levels, layout.shape)
+    return layout.grid_arrays(_MetricColumns(path, metrics, layout.shape))
+
+
+@dataclass(frozen=True)
+class MainEffects:
+    """Main-effect curves computed already (by a streamed pass, ``stream_sums``): one array of
+    means per swept axis.  ``main_effects`` returns them as they are, so a ``GridArrays`` holding
+    these instead of arrays draws ``plots.effects`` without a metric column in memory."""
+
+    curves: tuple[np.ndarray, ...]
+
+
+def main_effects(y: np.ndarray | MainEffects) -> list[np.ndarray]:
+    """Mean of ``y`` at each level of each axis, averaged over all the other axes (``y`` of grid
+    shape, or the ``MainEffects`` of a streamed pass, returned as they are)."""
+    if isinstance(y, MainEffects):
+        return list(y.curves)
     return [y.mean(axis=tuple(j for j in range(y.ndim) if j != i)) for i in range(y.ndim)]
 
 
@@ -673,6 +744,7 @@ def variance_indices(y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     On a full-factorial grid with equal weights the ANOVA (Hoeffding) decomposition is finite
     and exact, so the indices carry no sampling noise: S_i = Var(E[y | x_i]) / Var(y) and
     S_Ti = E[Var(y | x_~i)] / Var(y), with every expectation a plain mean over the grid.
+    In memory (the test oracle and small grids); ``MetricSums.indices`` is the streamed twin.
     """
     var = y.var()
     if var == 0.0:
@@ -683,11 +755,12 @@ def variance_indices(y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return first, total
 
 
-def centre_elasticities(y: np.ndarray, levels: Sequence[np.ndarray]) -> np.ndarray:
+def centre_elasticities(y: Any, levels: Sequence[np.ndarray]) -> np.ndarray:
     """d ln y / d ln p for each axis at the grid centre (level n//2 of every axis), by a
-    central difference over its neighbouring levels (one-sided at an edge); NaN where y <= 0."""
+    central difference over its neighbouring levels (one-sided at an edge); NaN where y <= 0.
+    ``y`` is indexed by level-index tuples only (an array, or the points a streamed pass kept)."""
     centre = tuple(len(v) // 2 for v in levels)
-    out = np.full(y.ndim, np.nan)
+    out = np.full(len(levels), np.nan)
     for i, values in enumerate(levels):
         lo = max(centre[i] - 1, 0)
         hi = min(centre[i] + 1, len(values) - 1)
@@ -700,45 +773,337 @@ def centre_elasticities(y: np.ndarray, levels: Sequence[np.ndarray]) -> np.ndarr
     return out
 
 
-def sensitivity(path: str | Path, metrics: Sequence[str] | None = None) -> pa.Table:
-    """Per metric and swept parameter: first-order and total variance indices (exact on the
-    grid), the main effect's range, and the elasticity at the grid centre.
+def _elasticity_points(shape: Sequence[int]) -> list[tuple[int, ...]]:
+    """The grid points ``centre_elasticities`` reads: the centre and its neighbours per axis."""
+    centre = tuple(n // 2 for n in shape)
+    points = {centre}
+    for i, n in enumerate(shape):
+        for k in (max(centre[i] - 1, 0), min(centre[i] + 1, n - 1)):
+            points.add(centre[:i] + (k,) + centre[i + 1 :])
+    return sorted(points)
 
-    One metric column is in memory at a time (8 bytes a row, plus numpy's temporaries of the
-    same size while a variance is taken).
+
+# --- out of core: the exact ANOVA of a full-factorial grid from sums gathered batch by batch ------
+
+STREAM_BATCH_ROWS = 1 << 16  # rows per batch streamed through the sums (one row group of a grid file)
+# [bytes] per-cell sums (``MetricSums.within``) one pass may hold: 16 * sum_i N / n_i per metric;
+# metrics beyond it are summed in further passes over the file (each reads only its own columns).
+ACCUMULATOR_BYTES = 768 << 20
+
+
+@dataclass
+class MetricSums:
+    """What a streamed pass keeps of one metric y over a full-factorial grid of N rows: enough
+    for its exact ANOVA, main effects, centre elasticities and optimum.
+
+    Every sum is of y - c with c the metric's value in row 0 (variances do not depend on the
+    shift, and it keeps E[(y - c)^2] - E[y - c]^2 from cancelling).
+    """
+
+    name: str
+    rows: int  # N
+    shift: float  # c [unit of the metric]
+    total: float  # sum of (y - c) over all rows
+    square: float  # sum of (y - c)^2 over all rows
+    level_sums: list[np.ndarray]  # per axis i, shape (n_i,): sum of (y - c) over the rows at each level
+    within: np.ndarray | None  # per axis i: sum over rows of (y - mean of its cell)^2 (cell: GridLayout.cell_index)
+    points: dict[tuple[int, ...], float]  # y at the grid points centre_elasticities reads
+    finite: bool  # no NaN or infinity anywhere
+    best: float = math.nan  # smallest value (NaN: none), and its row
+    best_row: int = -1
+    best_ground: float = math.nan  # smallest value among rows that keep the ground (lifts_off false)
+    best_ground_row: int = -1
+
+    def main_effects(self) -> MainEffects:
+        return MainEffects(tuple(self.shift + s / (self.rows / len(s)) for s in self.level_sums))
+
+    def variance(self) -> float:
+        """Var(y) over the grid (population variance)."""
+        mean = self.total / self.rows
+        return max(self.square / self.rows - mean * mean, 0.0)
+
+    def indices(self) -> tuple[np.ndarray, np.ndarray]:
+        """First-order and total indices, as ``variance_indices`` of the whole array: S_i =
+        Var(E[y | x_i]) / Var(y) from the level sums, S_Ti = E[Var(y | x_~i)] / Var(y) from the
+        within-cell sums of squares; NaN where y is not finite everywhere."""
+        d = len(self.level_sums)
+        if not self.finite or self.within is None:
+            return np.full(d, np.nan), np.full(d, np.nan)
+        var = self.variance()
+        if var == 0.0:
+            return np.zeros(d), np.zeros(d)
+        first = np.array([np.var(s / (self.rows / len(s))) for s in self.level_sums]) / var
+        total = np.maximum(self.within, 0.0) / self.rows / var
+        return first, total
+
+
+LEVEL_RUN = 1024  # rows summed in plain order per level sum; the runs' sums are then added pairwise
+
+
+class _Compensated:
+    """A running sum (of floats, or of arrays elementwise) with Neumaier's compensation: its
+    error stays at a few roundings whatever the number of terms, where a plain running sum
+    gains one rounding per term."""
+
+    def __init__(self, shape: int | tuple[int, ...] = ()) -> None:
+        self.sum = np.zeros(shape)
+        self.err = np.zeros(shape)
+
+    def add(self, x: Any) -> None:
+        t = self.sum + x
+        self.err += np.where(np.abs(self.sum) >= np.abs(x), (self.sum - t) + x, (x - t) + self.sum)
+        self.sum = t
+
+    @property
+    def value(self) -> np.ndarray:
+        return self.sum + self.err
+
+
+def _level_sums(bins: np.ndarray, runs: int, n: int, z: np.ndarray) -> np.ndarray:
+    """Sum of ``z`` at each of ``n`` levels; ``bins`` is run * n + level, so each level's
+    rows are summed in runs of ``LEVEL_RUN`` rows (np.bincount adds in plain order, and a plain
+    sum of 65,536 equal values is off by about 65,536 roundings) and the runs pairwise."""
+    part = np.bincount(bins, weights=z, minlength=runs * n).reshape(runs, n)
+    return np.ascontiguousarray(part.T).sum(axis=1)
+
+
+class _Sums:
+    """The running sums of one metric during a pass (``MetricSums`` when finished)."""
+
+    def __init__(self, name: str, shape: tuple[int, ...], totals: bool, points: Sequence[tuple[int, ...]]) -> None:
+        self.name = name
+        self.shape = shape
+        self.totals = totals
+        self.shift = math.nan
+        self.total = _Compensated()
+        self.square = _Compensated()
+        self.finite = True
+        self.level_sums = [_Compensated(n) for n in shape]
+        rows = math.prod(shape)
+        # per axis: the first value of each cell (its level-0 row, read before the others), and
+        # the sums of y minus it over the cell and of its square over all rows
+        self.cell_shift = [np.zeros(rows // n) for n in shape] if totals else []
+        self.cell_sum = [np.zeros(rows // n) for n in shape] if totals else []
+        self.cell_square = [_Compensated() for _ in shape]
+        self.want = {point: None for point in points}
+        self.points: dict[tuple[int, ...], float] = {}
+        self.best, self.best_row, self.best_ground, self.best_ground_row = math.inf, -1, math.inf, -1
+
+    def add(
+        self,
+        y: np.ndarray,
+        start: int,
+        levels: list[tuple[np.ndarray, int]],
+        cells: list[tuple],
+        optimum: bool,
+        lifts: np.ndarray | None,
+    ) -> None:
+        if start == 0:
+            self.shift = float(y[0])
+        if self.finite and not np.isfinite(y).all():
+            self.finite = False
+            self.cell_shift, self.cell_sum = [], []  # the indices are NaN now: stop summing for them
+        z = y - self.shift
+        self.total.add(z.sum())
+        self.square.add(np.square(z).sum())
+        for i, n in enumerate(self.shape):
+            self.level_sums[i].add(_level_sums(*levels[i], n, z))
+        if self.totals and self.finite:
+            for i, (cell, low, rel, span, first) in enumerate(cells):
+                shift = self.cell_shift[i]
+                shift[cell[first]] = y[first]
+                d = y - shift[cell]
+                self.cell_square[i].add(np.square(d).sum())
+                self.cell_sum[i][low : low + span] += np.bincount(rel, weights=d, minlength=span)
+        if optimum:  # the optimum, and the optimum among rows that keep the ground
+            safe = np.where(np.isnan(y), np.inf, y)
+            j = int(np.argmin(safe))
+            if safe[j] < self.best:
+                self.best, self.best_row = float(safe[j]), start + j
+            ground = safe if lifts is None else np.where(lifts, np.inf, safe)
+            j = int(np.argmin(ground))
+            if ground[j] < self.best_ground:
+                self.best_ground, self.best_ground_row = float(ground[j]), start + j
+
+    def finish(self) -> MetricSums:
+        within = None
+        if self.totals and self.finite:
+            within = np.array(
+                [
+                    float(sq.value) - float(np.square(s).sum()) / n
+                    for sq, s, n in zip(self.cell_square, self.cell_sum, self.shape, strict=True)
+                ]
+            )
+        best = (self.best, self.best_row) if math.isfinite(self.best) else (math.nan, -1)
+        ground = (self.best_ground, self.best_ground_row) if math.isfinite(self.best_ground) else (math.nan, -1)
+        return MetricSums(
+            self.name,
+            math.prod(self.shape),
+            self.shift,
+            float(self.total.value),
+            float(self.square.value),
+            [s.value for s in self.level_sums],
+            within,
+            self.points,
+            self.finite,
+            *best,
+            *ground,
+        )
+
+
+@dataclass
+class GridSums:
+    """A streamed pass over a grid file or dataset: its layout, each metric's ``MetricSums``,
+    and the lift-off count per level of each swept axis (when asked for)."""
+
+    layout: GridLayout
+    metrics: dict[str, MetricSums]
+    lifts_off: int = 0  # rows that lift off
+    lift_levels: list[np.ndarray] | None = None  # per axis i, shape (n_i,): rows lifting off at each level
+
+
+def pass_groups(shape: Sequence[int], metrics: Sequence[str], totals: bool) -> list[tuple[str, ...]]:
+    """Metrics summed together in each pass: as many as fit in ``ACCUMULATOR_BYTES`` (at least one)."""
+    per_metric = 16 * sum(math.prod(shape) // n for n in shape) if totals else 0
+    k = max(1, ACCUMULATOR_BYTES // per_metric) if per_metric else max(1, len(metrics))
+    return [tuple(metrics[j : j + k]) for j in range(0, len(metrics), k)] or [()]
+
+
+def stream_sums(
+    path: str | Path,
+    metrics: Sequence[str],
+    *,
+    totals: bool = True,
+    optimum: bool = False,
+    batch_rows: int = STREAM_BATCH_ROWS,
+) -> GridSums:
+    """Sums for the exact ANOVA of a full-factorial grid file or dataset, read batch by batch.
+
+    Rows are in row-major order over the swept axes (``GridLayout``), so each row's level of axis
+    i and its cell for axis i (its levels of all the other axes) follow from its index; the grid
+    order is checked against the swept columns on the way (first pass).
+
+    Parameters
+    ----------
+    path : str or Path
+        A grid file or a dataset folder.
+    metrics : sequence of str
+        Metric columns to sum.
+    totals : bool
+        Also gather the within-cell sums of squares the total indices need.
+    optimum : bool
+        Also find each metric's smallest value (and among rows that keep the ground), and count
+        lift-off per level of each axis (reads ``lifts_off``).
+    batch_rows : int
+        Rows read per batch.
 
     Returns
     -------
-    table : pyarrow.Table
-        One row per (metric, parameter); metrics with NaN values (settling never reached
-        somewhere) get NaN indices.
+    sums : GridSums
+
+    Notes
+    -----
+    Memory, for N rows and n_i levels of swept axis i: with ``totals``, 16 * sum_i N / n_i bytes
+    per metric summed in one pass (a first value and a sum per cell and axis), the metrics split
+    into passes so that a pass holds at most ``ACCUMULATOR_BYTES`` (one metric at least); without
+    it 8 * sum_i n_i bytes per metric.  Beside that, one batch of the columns read and a few
+    int64 arrays of ``batch_rows`` per axis.  No metric column is ever held whole (8 N bytes).
     """
+    path = Path(path)
+    layout = grid_layout(path, metrics)
+    shape = layout.shape
+    d = len(shape)
+    points = _elasticity_points(shape)
+    point_rows = {layout.row(p): p for p in points}
+    names = store.read_schema(path).names
+    counting = optimum and "lifts_off" in names
+    result = GridSums(layout, {}, 0, [np.zeros(n, dtype=np.int64) for n in shape] if counting else None)
+    for number, group in enumerate(pass_groups(shape, list(metrics), totals)):
+        first_pass = number == 0
+        extra = [*layout.swept] if first_pass else []
+        flags = ["lifts_off"] if counting else []
+        columns = [*extra, *flags, *group]
+        if not columns:
+            break
+        sums = {m: _Sums(m, shape, totals, points) for m in group}
+        start = 0
+        for values in _row_blocks(path, columns, batch_rows):
+            stop = start + len(values[0])
+            if stop > layout.rows:
+                raise ParameterError(f"{path}: damaged file: more rows than its footer says")
+            rows = np.arange(start, stop, dtype=np.int64)
+            if first_pass:
+                _check_order_batch(path, layout, start, values[:d], rows)
+            levels = [layout.level_index(rows, i) for i in range(d)]
+            run = np.arange(stop - start, dtype=np.int64) // LEVEL_RUN
+            runs = int(run[-1]) + 1
+            level_bins = [(run * shape[i] + levels[i], runs) for i in range(d)]
+            cells = []
+            if totals:
+                for i in range(d):
+                    cell = layout.cell_index(rows, i)
+                    low = int(cell.min())
+                    cells.append((cell, low, cell - low, int(cell.max()) - low + 1, levels[i] == 0))
+            lifts = values[len(extra)].astype(bool) if flags else None
+            if lifts is not None and first_pass:
+                result.lifts_off += int(np.count_nonzero(lifts))
+                for i in range(d):
+                    result.lift_levels[i] += np.bincount(levels[i][lifts], minlength=shape[i])
+            here = [(r, p) for r, p in point_rows.items() if start <= r < stop]
+            for j, m in enumerate(group):
+                y = np.asarray(values[len(extra) + len(flags) + j], dtype=np.float64)
+                sums[m].add(y, start, level_bins, cells, optimum, lifts)
+                for r, p in here:
+                    sums[m].points[p] = float(y[r - start])
+            start = stop
+        if start != layout.rows:
+            raise ParameterError(f"{path}: damaged file: its footer says {layout.rows} rows, the columns have {start}")
+        for m in group:
+            result.metrics[m] = sums[m].finish()
+            del sums[m]
+    return result
+
+
+def _row_blocks(path: Path, columns: Sequence[str], block_rows: int) -> Iterator[list[np.ndarray]]:
+    """The ``columns`` as numpy arrays in blocks of exactly ``block_rows`` rows (the last one
+    shorter), whatever the row groups and partitions: the sums of ``stream_sums`` are then the
+    same to the bit for a file and a dataset of the same grid."""
+    pending: list[list[np.ndarray]] = [[] for _ in columns]
+    have = 0
+    for batch in store.iter_batches(path, columns, block_rows):
+        for j in range(len(columns)):
+            pending[j].append(batch.column(j).to_numpy(zero_copy_only=False))
+        have += batch.num_rows
+        while have >= block_rows:
+            joined = [np.concatenate(p) if len(p) > 1 else p[0] for p in pending]
+            yield [c[:block_rows] for c in joined]
+            pending = [[c[block_rows:]] for c in joined]
+            have -= block_rows
+    if have:
+        yield [np.concatenate(p) if len(p) > 1 else p[0] for p in pending]
+
+
+def _chosen_metrics(path: str | Path, metrics: Sequence[str] | None) -> tuple[str, ...]:
     chosen = tuple(metrics) if metrics else file_metrics(path)
     for m in chosen:
         if m not in SENSITIVITY_METRICS:
             raise ParameterError(f"{m!r} is not a metric sensitivity covers: {', '.join(SENSITIVITY_METRICS)}")
-    grid = load_grid(path, chosen)
-    levels = [grid.levels[p] for p in grid.swept]
+    return chosen
+
+
+def sensitivity_table(sums: GridSums) -> pa.Table:
+    """The ``sensitivity`` table from the sums of a streamed pass."""
+    layout = sums.layout
+    levels = [layout.levels[p] for p in layout.swept]
     rows: dict[str, list] = {
         k: []
-        for k in (
-            "metric",
-            "parameter",
-            "first_order",
-            "total",
-            "main_effect_low",
-            "main_effect_high",
-            "elasticity",
-        )
+        for k in ("metric", "parameter", "first_order", "total", "main_effect_low", "main_effect_high", "elasticity")
     }
-    for m in chosen:
-        y = grid.metrics[m]
-        finite = bool(np.isfinite(y).all())
-        first, total = variance_indices(y) if finite else (np.full(y.ndim, np.nan),) * 2
-        effects = main_effects(y)
-        elastic = centre_elasticities(y, levels) if finite else np.full(y.ndim, np.nan)
-        del y
-        for i, p in enumerate(grid.swept):
+    for m, s in sums.metrics.items():
+        first, total = s.indices()
+        effects = s.main_effects().curves
+        elastic = centre_elasticities(s.points, levels) if s.finite else np.full(len(levels), np.nan)
+        for i, p in enumerate(layout.swept):
             rows["metric"].append(m)
             rows["parameter"].append(p)
             rows["first_order"].append(float(first[i]))
@@ -749,23 +1114,150 @@ def sensitivity(path: str | Path, metrics: Sequence[str] | None = None) -> pa.Ta
     return pa.table(rows)
 
 
+def sensitivity(path: str | Path, metrics: Sequence[str] | None = None) -> pa.Table:
+    """Per metric and swept parameter: first-order and total variance indices (exact on the
+    grid), the main effect's range, and the elasticity at the grid centre.
+
+    Out of core: the file or dataset is streamed in batches (``stream_sums``), never a metric
+    column held.  Memory for N rows and n_i levels of swept axis i: at most
+    max(``ACCUMULATOR_BYTES``, 16 * sum_i N / n_i) bytes of sums plus one batch (4 axes of 100
+    levels, N = 10^8: 64 MB per metric, all eleven basic metrics in one pass).
+
+    Returns
+    -------
+    table : pyarrow.Table
+        One row per (metric, parameter); metrics with NaN values (settling never reached
+        somewhere) get NaN indices.
+    """
+    chosen = _chosen_metrics(path, metrics)
+    return sensitivity_table(stream_sums(path, chosen, totals=True))
+
+
 def main_effect_curves(path: str | Path, metrics: Sequence[str] | None = None) -> pa.Table:
     """Main-effect curves as a long table: per metric, swept parameter and level, the mean of
-    the metric over all the other swept parameters at that level (one metric column in
-    memory at a time)."""
+    the metric over all the other swept parameters at that level.  One streamed pass of level
+    sums (8 * sum_i n_i bytes per metric beside one batch; no column held)."""
     chosen = tuple(metrics) if metrics else file_metrics(path)
     for m in chosen:
         require_metric(m)
-    grid = load_grid(path, chosen)
+    sums = stream_sums(path, chosen, totals=False)
+    layout = sums.layout
     rows: dict[str, list] = {"metric": [], "parameter": [], "level": [], "mean": []}
     for m in chosen:
-        for p, curve in zip(grid.swept, main_effects(grid.metrics[m]), strict=True):
-            for level, mean in zip(grid.levels[p], curve, strict=True):
+        for p, curve in zip(layout.swept, sums.metrics[m].main_effects().curves, strict=True):
+            for level, mean in zip(layout.levels[p], curve, strict=True):
                 rows["metric"].append(m)
                 rows["parameter"].append(p)
                 rows["level"].append(float(level))
                 rows["mean"].append(float(mean))
     return pa.table(rows)
+
+
+def load_effects(path: str | Path, metrics: Sequence[str]) -> GridArrays:
+    """A ``GridArrays`` whose metrics are ``MainEffects`` from one streamed pass of level sums:
+    what ``plots.effects`` draws, with no metric column in memory."""
+    for m in metrics:
+        require_metric(m)
+    sums = stream_sums(path, metrics, totals=False)
+    return sums.layout.grid_arrays({m: sums.metrics[m].main_effects() for m in metrics})
+
+
+SLICE_EXTRA = "tire_load_ratio_peak"  # read beside the drawn metric when the file has it (lift-off contour)
+
+
+class SlicedMetric:
+    """One metric of a slice read by ``load_slice``: indexed like the whole grid-shaped array,
+    but only at the slice (the held axes at their levels, x and y whole), which gives the
+    (n_a, n_b) array in file order."""
+
+    def __init__(self, values: np.ndarray, index: tuple[int | slice, ...]) -> None:
+        self.values = values
+        self.index = index
+        self.ndim = len(index)
+
+    def __getitem__(self, index: Any) -> np.ndarray:
+        key = index if isinstance(index, tuple) else (index,)
+        same = len(key) == self.ndim and all(
+            (k == slice(None)) if isinstance(w, slice) else (not isinstance(k, slice) and int(k) == w)
+            for k, w in zip(key, self.index, strict=False)
+        )
+        if not same:
+            raise ParameterError("this metric was read for one slice of the grid only (analysis.load_slice)")
+        return self.values
+
+
+def load_slice(path: str | Path, x: str, y: str, metrics: Sequence[str], at: Mapping[str, float]) -> GridArrays:
+    """The x-y slice of a grid file or dataset, the other swept axes held at the levels ``at``
+    (a held axis not in ``at`` at its middle level, the ((n - 1) // 2)-th of its sorted levels):
+    only those rows and only the columns x, y, ``metrics`` (and ``SLICE_EXTRA`` if present) are
+    read, row groups outside the slice skipped by their statistics (pyarrow.dataset with a
+    filter on the held axes).
+
+    Returns
+    -------
+    grid : GridArrays
+        The file's swept axes, levels and fixed values; each metric a ``SlicedMetric`` that gives
+        the (n_a, n_b) slice (a, b = x, y in file order) when indexed at it, as ``plots.surface``
+        does.  Memory: the slice, n_x * n_y rows of the columns read.
+    """
+    import pyarrow.compute as pc
+    import pyarrow.dataset as ds
+    import pyarrow.fs
+
+    path = Path(path)
+    layout = grid_layout(path, [*metrics])
+    for name in (x, y):
+        if name not in layout.swept:
+            raise ParameterError(f"{name!r} was not swept in this file; swept: {', '.join(layout.swept)}")
+    if x == y:
+        raise ParameterError("--x and --y must be different parameters")
+    held: dict[str, float] = {}
+    index: list[int | slice] = []
+    for p in layout.swept:
+        values = layout.levels[p]
+        if p in (x, y):
+            index.append(slice(None))
+            continue
+        value = float(at[p]) if p in at else float(np.sort(values)[(len(values) - 1) // 2])
+        hits = np.flatnonzero(values == value)
+        if not hits.size:
+            raise ParameterError(f"{p} = {value:g} is not a level of this grid; snap it with nearest_levels first")
+        held[p] = value
+        index.append(int(hits[0]))
+    names = store.read_schema(path).names
+    read = [*dict.fromkeys([*metrics, *([SLICE_EXTRA] if SLICE_EXTRA in names else [])])]
+    a, b = (x, y) if layout.swept.index(x) < layout.swept.index(y) else (y, x)
+    files = [str(p) for p in store.dataset_parts(path)] if path.is_dir() else [str(path)]
+    source = ds.dataset(files, format="parquet", filesystem=pyarrow.fs.LocalFileSystem())
+    condition = None
+    for p, value in held.items():
+        term = pc.field(p) == value
+        condition = term if condition is None else condition & term
+    try:
+        table = source.to_table(columns=[a, b, *read], filter=condition)
+    except (pa.ArrowException, OSError) as err:
+        raise ParameterError(f"{path}: damaged file, reading it failed ({_one_line(err)})") from None
+    shape = (len(layout.levels[a]), len(layout.levels[b]))
+    if table.num_rows != shape[0] * shape[1]:
+        raise ParameterError(f"{path}: the slice has {table.num_rows} rows, its axes describe {shape[0] * shape[1]}")
+    position = []
+    for p in (a, b):  # each row's level index of a and b, from its values (in whatever order they came)
+        values = layout.levels[p]
+        order = np.argsort(values, kind="stable")
+        got = table[p].to_numpy()
+        k = np.clip(np.searchsorted(values[order], got), 0, len(values) - 1)
+        if not np.array_equal(values[order][k], got):
+            raise ParameterError(f"{path}: column {p} holds values that are not its levels")
+        position.append(order[k])
+    flat = position[0] * shape[1] + position[1]
+    if not np.array_equal(np.sort(flat), np.arange(len(flat))):
+        raise ParameterError(f"{path}: the slice is not a full grid of {a} and {b}")
+    arrays = {}
+    for m in read:
+        out = np.empty(len(flat))
+        out[flat] = table[m].to_numpy(zero_copy_only=False)
+        arrays[m] = SlicedMetric(out.reshape(shape), tuple(index))
+    return layout.grid_arrays(arrays)
 
 
 def pareto_mask(x: np.ndarray, y: np.ndarray) -> np.ndarray:

@@ -965,7 +965,7 @@ def plot_surface(
         plots = _plots()
         ratio = plots.LIFT_METRIC
         lift = [ratio] if z != ratio and ratio in analysis.file_metrics(file) else []
-        grid = analysis.load_grid(file, [z, *lift])  # the load ratio draws the lift-off boundary
+        grid = analysis.grid_layout(file, [z, *lift])  # the load ratio draws the lift-off boundary
         for name in (x, y):
             if name not in grid.swept:
                 raise ParameterError(f"{name!r} was not swept in this file; swept: {', '.join(grid.swept)}")
@@ -977,7 +977,7 @@ def plot_surface(
         number = plots.number
         moved = [f"{p}={number(wanted[p])} -> {number(chosen[p])}" for p in wanted if wanted[p] != chosen[p]]
         note = ("nearest grid level used: " + ", ".join(moved)) if moved else ""
-        fig = plots.surface(grid, x, y, z, chosen, note)
+        fig = plots.surface(analysis.load_slice(file, x, y, [z, *lift], chosen), x, y, z, chosen, note)
         _finish_plot(fig, path, force)
         if note:
             typer.echo(note)
@@ -1007,7 +1007,7 @@ def plot_effects(
             analysis.require_metric(m, "--metrics")
         path = out or Path("effects.png")
         _check_figure(path, force)
-        grid = analysis.load_grid(file, chosen)
+        grid = analysis.load_effects(file, chosen)  # one streamed pass of level sums
         _finish_plot(_plots().effects(grid, chosen), path, force)
 
 
@@ -1557,6 +1557,37 @@ def frequency(
     typer.echo(f"wrote {summary.path} ({summary.file_bytes / 1e6:.1f} MB)")
     if not summary.random_road:
         typer.echo("modes and transmissibility peaks only: the RMS columns need --road iso8608")
+
+
+@app.command()
+def report(
+    file: FileArg,
+    out: Annotated[
+        Path | None,
+        typer.Option("-o", "--out", help="Report folder [default: report_<name of FILE>]."),
+    ] = None,
+    force: Annotated[
+        bool, typer.Option("-f", "--force", help="Replace the folder if an earlier report wrote it.")
+    ] = False,
+) -> None:
+    """A Markdown report of a grid file or dataset: what was swept (with units), the row count,
+    whether and where the wheel lifts off, the best combination for the main metrics, the
+    sensitivity table, a main-effects and a surface figure.
+
+    Out of core: one streamed pass over the file and one slice read; the folder is written
+    whole or not at all, and --force replaces only an earlier report.
+
+    Examples:
+
+    
+      qcar-fast report g.parquet
+      qcar-fast report big_sweep/ -o big_report --force
+    """
+    from qcar_fast import summary
+
+    with user_errors():
+        folder = summary.make_report(file, out, force)
+    typer.echo(f"wrote {folder / summary.REPORT_NAME}")
 
 
 def main(argv: Sequence[str] | None = None) -> int:

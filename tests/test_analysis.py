@@ -219,27 +219,18 @@ def test_sensitivity_equals_the_whole_table_algorithm_exactly(grid_file: Path) -
     assert len(got) == len(want)
     for r in got:
         row = (r["first_order"], r["total"], r["main_effect_low"], r["main_effect_high"], r["elasticity"])
-        assert row == tuple(float(v) for v in want[r["metric"], r["parameter"]])  # bit for bit
+        # streamed sums (analysis.stream_sums) against the whole array: equal to rounding
+        np.testing.assert_allclose(row, [float(v) for v in want[r["metric"], r["parameter"]]], rtol=1e-12, atol=1e-15)
 
 
-def test_sensitivity_holds_one_metric_column_at_a_time(grid_file: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    import gc
-    import weakref
+def test_sensitivity_never_holds_a_metric_column(grid_file: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    def refuse(path, name):
+        raise AssertionError(f"column {name} read whole")
 
-    real = analysis.store.read_column
-    alive: list[weakref.ref] = []
-
-    def tracked(path, name):
-        gc.collect()
-        assert all(r() is None for r in alive), f"reading {name} while an earlier column is still held"
-        column = real(path, name)
-        alive.append(weakref.ref(column))
-        return column
-
-    monkeypatch.setattr(analysis.store, "read_column", tracked)
-    analysis.sensitivity(grid_file)
+    monkeypatch.setattr(analysis.store, "read_column", refuse)
+    monkeypatch.setattr(analysis.store, "read_table", refuse)
+    analysis.sensitivity(grid_file)  # streamed batch by batch (tests/test_out_of_core.py checks the sums)
     analysis.main_effect_curves(grid_file)
-    assert len(alive) == 2 * len(analysis.file_metrics(grid_file))  # each metric read once per call
 
 
 def test_grid_order_check_catches_two_swapped_rows(tmp_path: Path, grid_file: Path) -> None:

@@ -1,0 +1,307 @@
+"""``qcar-fast report``: a Markdown report of any grid file or dataset, out of core.
+
+What was swept (with units), how many rows, whether and where the wheel lifts off, the best
+combination for the main metrics, the exact sensitivity table, a main-effects figure and a
+surface figure, written into one folder.  Every number comes from one streamed pass over the
+file (``analysis.stream_sums``: the sums of the exact ANOVA, the optima and the lift-off count per
+level) and one slice read (``analysis.load_slice``), so a 10^8-row dataset is reported in the
+memory its sums take, never a whole column.
+
+This module writes the report of an existing grid; it computes no rows (``sweep``, ``dataset``)
+and draws through ``plots`` only.  ``report.py`` is the seed paper's study, a different thing.
+The folder is built under a temporary name and swapped in whole (as ``report.make_paper``
+does); ``--force`` replaces only a folder this module wrote (it holds ``MARKER``).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import shutil
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from qcar_fast import analysis, store
+from qcar_fast._version import __version__
+from qcar_fast.model import ParameterError
+
+MARKER = ".qcar-fast-report"  # file in every report folder: `report --force` replaces only those
+REPORT_NAME = "report.md"  # the Markdown file of the folder
+EFFECTS_NAME = "effects.png"  # main-effect curves, one panel per main metric
+SURFACE_NAME = "surface.png"  # the comfort metric over the two most influential parameters
+SENSITIVITY_NAME = "sensitivity.json"  # the sensitivity table as JSON rows
+SURFACE_METRIC = "body_acc_rms"  # drawn on the surface when the file has it (the paper's comfort metric)
+
+
+def default_folder(path: str | os.PathLike[str]) -> Path:
+    """``report_<name>`` in the current folder, for a file or dataset named ``<name>``."""
+    name = Path(path).name.removesuffix(".parquet") or "grid"
+    return Path(f"report_{name}")
+
+
+def check_replaceable(out: Path, force: bool) -> None:
+    """Refuse an output folder that ``report`` may not create or replace: the current folder
+    or a parent, anything that is not a folder, an existing folder without ``force``, and one
+    with ``force`` that an earlier ``report`` did not write (no ``MARKER``)."""
+    cwd = Path.cwd().resolve()
+    if out == cwd or cwd.is_relative_to(out):
+        raise ParameterError(f"-o {out}: the current folder or one of its parents; give a new folder's name")
+    if not out.parent.is_dir():
+        raise ParameterError(f"folder {out.parent} does not exist")
+    if out.is_symlink() or (out.exists() and not out.is_dir()):
+        raise ParameterError(f"-o {out} exists and is not a folder; give a new folder's name")
+    if out.exists():
+        if not force:
+            raise ParameterError(f"{out} exists; pass --force to replace it or -o to choose another")
+        if not (out / MARKER).is_file():
+            raise ParameterError(
+                f"{out} was not written by qcar-fast report (no {MARKER} in it); it is left as it is: "
+                "choose another -o, or remove it yourself"
+            )
+
+
+def _swap_in(tmp: Path, out: Path, force: bool) -> None:
+    """Put the finished folder ``tmp`` at ``out``: an earlier report there is moved aside (and
+    checked again to be one) before the rename, then deleted; without ``force`` the name is
+    claimed exclusively, so a folder that appeared meanwhile is left as it is."""
+    if out.exists() and force:
+        old = store.temp_path(out.with_name(out.name + ".old"))
+        os.rename(out, old)
+        if not (old / MARKER).is_file():  # replaced by something else since the check: put it back
+            os.rename(old, out)
+            raise ParameterError(f"{out} changed while this run was writing; it is left as it is")
+        os.rename(tmp, out)
+        shutil.rmtree(old, ignore_errors=True)
+        return
+    try:
+        os.mkdir(out)
+    except FileExistsError:
+        raise ParameterError(
+            f"{out} appeared while this run was writing it (another run?); it was left as it is and "
+            "this run's report discarded"
+        ) from None
+    os.rename(tmp, out)
+
+
+def make_report(path: str | os.PathLike[str], out: str | os.PathLike[str] | None = None, force: bool = False) -> Path:
+    """Write the report of the grid file or dataset ``path`` into folder ``out``; return it.
+
+    Parameters
+    ----------
+    path : str or Path
+        A grid file (``grid -o g.parquet``) or a complete dataset folder (``grid -o DIR/``).
+    out : str or Path, optional
+        The report folder [default: ``default_folder(path)``]; ``force`` replaces only an
+        earlier report (``check_replaceable``).
+
+    Notes
+    -----
+    Memory: that of ``analysis.stream_sums`` with totals and optima over the file's continuous
+    metrics (16 * sum_i N / n_i bytes per metric, in passes of at most
+    ``analysis.ACCUMULATOR_BYTES``) plus one x-y slice for the surface.
+    """
+    path = Path(path)
+    given = Path(out) if out is not None else default_folder(path)
+    target = given.resolve()
+    check_replaceable(target, force)
+    metrics = analysis.file_metrics(path)
+    if not metrics:
+        raise ParameterError(f"{path}: no continuous metric columns to report on")
+    sums = analysis.stream_sums(path, metrics, totals=True, optimum=True)
+    store.remove_stale_temps(target)
+    tmp = store.temp_path(target)
+    tmp.mkdir()
+    try:
+        _write_all(tmp, path, sums)
+        (tmp / MARKER).write_text(json.dumps({"written_by": "qcar-fast report", "version": __version__}) + "\n")
+        _swap_in(tmp, target, force)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return given
+
+
+def _num(value: float, digits: int = 4) -> str:
+    from qcar_fast import plots
+
+    return plots.number(value, digits)
+
+
+def _index(value: float) -> str:
+    """A variance index (0 to 1) to 4 decimals: 0.0000 means below 0.00005."""
+    return f"{value:.4f}" if math.isfinite(value) else "n/a"
+
+
+def _unit(name: str) -> str:
+    u = analysis.unit(name)
+    return "-" if u == "1" else u
+
+
+def _table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    return "\n".join(lines + ["| " + " | ".join(r) + " |" for r in rows])
+
+
+def _combination(layout: analysis.GridLayout, row: int) -> str:
+    return ", ".join(f"{p} = {_num(v, 6)} {_unit(p)}" for p, v in layout.combination(row).items())
+
+
+def surface_axes(sums: analysis.GridSums, metric: str) -> tuple[str, str]:
+    """The two swept parameters with the largest total index of ``metric`` (grid order on ties
+    or NaN), in grid order."""
+    layout = sums.layout
+    _, total = sums.metrics[metric].indices()
+    score = np.where(np.isfinite(total), total, -1.0)
+    top = sorted(np.argsort(-score, kind="stable")[:2])
+    return layout.swept[top[0]], layout.swept[top[1]]
+
+
+def _lift_section(sums: analysis.GridSums, tire: str) -> list[str]:
+    """Whether and where the wheel lifts off: the count, and per swept parameter the levels at
+    which it does and its share at the first and last level."""
+    layout = sums.layout
+    n = layout.rows
+    lines = ["## Lift-off", ""]
+    if sums.lift_levels is None:
+        return lines + ["This file has no `lifts_off` column.", ""]
+    share = 100.0 * sums.lifts_off / max(n, 1)
+    if sums.lifts_off == 0:
+        return lines + [f"No combination lifts the wheel off (column `lifts_off` false in all {n:,} rows).", ""]
+    lines.append(
+        f"{sums.lifts_off:,} of {n:,} combinations ({_num(share, 3)} %) lift the wheel off for a while "
+        + (
+            "(column `lifts_off`: the tire force reached zero)."
+            if tire == "contact"
+            else "(column `lifts_off`: the linear, glued tire's force went below zero, where a real tire would "
+            "have left the ground; sweep with --tire contact to model it)."
+        )
+    )
+    lines += ["", "Where, per swept parameter (share of the combinations at that level that lift off):", ""]
+    rows = []
+    for i, p in enumerate(layout.swept):
+        counts = sums.lift_levels[i]
+        per_level = n // layout.shape[i]
+        levels = layout.levels[p]
+        hit = np.flatnonzero(counts > 0)
+        lo_share, hi_share = 100.0 * counts[0] / per_level, 100.0 * counts[-1] / per_level
+        span = f"{_num(levels[hit].min(), 6)} .. {_num(levels[hit].max(), 6)}" if hit.size else "none"
+        rows.append(
+            [
+                f"`{p}` [{_unit(p)}]",
+                span,
+                f"{_num(lo_share, 3)} % at {_num(levels[0], 6)}",
+                f"{_num(hi_share, 3)} % at {_num(levels[-1], 6)}",
+            ]
+        )
+    lines.append(_table(["parameter", "levels with lift-off", "at the first level", "at the last level"], rows))
+    return [*lines, ""]
+
+
+def _write_all(d: Path, path: Path, sums: analysis.GridSums) -> None:
+    from qcar_fast import plots
+
+    layout = sums.layout
+    run = store.read_run(path)
+    metrics = list(sums.metrics)
+    main = [m for m in analysis.EFFECT_METRICS if m in sums.metrics] or metrics[:6]
+    sens = analysis.sensitivity_table(sums)
+    (d / SENSITIVITY_NAME).write_text(json.dumps(sens.to_pylist(), indent=1) + "\n")
+
+    effects = layout.grid_arrays({m: sums.metrics[m].main_effects() for m in main})
+    plots.save(plots.effects(effects, main), d / EFFECTS_NAME)
+    z = SURFACE_METRIC if SURFACE_METRIC in sums.metrics else main[0]
+    surface = ""
+    if len(layout.swept) >= 2:
+        x, y = surface_axes(sums, z)
+        held = {p: v for p, v in layout.levels.items() if p not in (x, y)}
+        at = plots.centre_levels(held)
+        extra = [analysis.SLICE_EXTRA] if analysis.SLICE_EXTRA in sums.metrics and z != analysis.SLICE_EXTRA else []
+        grid = analysis.load_slice(path, x, y, [z, *extra], at)
+        plots.save(plots.surface(grid, x, y, z, at), d / SURFACE_NAME)
+        where = ", ".join(f"{p} = {_num(v, 6)} {_unit(p)}" for p, v in at.items()) or "no other swept parameter"
+        surface = (
+            f"![{z} over {x} and {y}]({SURFACE_NAME})\n\n`{z}` over `{x}` and `{y}` (the two parameters with the "
+            f"largest total index of `{z}`), the others at their middle level: {where}."
+        )
+
+    solver = run.get("solver", {})
+    road = run.get("road", {})
+    laws = run.get("laws", {})
+    kind = "dataset" if path.is_dir() else "file"
+    text = [
+        f"# qcar-fast report: {path.name}",
+        "",
+        f"{kind.capitalize()} `{path}`: **{layout.rows:,} combinations** (rows), written by qcar-fast "
+        f"{run.get('version', '?')}; this report by qcar-fast {__version__}.",
+        "",
+        f"- command: `{run.get('command') or '(library call)'}`",
+        f"- solver: {solver.get('method', '?')}, dt = {solver.get('dt_s', '?')} s, "
+        f"t_end = {solver.get('t_end_s', '?')} s",
+        "- road: " + (", ".join(f"{k} = {v}" for k, v in road.items()) or "?"),
+        "- laws: " + (", ".join(f"{k} = {v}" for k, v in laws.items()) or "linear tire, symmetric damper, no stop"),
+        "",
+        "## What was swept",
+        "",
+        _table(
+            ["parameter", "unit", "levels", "from", "to"],
+            [[f"`{p}`", _unit(p), str(len(v)), _num(v.min(), 6), _num(v.max(), 6)] for p, v in layout.levels.items()],
+        ),
+        "",
+        "Held fixed: " + (", ".join(f"{p} = {_num(v, 6)} {_unit(p)}" for p, v in layout.fixed.items()) or "nothing"),
+        "",
+        *_lift_section(sums, str(laws.get("tire", "linear"))),
+        "## Best combinations",
+        "",
+        "The smallest value of each main metric over the grid"
+        + (", and the smallest among the combinations that keep the wheel on the ground:" if sums.lifts_off else ":"),
+        "",
+    ]
+    header = ["metric", "unit", "best", "at"] + (["best on the ground", "at"] if sums.lifts_off else [])
+    rows = []
+    for m in main:
+        s = sums.metrics[m]
+        row = [f"`{m}`", _unit(m), _num(s.best), _combination(layout, s.best_row) if s.best_row >= 0 else "n/a"]
+        if sums.lifts_off:
+            ok = s.best_ground_row >= 0
+            row += [_num(s.best_ground), _combination(layout, s.best_ground_row) if ok else "every row lifts off"]
+        rows.append(row)
+    text += [_table(header, rows), ""]
+    text += [
+        "## Sensitivity",
+        "",
+        "Exact variance decomposition of the full-factorial grid (no sampling noise): first-order "
+        "index S_i = Var(E[y | x_i]) / Var(y), total index S_Ti = E[Var(y | x_~i)] / Var(y); the main "
+        "effect (mean over all other parameters) at the first and last level; the elasticity "
+        "d ln y / d ln p at the grid centre. NaN: the metric is NaN somewhere (e.g. settling never reached).",
+        "",
+        _table(
+            ["metric", "parameter", "S_i", "S_Ti", "main effect, first level", "last level", "elasticity"],
+            [
+                [
+                    f"`{r['metric']}` [{_unit(r['metric'])}]",
+                    f"`{r['parameter']}`",
+                    _index(r["first_order"]),
+                    _index(r["total"]),
+                    _num(r["main_effect_low"]),
+                    _num(r["main_effect_high"]),
+                    _num(r["elasticity"], 3),
+                ]
+                for r in sens.to_pylist()
+            ],
+        ),
+        "",
+        "## Main effects",
+        "",
+        f"![main effects]({EFFECTS_NAME})",
+        "",
+        "The mean of each main metric at each level of one parameter, over all the others.",
+        "",
+    ]
+    if surface:
+        text += ["## Surface", "", surface, ""]
+    empty = [m for m in metrics if not math.isfinite(sums.metrics[m].best)]
+    if empty:
+        text += [f"No finite value at all: {', '.join(empty)}.", ""]
+    (d / REPORT_NAME).write_text("\n".join(text), encoding="utf-8")
