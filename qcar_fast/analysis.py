@@ -695,6 +695,11 @@ def grid_layout(path: str | Path, metrics: Sequence[str] = ()) -> GridLayout:
     count checked against the axes."""
     path = Path(path)
     run = store.read_run(path)
+    if run.get("kind") == "histories":  # simulate --out: rows are time samples, not combinations
+        raise ParameterError(
+            f"{path}: time histories (simulate --out), one row per sample, not a grid of combinations; "
+            "query and describe read it, the grid commands need a grid file or dataset"
+        )
     names = store.axis_order(run)
     axes = {name: np.asarray(run["axes"][name], dtype=np.float64) for name in names}
     swept = tuple(n for n in names if len(axes[n]) > 1)

@@ -25,7 +25,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import typer
 
-from qcar_fast import _entry, analysis, dataset, engine, store, sweep
+from qcar_fast import _entry, analysis, dataset, engine, remote, store, sweep
 from qcar_fast import grid as grid_mod
 from qcar_fast import metrics as metrics_mod
 from qcar_fast import road as road_mod
@@ -427,7 +427,8 @@ def grid(
         path = Path(out) if out is not None else Path(f"qcar_grid_n{n}.parquet")
         show = not quiet and (True if progress is None else progress)
         if out is not None and dataset.is_dataset_target(out):
-            _grid_dataset(spec, path, solver, force, threads, resume, partition_rows, dask, show, record)
+            target = out if remote.is_url(out) else path
+            _grid_dataset(spec, target, solver, force, threads, resume, partition_rows, dask, show, record)
             return
         dataset_only = {
             "--resume": resume,
@@ -447,7 +448,7 @@ def grid(
 
 def _grid_dataset(
     spec: grid_mod.GridSpec,
-    path: Path,
+    path: Path | str,
     solver: engine.SolverConfig,
     force: bool,
     threads: int | None,
@@ -549,11 +550,17 @@ def _progress_lines(total: int) -> sweep.ProgressFn:
 
 
 def _print_summary(s: sweep.GridSummary) -> None:
-    typer.echo(
-        f"{s.rows:,} combinations x {s.n_steps:,} {s.method} steps in {s.wall_s:.2f} s: "
-        f"{s.rows_per_s:,.0f} combinations/s, {s.steps_per_s:.3g} combination-steps/s "
-        f"({s.threads} threads; kernel compile/cache load {s.compile_s:.2f} s included)"
-    )
+    computed = getattr(s, "computed_rows", None)
+    if computed == 0:  # a resumed dataset with nothing left to compute: no rate to report
+        typer.echo(f"{s.rows:,} combinations: every partition was done already, verified in {s.wall_s:.2f} s")
+    else:
+        rows = s.rows if computed is None else computed
+        before = "" if computed is None or computed == s.rows else f" (of {s.rows:,}; the rest done before)"
+        typer.echo(
+            f"{rows:,} combinations{before} x {s.n_steps:,} {s.method} steps in {s.wall_s:.2f} s: "
+            f"{s.rows_per_s:,.0f} combinations/s, {s.steps_per_s:.3g} combination-steps/s "
+            f"({s.threads} threads; kernel compile/cache load {s.compile_s:.2f} s included)"
+        )
     typer.echo(f"wrote {s.path} ({s.file_bytes / 1e6:.1f} MB)")
     share = f"{s.lifts_off:,} of {s.rows:,} combinations ({100 * s.lifts_off / max(s.rows, 1):.1f} %)"
     if s.lifts_off and s.tire == "linear":
@@ -1557,6 +1564,44 @@ def frequency(
     typer.echo(f"wrote {summary.path} ({summary.file_bytes / 1e6:.1f} MB)")
     if not summary.random_road:
         typer.echo("modes and transmissibility peaks only: the RMS columns need --road iso8608")
+
+
+@app.command()
+def explore(
+    file: FileArg,
+    out: Annotated[
+        Path, typer.Option("-o", "--out", help="The page to write (.html, self-contained: no server, no network).")
+    ] = Path("explore.html"),
+    force: Annotated[bool, typer.Option("-f", "--force", help="Overwrite --out if it exists.")] = False,
+    max_points: Annotated[
+        int,
+        typer.Option(
+            min=2,
+            help="Most levels kept per swept parameter (evenly spaced in index, both ends kept); fewer if the "
+            "page would exceed its 10 MB budget.",
+        ),
+    ] = 25,
+) -> None:
+    """An interactive explorer of a grid file in one self-contained HTML page.
+
+    Pick a metric and the two swept parameters on the axes, move a slider for each other swept
+    parameter, and see the heat map with contours and the lift-off boundary (tire_load_ratio_peak
+    = 1, or the lifts_off flag); hover for values with units. The page holds plotly.js and the
+    file's values at the kept levels (float32), which it lists; it stays within 10 MB.
+
+    Examples:
+
+    
+      qcar-fast explore qcar_grid_n100.parquet -o explore.html
+      qcar-fast explore big/ -o big.html --max-points 15
+      qcar-fast explore g.parquet -o explore.html --force
+    """
+    from qcar_fast import explore as explore_mod
+
+    with user_errors():
+        summary = explore_mod.write_explorer(file, out, max_points, force)
+    kept = ", ".join(f"{p} {k} of {n}" for p, (k, n) in summary.kept.items())
+    typer.echo(f"wrote {summary.path} ({summary.page_bytes / 1e6:.1f} MB; levels kept: {kept})")
 
 
 @app.command()

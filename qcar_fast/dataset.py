@@ -124,6 +124,13 @@ class DatasetSummary(sweep.GridSummary):
     partitions: int = 0
     computed: int = 0  # partitions computed by this run (the others were there before, verified)
     backend: str = "local"
+    computed_rows: int | None = None  # rows of those partitions (None: all of them)
+
+    @property
+    def rows_per_s(self) -> float:
+        """Rows computed by this run per second (a resumed run's verified rows not counted)."""
+        rows = self.rows if self.computed_rows is None else self.computed_rows
+        return rows / self.wall_s if self.wall_s > 0 else float("inf")
 
 
 class PartitionRunner(Protocol):
@@ -461,4 +468,5 @@ def write_dataset(
         partitions=plan.partitions,
         computed=sum(not results[i].found for i in todo),
         backend=getattr(runner, "name", "local"),
+        computed_rows=sum(results[i].rows for i in todo if not results[i].found),
     )

@@ -16,7 +16,6 @@ from pathlib import Path
 
 import numpy as np
 import pyarrow as pa
-import pyarrow.csv as pacsv
 
 from qcar_fast import analysis, plots, store
 from qcar_fast import grid as grid_mod
@@ -171,7 +170,7 @@ def _write_all(d: Path) -> list[str]:
 
     # metrics table
     cols = ["k1", "b1", "mu", *TABLE_METRICS, "lifts_off"]
-    pacsv.write_csv(table.select(cols), d / "metrics.csv")
+    store.write_csv(table.select(cols), d / "metrics.csv")  # units in the header, as every CSV of the tool
     written.append("metrics.csv")
 
     # sensitivity

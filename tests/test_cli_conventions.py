@@ -350,3 +350,16 @@ def test_query_and_describe_read_a_simulate_file(histories_file: Path) -> None:
     assert f"lift-off: {airborne:,} of {len(df):,} rows" in text
     assert any(line.split()[:2] == ["x1", "[m]"] for line in text.splitlines())
     assert any(line.split()[:2] == ["tire_force", "[N]"] for line in text.splitlines())
+
+
+@pytest.mark.parametrize("command", [["sensitivity"], ["plot", "surface"], ["plot", "effects"], ["explore"]])
+def test_grid_commands_refuse_a_simulate_file_saying_what_it_is(
+    command: list[str], histories_file: Path, tmp_path: Path
+) -> None:
+    out = ["-o", str(tmp_path / "x.png")] if command[0] == "plot" else []
+    out = ["-o", str(tmp_path / "x.html")] if command == ["explore"] else out
+    result = runner.invoke(app, [*command, str(histories_file), *out])
+    assert result.exit_code == 2
+    lines = result.output.strip().splitlines()
+    assert len(lines) == 1 and "time histories (simulate --out)" in lines[0], result.output
+    assert not list(tmp_path.iterdir())  # nothing written

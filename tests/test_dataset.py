@@ -211,7 +211,9 @@ def test_cli_grid_dataset_and_resume(tmp_path: Path) -> None:
     assert sorted(p.name for p in out.iterdir()) == ["part-000000.parquet", "qcar-fast-dataset.json"]
     again = runner.invoke(app, args)
     assert again.exit_code == 2 and "pass --resume" in again.output
-    assert "0 computed now (local), 1 done before" in _invoke([*args, "--resume"])
+    resumed = _invoke([*args, "--resume"])
+    assert "0 computed now (local), 1 done before" in resumed
+    assert "27 combinations: every partition was done already" in resumed and "combinations/s" not in resumed
     for bad, words in [
         (["--out", str(tmp_path / "g.parquet"), "--resume"], "--resume needs a dataset"),
         (["--out", f"{tmp_path}/d2/", "--partition-rows", "1000"], "multiple of 65536"),
