@@ -7,8 +7,8 @@ are Dask's; a worker that dies mid-task has its task rerun elsewhere, and becaus
 ``dataset.compute_partition`` publishes atomically and idempotently (same bytes whoever computes
 it), the dataset ends the same.  Each worker compiles or loads the cached kernel once, in a warm-up
 task pinned to it before the partitions are submitted.  The folder must be one path that every
-worker sees (a shared filesystem), or an fsspec URL every worker can write (``remote.py``).  dask and distributed are an optional extra: this module
-imports them only when a backend is made.
+worker sees (a shared filesystem), or an fsspec URL every worker can write (``remote.py``).
+dask and distributed are an optional extra: this module imports them only when a backend is made.
 """
 
 from __future__ import annotations

@@ -268,7 +268,7 @@ def _write_manifest(folder: Path | remote.Folder, manifest: dict[str, Any]) -> N
     if isinstance(folder, remote.Folder):
         folder.write_manifest(manifest)
         return
-    with store.atomic_path(folder / store.MANIFEST_NAME, force=True) as tmp:
+    with store.atomic_path(store.manifest_path(folder), force=True) as tmp:
         tmp.write_text(json.dumps(manifest, sort_keys=True, indent=1) + "\n", encoding="utf-8")
 
 
@@ -319,7 +319,7 @@ def _open(folder: Path | remote.Folder, run: dict[str, Any], plan: Plan, resume:
         return _open_remote(folder, run, plan, resume)
     if folder.exists() and not folder.is_dir():
         raise ParameterError(f"{folder} is a file; a dataset (--out ending in /) needs a folder")
-    if folder.is_dir() and (folder / store.MANIFEST_NAME).exists():
+    if folder.is_dir() and store.manifest_path(folder).exists():
         manifest = store.read_manifest(folder)
         _continued(folder, manifest, run, plan, resume)
         _remove_stale_temps(folder)

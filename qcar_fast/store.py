@@ -31,7 +31,11 @@ FORMAT_VERSION = 1  # bump when columns or their meaning change
 DISK_RESERVE = 16 << 20  # [bytes] left free on the disk beyond the estimate (footer, metadata, others)
 FIGURE_SUFFIXES = (".png", ".svg", ".pdf")  # figure formats, chosen by extension
 TEMP_TAG = ".partial-"  # temporary names: .<name>.partial-<pid>-<token><suffix>, beside the target
-MANIFEST_NAME = "qcar-fast-dataset.json"  # the manifest that makes a folder a qcar-fast dataset (dataset.py)
+# The manifest that makes a folder a qcar-fast dataset (dataset.py).  Its leading underscore
+# makes pyarrow, pandas and polars skip it when they read the folder as a Parquet dataset
+# (pd.read_parquet("big/")); datasets written before it had the name without it, still read.
+MANIFEST_NAME = "_qcar-fast-dataset.json"
+LEGACY_MANIFEST_NAME = "qcar-fast-dataset.json"
 PART_NAME = "part-{:06d}.parquet"  # partition file names of a dataset, by partition index
 DATASET_FORMAT = 1  # bump when the manifest's layout changes
 
@@ -460,7 +464,7 @@ def _check_columns(path: Path, columns: Sequence[str] | None) -> None:
 def read_manifest(path: Path) -> dict[str, Any]:
     """The manifest of the dataset folder ``path`` (``dataset.py`` writes it), its layout
     checked; a one-line error for a folder that is not a qcar-fast dataset."""
-    file = path / MANIFEST_NAME
+    file = manifest_path(path)
     if not file.is_file():
         raise ParameterError(f"{path}: is a folder, not a qcar-fast file or dataset (it has no {MANIFEST_NAME})")
     try:
@@ -468,6 +472,18 @@ def read_manifest(path: Path) -> dict[str, Any]:
     except (OSError, ValueError) as err:
         raise ParameterError(f"{path}: damaged qcar-fast dataset: {MANIFEST_NAME} is not JSON ({err})") from None
     return parse_manifest(text, path)
+
+
+def manifest_name(names: Iterable[str]) -> str:
+    """The manifest name a folder holding ``names`` uses: the legacy one if only it is there."""
+    names = set(names)
+    return LEGACY_MANIFEST_NAME if LEGACY_MANIFEST_NAME in names and MANIFEST_NAME not in names else MANIFEST_NAME
+
+
+def manifest_path(folder: Path) -> Path:
+    """The manifest of the dataset folder ``folder`` (which may not exist yet)."""
+    legacy = folder / LEGACY_MANIFEST_NAME
+    return legacy if legacy.is_file() and not (folder / MANIFEST_NAME).exists() else folder / MANIFEST_NAME
 
 
 def parse_manifest(text: str, where: object) -> dict[str, Any]:

@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 import os
 import random
+import shutil
 import signal
 import subprocess
 import sys
@@ -59,12 +60,9 @@ def folder(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 def test_dataset_holds_the_rows_of_one_file(folder: Path, single: Path) -> None:
-    assert sorted(p.name for p in folder.iterdir()) == [
-        "part-000000.parquet",
-        "part-000001.parquet",
-        "part-000002.parquet",
-        "qcar-fast-dataset.json",
-    ]
+    assert sorted(p.name for p in folder.iterdir()) == sorted(
+        ["part-000000.parquet", "part-000001.parquet", "part-000002.parquet", store.MANIFEST_NAME]
+    )
     rows = [pq.ParquetFile(folder / f"part-{i:06d}.parquet").metadata for i in range(3)]
     assert [m.num_rows for m in rows] == [128, 128, 44]  # contiguous blocks, the last one shorter
     assert [m.num_row_groups for m in rows] == [4, 4, 2]  # row groups of CHUNK rows
@@ -155,7 +153,7 @@ def test_incomplete_dataset_is_refused_by_readers(tmp_path: Path, folder: Path) 
     (d / store.MANIFEST_NAME).write_text("{not json")
     with pytest.raises(ParameterError, match="damaged qcar-fast dataset"):
         store.read_run(d)
-    with pytest.raises(ParameterError, match="no qcar-fast-dataset.json"):
+    with pytest.raises(ParameterError, match=f"no {store.MANIFEST_NAME}"):
         store.read_run(tmp_path)
 
 
@@ -208,7 +206,7 @@ def test_cli_grid_dataset_and_resume(tmp_path: Path) -> None:
     args = ["grid", "--n", "3", "--t-end", "0.1", "--out", f"{out}/", "--partition-rows", "65536"]
     text = _invoke(args)
     assert "1 partitions: 1 computed now (local), 0 done before" in text
-    assert sorted(p.name for p in out.iterdir()) == ["part-000000.parquet", "qcar-fast-dataset.json"]
+    assert sorted(p.name for p in out.iterdir()) == sorted(["part-000000.parquet", store.MANIFEST_NAME])
     again = runner.invoke(app, args)
     assert again.exit_code == 2 and "pass --resume" in again.output
     resumed = _invoke([*args, "--resume"])
@@ -275,10 +273,42 @@ def test_cli_sigterm_keeps_finished_partitions_and_resume_completes(tmp_path: Pa
     assert err.strip().splitlines()[-1] == (
         f"Error: terminated by SIGTERM; the finished partitions of {out} are kept: finish with --resume"
     )
-    assert sorted(p.name for p in out.iterdir()) == ["part-000000.parquet", "qcar-fast-dataset.json"]
+    assert sorted(p.name for p in out.iterdir()) == sorted(["part-000000.parquet", store.MANIFEST_NAME])
     # the manifest follows a publish: a signal in between leaves it one behind (--resume adopts the file)
     assert list(json.loads((out / store.MANIFEST_NAME).read_text())["done"]) in ([], ["0"])
     done = subprocess.run([*args, "--resume"], env=env, cwd=tmp_path, capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr
     assert "2 partitions: 1 computed now (local), 1 done before" in done.stdout
     assert store.count_rows(out) == 48**3
+
+
+def test_pandas_pyarrow_polars_and_duckdb_read_the_folder(folder: Path, single: Path) -> None:
+    # the manifest's leading underscore makes pandas and pyarrow skip it: the folder is a dataset to them
+    import duckdb
+    import pandas as pd
+    import pyarrow.dataset as pads
+
+    want = pq.read_table(single).to_pandas()
+    got = pd.read_parquet(folder)
+    assert list(got.columns) == list(want.columns) and len(got) == len(want) == 300
+    assert np.array_equal(got["body_acc_rms"].to_numpy(), want["body_acc_rms"].to_numpy())
+    assert pads.dataset(folder).count_rows() == 300
+    assert duckdb.sql(f"select count(*) from read_parquet('{folder}/*.parquet')").fetchall()[0][0] == 300
+    polars = pytest.importorskip("polars")  # polars reads a folder of .parquet files only: a glob
+    assert polars.read_parquet(f"{folder}/*.parquet").height == 300
+
+
+def test_a_dataset_with_the_old_manifest_name_is_read_and_resumed(tmp_path: Path, folder: Path) -> None:
+    old = tmp_path / "old"
+    shutil.copytree(folder, old)
+    (old / store.MANIFEST_NAME).rename(old / store.LEGACY_MANIFEST_NAME)
+    (old / "part-000001.parquet").unlink()  # an unfinished old dataset
+    assert store.read_manifest(old)["plan"]["partitions"] == 3
+    summary = _write(old, resume=True)
+    assert summary.computed == 1
+    assert sorted(p.name for p in old.iterdir()) == sorted(
+        ["part-000000.parquet", "part-000001.parquet", "part-000002.parquet", store.LEGACY_MANIFEST_NAME]
+    )  # it keeps its own manifest name
+    assert _bytes(old) == {
+        n if n != store.MANIFEST_NAME else store.LEGACY_MANIFEST_NAME: b for n, b in _bytes(folder).items()
+    }

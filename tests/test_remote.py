@@ -91,7 +91,7 @@ def test_interrupted_remote_sweep_leaves_no_temp_and_resumes_to_the_same_bytes(
     with pytest.raises(KeyboardInterrupt):
         _write(memory_url, runner=_StopAfter(2))
     left = _memory_bytes(memory_url)
-    assert sorted(left) == ["part-000000.parquet", "part-000001.parquet", store.MANIFEST_NAME]  # no temp object
+    assert sorted(left) == sorted(["part-000000.parquet", "part-000001.parquet", store.MANIFEST_NAME])  # no temp
     assert sorted(remote.Folder(memory_url).read_manifest()["done"]) == ["0", "1"]
     summary = _write(memory_url, resume=True)
     assert summary.computed == 2 and _memory_bytes(memory_url) == local
