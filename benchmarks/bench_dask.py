@@ -3,10 +3,10 @@ on a Dask LocalCluster), Dask's cost per task, and the per-worker kernel warm-up
 
     python benchmarks/bench_dask.py [--rows-exp 6] [--t-end 0.2] [--workers 2] [--out benchmarks/results]
 
-Wall times include everything after process start: kernel compile or cache load, Parquet
-encoding, publishing, manifest updates, and for Dask starting the cluster and warming each
-worker.  ``--startup`` separates the cluster start from the sweep.  Run it with ``nice -n 19``
-on a shared machine; keep each sweep under a minute.
+Each wall time covers one sweep call: kernel compile or cache load, Parquet encoding,
+publishing and manifest updates, and for Dask warming each worker (``dask_warm_up_s``, also
+reported apart).  Starting the LocalCluster is not in ``dataset_dask_s``: it is
+``cluster_start_s``.  Run it with ``nice -n 19`` on a shared machine.
 """
 
 from __future__ import annotations

@@ -370,7 +370,8 @@ def grid(
             "-o",
             "--out",
             help="Parquet file to write [default: qcar_grid_n<N>.parquet], or a folder (DIR/, or an existing "
-            "folder) for a partitioned dataset: one file per partition plus a manifest.",
+            "folder) for a partitioned dataset: one file per partition plus a manifest; or an fsspec URL "
+            "(s3://bucket/sweep/, needs that store's package, e.g. s3fs) for a dataset written there.",
         ),
     ] = None,
     force: Annotated[bool, typer.Option("-f", "--force", help="Overwrite --out if it exists.")] = False,
@@ -477,7 +478,8 @@ def _grid_dataset(
     _interrupted.pop("note", None)
     _print_summary(summary)
     typer.echo(
-        f"{summary.partitions} partitions: {summary.computed} computed now ({summary.backend}), "
+        f"{summary.partitions} partition{'s' if summary.partitions != 1 else ''}: "
+        f"{summary.computed} computed now ({summary.backend}), "
         f"{summary.partitions - summary.computed} done before"
     )
 

@@ -73,6 +73,7 @@ class DaskPartitions:
     """
 
     name = "dask"
+    connect_timeout = "20s"  # how long to wait for a tcp:// scheduler to answer
 
     def __init__(self, address: str | None = None, client: Any = None, task_threads: int | None = None) -> None:
         self._distributed = _distributed()
@@ -117,7 +118,7 @@ class DaskPartitions:
 
             return client, close
         try:
-            client = d.Client(self.address, timeout="20s")
+            client = d.Client(self.address, timeout=self.connect_timeout)
         except OSError as err:
             raise ParameterError(f"--dask {self.address}: no Dask scheduler answered ({err})") from None
         return client, client.close

@@ -294,7 +294,20 @@ def _continued(folder: object, manifest: dict[str, Any], run: dict[str, Any], pl
 
 
 def _open_remote(folder: remote.Folder, run: dict[str, Any], plan: Plan, resume: bool) -> dict[str, Any]:
-    """``_open`` for a folder at a URL."""
+    """``_open`` for a folder at a URL; any failure of the store (no such bucket, no
+    credentials, no permission, a bad path) is one line naming the URL."""
+    try:
+        return _open_remote_checked(folder, run, plan, resume)
+    except ParameterError:
+        raise
+    except Exception as err:  # noqa: BLE001 - fsspec backends raise their own kinds (botocore, gcsfs, ...)
+        text = str(err).splitlines()[0] if str(err) else ""
+        raise ParameterError(
+            f"--out {folder}: cannot use it as a dataset folder: {type(err).__name__}: {text}"
+        ) from None
+
+
+def _open_remote_checked(folder: remote.Folder, run: dict[str, Any], plan: Plan, resume: bool) -> dict[str, Any]:
     manifest = folder.read_manifest()
     if manifest is not None:
         _continued(folder, manifest, run, plan, resume)
@@ -309,6 +322,33 @@ def _open_remote(folder: remote.Folder, run: dict[str, Any], plan: Plan, resume:
     manifest = {"format": store.DATASET_FORMAT, "run": run, "plan": plan.describe(), "done": {}}
     folder.write_manifest(manifest)
     return manifest
+
+
+def _absent(folder: Path | remote.Folder) -> str | None:
+    """What ``_open`` will create in ``folder``: "folder" (it does not exist), "manifest" (an
+    empty folder), or None (a dataset is there already: nothing new)."""
+    if isinstance(folder, remote.Folder):
+        try:
+            names = folder.names()
+        except Exception:  # noqa: BLE001 - _open reports what is wrong with the URL
+            return None
+        return None if store.manifest_name(names) in names else "manifest"
+    if not folder.exists():
+        return "folder"
+    return None if store.manifest_path(folder).exists() else "manifest"
+
+
+def _discard(folder: Path | remote.Folder, created: str) -> None:
+    """Undo ``_open``'s creation of a dataset no partition was written to."""
+    if isinstance(folder, remote.Folder):
+        folder.fs.rm(folder.path(store.manifest_name(folder.names())))
+        return
+    store.manifest_path(folder).unlink(missing_ok=True)
+    if created == "folder":
+        try:
+            folder.rmdir()  # only if empty: never anything the user put there meanwhile
+        except OSError:
+            pass
 
 
 def _open(folder: Path | remote.Folder, run: dict[str, Any], plan: Plan, resume: bool) -> dict[str, Any]:
@@ -414,6 +454,7 @@ def write_dataset(
     sweep.check(spec, solver, chunk_rows)
     plan = Plan(spec.size, partition_rows, chunk_rows, compression)
     runner = runner or LocalPartitions()
+    created = _absent(folder)  # made by this call: removed again if the runner fails before any partition
     manifest = _open(folder, sweep.run_description(spec, solver, command, study), plan, resume)
     job = Job(spec, solver, folder, plan, manifest["run"])
     run_json = job.schema().metadata[store.METADATA_KEY]
@@ -427,8 +468,9 @@ def write_dataset(
             results[index] = PartResult(index, found.rows, found.lifts_off, found.file_bytes)
     todo = [i for i in range(plan.partitions) if i not in results]
     rows_todo = sum(plan.bounds(i)[1] - plan.bounds(i)[0] for i in todo)
-    if isinstance(folder, Path):  # an object store has no free-space figure to check
-        _check_disk(folder, rows_todo, store.bytes_per_row(spec.names, solver.metrics))
+    local = folder if isinstance(folder, Path) else folder.local_path()
+    if local is not None:  # an object store has no free-space figure to check
+        _check_disk(local, rows_todo, store.bytes_per_row(spec.names, solver.metrics))
     threads_before = numba.get_num_threads()
     threads = sweep.set_threads(threads)
     done_rows = sum(r.rows for r in results.values())
@@ -448,6 +490,10 @@ def write_dataset(
             manifest["done"][str(result.index)] = {"rows": result.rows, "lifts_off": result.lifts_off}
             _write_manifest(folder, manifest)
         compile_s = getattr(runner, "compile_s", compile_s)
+    except ParameterError:  # the runner refused (no scheduler answered, no workers): nothing computed
+        if created is not None and not manifest["done"]:
+            _discard(folder, created)
+        raise
     except OSError as err:  # disk full, folder removed, ...: name the folder; published partitions stay
         raise sweep.OutputError(
             f"writing {folder} failed: {err.strerror or err}; the partitions done so far are kept, finish with --resume"

@@ -24,6 +24,7 @@ import re
 import secrets
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
+from pathlib import Path
 from typing import Any
 
 import pyarrow as pa
@@ -123,6 +124,11 @@ class Folder:
         self.fs  # noqa: B018 - resolves _path
         return f"{self._path}/{name}"
 
+    def local_path(self) -> Path | None:
+        """The folder as a local path when the URL is ``file://`` (its disk can be checked), else None."""
+        protocols = {self.fs.protocol} if isinstance(self.fs.protocol, str) else set(self.fs.protocol)
+        return Path(self.path("").rstrip("/")) if protocols & {"file", "local"} else None
+
     def exists(self, name: str) -> bool:
         return bool(self.fs.exists(self.path(name)))
 
@@ -135,7 +141,20 @@ class Folder:
         return [e.rstrip("/").rpartition("/")[2] for e in entries]
 
     def make(self) -> None:
-        self.fs.makedirs(self.path("").rstrip("/"), exist_ok=True)
+        """Create the folder: on a filesystem with folders (file://, memory://) below an existing
+        parent, as a local folder is; on an object store nothing is created (keys need no folders)
+        but its bucket must exist: a mistyped bucket name never becomes a new bucket."""
+        path = self.path("").rstrip("/")
+        protocols = {self.fs.protocol} if isinstance(self.fs.protocol, str) else set(self.fs.protocol)
+        if protocols & {"file", "local", "memory"}:
+            parent = path.rpartition("/")[0]
+            if "memory" not in protocols and parent and not self.fs.isdir(parent):
+                raise ParameterError(f"--out {self.url}: folder {parent} does not exist")
+            self.fs.makedirs(path, exist_ok=True)
+            return
+        bucket = path.split("/", 1)[0]
+        if not self.fs.exists(bucket):
+            raise ParameterError(f"--out {self.url}: bucket {bucket!r} does not exist (qcar-fast creates no buckets)")
 
     def read_manifest(self) -> dict[str, Any] | None:
         """The folder's manifest, checked as a local one is; None when there is none."""

@@ -125,6 +125,16 @@ def csv_header(name: str, unit: str | None) -> str:
     return name if unit in (None, "", "1") else f"{name} [{unit}]"
 
 
+DIMENSIONLESS_LABEL = "-"  # how human-readable tables show a dimensionless unit ("1"): [-]
+
+
+def unit_label(unit: str) -> str:
+    """A unit as human-readable tables print it between brackets (query's table, describe, the
+    reports, figure axes): ``-`` for a dimensionless or unit-less column, else the unit.  CSV
+    headers leave such columns bare instead (``csv_header``)."""
+    return DIMENSIONLESS_LABEL if unit in ("", "1") else unit
+
+
 def write_csv(table: pa.Table, path: Path) -> None:
     """``table`` as CSV at ``path``: a header of names with the units of the fields' metadata
     (``csv_header``), then pyarrow's rows (shortest exact floats, booleans ``true``/``false``,
@@ -423,6 +433,11 @@ def _parquet_file(path: Path) -> Iterator[pq.ParquetFile]:
     if path.is_dir():
         raise ParameterError(f"{path}: is a folder, not a qcar-fast file")
     if not path.exists():
+        if re.match(r"^[a-zA-Z][a-zA-Z0-9+.-]+:/", os.fspath(path)):  # s3://b/x, as a Path: s3:/b/x
+            raise ParameterError(
+                f"{path}: no such file; the reading commands take local paths, not URLs: read a remote "
+                "dataset where it is mounted, or copy it first (e.g. aws s3 sync)"
+            )
         raise ParameterError(f"{path}: no such file")
     if not path.is_file():
         raise ParameterError(f"{path}: not a regular file")

@@ -123,3 +123,59 @@ def test_cli_dask_local_cluster(tmp_path: Path) -> None:
 def test_bad_addresses(address: str, words: str) -> None:
     with pytest.raises(ParameterError, match=words):
         dask_backend.DaskPartitions(address)
+
+
+def test_no_scheduler_answering_leaves_no_dataset_behind(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    # the folder and manifest made before connecting are removed again: the same command can be rerun as is
+    monkeypatch.setattr(dask_backend.DaskPartitions, "connect_timeout", "1s")
+    (tmp_path / "empty").mkdir()
+    for out in (tmp_path / "new", tmp_path / "empty"):
+        result = CliRunner().invoke(app, ["grid", "--n", "2", "-q", "--out", f"{out}/", "--dask", "tcp://127.0.0.1:9"])
+        assert result.exit_code == 2 and "no Dask scheduler answered" in result.output, result.output
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["empty"] and not any((tmp_path / "empty").iterdir())
+
+
+def _kernel_loads() -> tuple[int, int]:
+    """On a worker: how often the sweep's kernel was loaded from numba's cache or compiled in
+    this process, and how many signatures it holds."""
+    from qcar_fast.kernels import cpu
+
+    kernel = cpu.sweep_kernel(*SPEC.physics.flags, SOLVER.weighted)
+    return sum(kernel.stats.cache_hits.values()) + sum(kernel.stats.cache_misses.values()), len(kernel.signatures)
+
+
+def test_each_worker_loads_the_kernel_once_not_once_per_task(client, tmp_path: Path) -> None:
+    backend = dask_backend.DaskPartitions(client=client, task_threads=1)
+    _write(tmp_path / "a", backend)
+    _write(tmp_path / "b", backend)  # 32 tasks in all on 2 workers
+    loads = client.run(_kernel_loads)
+    assert len(loads) == 2 and all(v == (1, 1) for v in loads.values()), loads
+
+
+def test_sigterm_of_a_dask_client_leaves_a_dataset_that_resume_completes(tmp_path: Path) -> None:
+    import subprocess
+    import sys
+
+    out = tmp_path / "ds"
+    args = ["grid", "--mu", "35:45:4", "--k1", "16000:24000:128", "--b1", "1000:1800:256", "--t-end", "1", "-q"]
+    args += ["--out", f"{out}/", "--partition-rows", "65536"]  # 2 x 10^5 rows: 2 partitions
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
+    command = [sys.executable, "-m", "qcar_fast._entry", *args, "--dask", "local:2"]
+    proc = subprocess.Popen(command, env=env, cwd=tmp_path, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
+    while not (out / store.MANIFEST_NAME).exists() and time.monotonic() < deadline and proc.poll() is None:
+        time.sleep(0.05)
+    time.sleep(1.0)  # the cluster starts, the workers warm up and take their tasks
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    if proc.returncode == 0:
+        pytest.skip("the sweep finished before the signal (machine too fast for this timing)")
+    assert proc.returncode == 128 + signal.SIGTERM and "--resume" in err, err
+    assert not [p for p in out.iterdir() if p.name.startswith(".")]  # no temporary file left
+    result = CliRunner().invoke(app, [*args, "--resume"])
+    assert result.exit_code == 0, result.output
+    reference = tmp_path / "ref.parquet"
+    assert CliRunner().invoke(app, [*args[:-4], "--out", str(reference)]).exit_code == 0
+    got, want = store.read_table(out), pq.read_table(reference)
+    for name in want.column_names:
+        assert np.array_equal(got[name].to_numpy(), want[name].to_numpy(), equal_nan=True), name

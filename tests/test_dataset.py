@@ -205,7 +205,7 @@ def test_cli_grid_dataset_and_resume(tmp_path: Path) -> None:
     out = tmp_path / "ds"
     args = ["grid", "--n", "3", "--t-end", "0.1", "--out", f"{out}/", "--partition-rows", "65536"]
     text = _invoke(args)
-    assert "1 partitions: 1 computed now (local), 0 done before" in text
+    assert "1 partition: 1 computed now (local), 0 done before" in text
     assert sorted(p.name for p in out.iterdir()) == sorted(["part-000000.parquet", store.MANIFEST_NAME])
     again = runner.invoke(app, args)
     assert again.exit_code == 2 and "pass --resume" in again.output

@@ -17,6 +17,7 @@ from qcar_fast.grid import GridSpec
 from qcar_fast.model import ParameterError
 
 fsspec = pytest.importorskip("fsspec")
+from fsspec.implementations.memory import MemoryFileSystem  # noqa: E402  (needs fsspec)
 
 SPEC = GridSpec.from_strings({"mu": "35:45:8", "k1": "16000:24000:8", "b1": "1000:1800:16"}, 3)  # 1024 rows
 SOLVER = SolverConfig(t_end=1.0)
@@ -150,3 +151,56 @@ def test_cli_grid_to_a_url(tmp_path: Path) -> None:
     assert f"wrote {url}" in result.output and "2 partitions: 2 computed now" in result.output
     here = CliRunner().invoke(app, ["query", str(tmp_path / "u"), "--limit", "1", "--format", "csv"])
     assert here.exit_code == 0 and len(here.output.strip().splitlines()) == 2  # a local reader sees the same folder
+
+
+class _Store(MemoryFileSystem):
+    """An object store stand-in: memory underneath, but not a filesystem with folders."""
+
+    protocol = ("qcarfakes3",)
+    store: dict = {}
+    pseudo_dirs = [""]
+
+    @classmethod
+    def _strip_protocol(cls, path):
+        return path.removeprefix("qcarfakes3://").rstrip("/")
+
+
+class _Broken(MemoryFileSystem):
+    """A store whose every listing fails with the backend's own exception kind."""
+
+    protocol = ("qcarbroken",)
+
+    @classmethod
+    def _strip_protocol(cls, path):
+        return path.removeprefix("qcarbroken://").rstrip("/")
+
+    def ls(self, path, detail=True, **kwargs):
+        raise RuntimeError("NoCredentialsError: Unable to locate credentials")
+
+    def exists(self, path, **kwargs):
+        raise RuntimeError("NoCredentialsError: Unable to locate credentials")
+
+
+fsspec.register_implementation("qcarfakes3", _Store, clobber=True)
+fsspec.register_implementation("qcarbroken", _Broken, clobber=True)
+
+
+def test_an_object_store_bucket_is_never_created() -> None:
+    with pytest.raises(ParameterError, match="bucket 'nobucket' does not exist"):
+        _write("qcarfakes3://nobucket/sweep/")
+    assert not fsspec.filesystem("qcarfakes3").exists("nobucket")
+    fsspec.filesystem("qcarfakes3").mkdir("bucket")
+    summary = _write("qcarfakes3://bucket/sweep/")
+    assert summary.computed == 4
+
+
+def test_store_failures_are_one_line_exit_2(tmp_path: Path) -> None:
+    for url, words in [
+        ("qcarbroken://bucket/sweep/", "Unable to locate credentials"),
+        (f"file://{tmp_path}/missing/sweep/", f"folder {tmp_path}/missing does not exist"),
+    ]:
+        result = CliRunner().invoke(app, ["grid", "--n", "2", "-q", "--out", url])
+        assert result.exit_code == 2, result.output
+        lines = result.output.strip().splitlines()
+        assert len(lines) == 1 and lines[0].startswith(f"Error: --out {url}") and words in lines[0], result.output
+    assert list(tmp_path.iterdir()) == []
