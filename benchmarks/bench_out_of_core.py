@@ -5,8 +5,9 @@
 Writes a partitioned dataset of levels^4 rows (mu, k1, b1 and the step height swept, contact tire,
 a short t_end so that 10^8 rows take minutes; about 58 bytes a row on disk: 5.8 GB at --levels
 100), then runs ``query --best``, ``sensitivity``, ``sensitivity --curves``, ``plot surface``,
-``plot effects``, ``report`` and ``describe`` on it, each as its own ``qcar-fast`` process, and
-records its wall time and peak resident memory (``os.wait4``: the child's own ``ru_maxrss``).
+``plot effects``, ``plot pareto --data``, ``plot carpet --data``, ``report`` and ``describe``
+on it, each as its own ``qcar-fast`` process, and records its wall time and peak resident memory
+(``os.wait4``: the child's own ``ru_maxrss``).
 The dataset is deleted at the end unless ``--keep``.  Run it under ``nice -n 19`` on a shared
 machine; the load average before and after is recorded beside the figures.
 """
@@ -75,12 +76,16 @@ def main() -> int:
         results["grid (write the dataset)"] = measure([*cli, *sweep], log)
         size = sum(f.stat().st_size for f in data.iterdir())
         parts = len(list(data.glob("part-*.parquet")))
+        pareto = ["plot", "pareto", str(data)]  # streamed: the front, the density bins, the carpet's slice
+        carpet = ["plot", "carpet", str(data), "--x", "body_acc_rms", "--y", "tire_defl_rms"]  # the slice only
         commands = {
             "query --best body_acc_rms": ["query", str(data), "--best", "body_acc_rms"],
             "sensitivity": ["sensitivity", str(data), "--format", "csv"],
             "sensitivity --curves": ["sensitivity", str(data), "--curves", "--format", "csv"],
             "plot surface": ["plot", "surface", str(data), "--out", str(out / "surface.png")],
             "plot effects": ["plot", "effects", str(data), "--out", str(out / "effects.png")],
+            "plot pareto --data": [*pareto, "--out", str(out / "pareto.png"), "--data", str(out / "pareto.parquet")],
+            "plot carpet --data": [*carpet, "--out", str(out / "carpet.png"), "--data", str(out / "carpet.csv")],
             "report": ["report", str(data), "-o", str(out / "report")],
             "describe": ["describe", str(data)],
         }

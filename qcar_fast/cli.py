@@ -1049,7 +1049,9 @@ def plot_pareto(
     or --at), the Pareto front highlighted; points labelled with their parameters on small
     grids (<= 30 points), point density with a colourbar on large ones (> 20000 points).  Red
     marks lift-off only where some but not all combinations lift off; if all or none do, the
-    title says so.  --data writes the points (parameters, x, y, on_front, lifts_off).
+    title says so.  --data writes the points (parameters, x, y, on_front, lifts_off): every
+    combination up to 20000; above that the front and the carpet's points only.  A large file
+    or dataset is streamed in batches (memory: the front, the bins and the carpet's slice).
 
     Examples:
 
@@ -1066,23 +1068,41 @@ def plot_pareto(
         path = out or Path(f"pareto_{x}_{y}.png")
         _check_figure(path, force)
         _check_data(data, force)
-        points = analysis.conflict_points(file, x, y)
-        n = len(points.x)
-        carpet = None
-        if lines is not None or wanted or (a in points.levels and b in points.levels):
-            carpet = analysis.carpet_slice(points, a, b, wanted)
         plots = _plots()
-        labels, key = None, ""
-        if n <= plots.LABEL_MAX_POINTS:  # the carpet's parameters first: k1/b1/mu
-            first = [p for p in (a, b) if p in points.params]
-            order = {p: points.params[p] for p in [*first, *(q for q in points.params if q not in first)]}
-            labels, key = plots.point_labels(order)
-        fig = plots.pareto(points.x, points.y, points.front, points.lifts_off, x, y, f"{file.name}, {n:,} combinations",
-                           carpet=carpet, labels=labels, labels_key=key)  # fmt: skip
+        n = store.count_rows(file)
+        title = f"{file.name}, {n:,} combinations"
+        if n <= plots.SCATTER_MAX_POINTS:  # every point is drawn: read whole (20000 rows at most)
+            points = analysis.conflict_points(file, x, y)
+            carpet = None
+            if lines is not None or wanted or (a in points.levels and b in points.levels):
+                carpet = analysis.carpet_slice(points, a, b, wanted)
+            labels, key = None, ""
+            if n <= plots.LABEL_MAX_POINTS:  # the carpet's parameters first: k1/b1/mu
+                first = [p for p in (a, b) if p in points.params]
+                order = {p: points.params[p] for p in [*first, *(q for q in points.params if q not in first)]}
+                labels, key = plots.point_labels(order)
+            fig = plots.pareto(points.x, points.y, points.front, points.lifts_off, x, y, title,
+                               carpet=carpet, labels=labels, labels_key=key)  # fmt: skip
+            table = analysis.conflict_table(points) if data is not None else None
+            on_front = int(points.front.sum())
+        else:  # streamed: the front, the bins of the density view, and the carpet's slice read alone
+            part = carpet = None
+            levels = analysis.swept_levels(file)
+            if lines is not None or wanted or (a in levels and b in levels):  # before the pass: refusals first
+                part, held = analysis.slice_points(file, x, y, a, b, wanted)
+                carpet = analysis.carpet_slice(part, a, b, held)
+            found = analysis.stream_front(file, x, y, gridsize=plots.HEXBIN_GRIDSIZE)
+            front = found.points
+            fig = plots.pareto(front.x, front.y, front.front, front.lifts_off, x, y, title, carpet=carpet,
+                               density=found.density)  # fmt: skip
+            table = None
+            if data is not None:
+                table = analysis.conflict_table(front) if part is None else analysis.front_and_slice_table(front, part)
+            on_front = len(front.x)
         _finish_plot(fig, path, force)
-        if data is not None:
-            _write_data(analysis.conflict_table(points), data, force)
-        typer.echo(f"Pareto front: {int(points.front.sum())} of {n:,} combinations")
+        if table is not None:
+            _write_data(table, data, force)
+        typer.echo(f"Pareto front: {on_front} of {n:,} combinations")
         if carpet is not None:
             _echo_snapped(wanted, carpet.held)
 
@@ -1112,7 +1132,8 @@ def plot_carpet(
     its level (at most 9 per family; finer grids show every k-th level, both ends kept), the
     slice's Pareto front highlighted, the other swept parameters at their centre level (--at).
     The default metrics are those of a frequency file (qcar-fast frequency); grid files have
-    them with --metrics iso2631.  --data writes the plotted points.
+    them with --metrics iso2631.  --data writes the plotted points.  Only the slice's rows are
+    read (a large file or dataset is not held).
 
     Examples:
 
@@ -1129,8 +1150,8 @@ def plot_carpet(
         path = out or Path(f"carpet_{x}_{y}.png")
         _check_figure(path, force)
         _check_data(data, force)
-        points = analysis.conflict_points(file, x, y)
-        carpet = analysis.carpet_slice(points, a, b, wanted)
+        points, held = analysis.slice_points(file, x, y, a, b, wanted)  # only the slice's rows are read
+        carpet = analysis.carpet_slice(points, a, b, held)
         present = carpet.rows >= 0
         rows = carpet.rows[present]
         front = np.zeros(present.shape, dtype=bool)
@@ -1141,8 +1162,9 @@ def plot_carpet(
             lifts[present] = points.lifts_off[rows]
         plots = _plots()
         note = ("other swept parameters held at " + plots.fixed_text(carpet.held)) if carpet.held else ""
+        total = store.count_rows(file)
         fig = plots.carpet(carpet.x, carpet.y, carpet.a_levels, carpet.b_levels, (x, y, a, b),
-                           f"Comfort vs road holding: {file.name}, {len(rows):,} of {len(points.x):,} combinations",
+                           f"Comfort vs road holding: {file.name}, {len(rows):,} of {total:,} combinations",
                            front=front,
                            lifts_off=lifts, note=note)  # fmt: skip
         _finish_plot(fig, path, force)

@@ -27,7 +27,7 @@ from matplotlib.patches import Patch  # noqa: E402
 from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter  # noqa: E402
 
 from qcar_fast import store  # noqa: E402
-from qcar_fast.analysis import GridArrays, main_effects, unit  # noqa: E402
+from qcar_fast.analysis import DensityBins, GridArrays, main_effects, unit  # noqa: E402
 from qcar_fast.model import PARAMETERS, ParameterError  # noqa: E402
 
 SURFACE_CMAP = "viridis"  # perceptually uniform, monotonic lightness
@@ -310,8 +310,14 @@ def _lift_off_note(lifts_off: np.ndarray | None) -> tuple[bool, str]:
     the title when it is not (all, or none, lift off)."""
     if lifts_off is None or len(lifts_off) == 0:
         return False, ""
-    n_lift = int(np.count_nonzero(lifts_off))
-    if n_lift == len(lifts_off):
+    return _lift_off_counts(len(lifts_off), int(np.count_nonzero(lifts_off)))
+
+
+def _lift_off_counts(n: int, n_lift: int) -> tuple[bool, str]:
+    """``_lift_off_note`` from the counts: n combinations, n_lift of which lift off."""
+    if n == 0:
+        return False, ""
+    if n_lift == n:
         return False, f"every one of the {n_lift:,} combinations lifts the wheel off (linear model: lifts_off)"
     if n_lift == 0:
         return False, "no combination lifts the wheel off"
@@ -485,6 +491,7 @@ def pareto(
     carpet: object | None = None,
     labels: Sequence[str] | None = None,
     labels_key: str = "",
+    density: DensityBins | None = None,
 ) -> Figure:
     """The conflict diagram (the paper's Figure 1) from data, as engineers draw it: every
     combination, a carpet of lines of constant a and constant b (``analysis.Carpet``, the
@@ -509,31 +516,32 @@ def pareto(
         Column names (labels and units).
     carpet : analysis.Carpet, optional
         Lines of constant a and b to draw over the points.
+    density : analysis.DensityBins, optional
+        Every combination's bin, counted batch by batch (``analysis.stream_front``): the density
+        view is drawn from it, and x, y, front and lifts_off are then only the points to mark
+        (the front's rows); without it, more than ``SCATTER_MAX_POINTS`` points are binned here.
     """
     x, y, front = np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64), np.asarray(front, dtype=bool)
     finite = np.isfinite(x) & np.isfinite(y)
-    missing = "" if finite.all() else f"{int((~finite).sum()):,} combinations without a finite value left out"
-    if missing:  # NaN (settling never reached) has no place on the axes
+    dropped = int((~finite).sum()) if density is None else density.seen - density.rows
+    missing = f"{dropped:,} combinations without a finite value left out" if dropped else ""
+    if not finite.all():  # NaN (settling never reached) has no place on the axes
         x, y, front = x[finite], y[finite], front[finite]
         lifts_off = None if lifts_off is None else np.asarray(lifts_off)[finite]
         labels = None if labels is None else [t for t, ok in zip(labels, finite, strict=True) if ok]
     fig = plt.figure(figsize=(7.2, 5.8), layout="constrained")
     ax = fig.add_subplot()
-    n = len(x)
-    colour_lift, lift_note = _lift_off_note(lifts_off)
-    lifts = np.zeros(n, dtype=bool) if lifts_off is None else np.asarray(lifts_off, dtype=bool)
+    lifts = np.zeros(len(x), dtype=bool) if lifts_off is None else np.asarray(lifts_off, dtype=bool)
+    if density is None and len(x) > SCATTER_MAX_POINTS:  # a million markers take seconds and hide each other
+        density = DensityBins.of(x, y, None if lifts_off is None else lifts, HEXBIN_GRIDSIZE)
+    n = len(x) if density is None else density.rows
+    if density is None:
+        colour_lift, lift_note = _lift_off_note(lifts_off)
+    else:  # counted in the bins: lift-off known where the bins counted it
+        colour_lift, lift_note = (False, "") if density.lifted is None else _lift_off_counts(n, density.lifted_rows)
     handles: list = []
-    if n > SCATTER_MAX_POINTS:  # a million markers take seconds and hide each other: draw their density
-        from matplotlib.colors import LogNorm
-
-        cmap = matplotlib.colors.LinearSegmentedColormap.from_list(
-            "density", matplotlib.colormaps[DENSITY_CMAP](np.linspace(0.25, 0.9, 256))
-        )
-        hexes = ax.hexbin(x, y, gridsize=HEXBIN_GRIDSIZE, mincnt=1, cmap=cmap, norm=LogNorm(), linewidths=0.2,
-                          edgecolors="face", zorder=1, gid="density")  # fmt: skip
-        fig.colorbar(hexes, ax=ax, label="combinations per hexagon (log scale)", shrink=0.85)
-        if colour_lift:
-            handles.append(_lift_off_region(ax, x, y, lifts))
+    if density is not None:  # draw their density, binned batch by batch or here
+        handles += _draw_density(fig, ax, density, colour_lift)
     else:
         size = 18 if n <= LABEL_MAX_POINTS else (8 if n <= 2000 else 3)
         on = ~lifts if colour_lift else np.ones(n, dtype=bool)
@@ -566,14 +574,29 @@ def pareto(
     return fig
 
 
-def _lift_off_region(ax: plt.Axes, x: np.ndarray, y: np.ndarray, lifts: np.ndarray) -> object:
-    """Hatch, in red, where at least half of the combinations in a bin lift off (bins of a
-    coarse histogram, ``HEXBIN_GRIDSIZE`` across), and outline it; returns the legend handle."""
+def _draw_density(fig: Figure, ax: plt.Axes, density: DensityBins, colour_lift: bool) -> list:
+    """The points' density as log-scaled hexagons with a colourbar, from their counts (the
+    image ``hexbin`` draws from the points: each hexagon drawn once at its centre with its
+    count), and the lift-off region when it is worth a colour; returns the legend handles."""
+    from matplotlib.colors import LogNorm
+
+    cmap = matplotlib.colors.LinearSegmentedColormap.from_list(
+        "density", matplotlib.colormaps[DENSITY_CMAP](np.linspace(0.25, 0.9, 256))
+    )
+    cx, cy, counts = density.hexagons()
+    hexes = ax.hexbin(cx, cy, C=counts, reduce_C_function=np.sum, gridsize=density.gridsize, extent=density.extent,
+                      mincnt=1, cmap=cmap, norm=LogNorm(), linewidths=0.2, edgecolors="face", zorder=1,
+                      gid="density")  # fmt: skip
+    fig.colorbar(hexes, ax=ax, label="combinations per hexagon (log scale)", shrink=0.85)
+    return [_lift_off_region(ax, density)] if colour_lift else []
+
+
+def _lift_off_region(ax: plt.Axes, density: DensityBins) -> object:
+    """Hatch, in red, where at least half of the combinations in a bin lift off (the square
+    bins of ``density``, ``HEXBIN_GRIDSIZE`` across), and outline it; returns the legend handle."""
     from matplotlib.patches import Patch
 
-    bins = (np.linspace(x.min(), x.max(), HEXBIN_GRIDSIZE + 1), np.linspace(y.min(), y.max(), HEXBIN_GRIDSIZE + 1))
-    total, xe, ye = np.histogram2d(x, y, bins=bins)
-    lifted, _, _ = np.histogram2d(x[lifts], y[lifts], bins=bins)
+    total, lifted, xe, ye = density.total, density.lifted, density.x_edges, density.y_edges
     with np.errstate(invalid="ignore", divide="ignore"):
         share = np.ma.masked_invalid(lifted / total).T
     xc, yc = 0.5 * (xe[1:] + xe[:-1]), 0.5 * (ye[1:] + ye[:-1])
@@ -581,7 +604,7 @@ def _lift_off_region(ax: plt.Axes, x: np.ndarray, y: np.ndarray, lifts: np.ndarr
     region.set_edgecolor(LIFT_OFF_COLOUR)
     region.set_linewidth(0.0)
     ax.contour(xc, yc, share, levels=[0.5], colors=LIFT_OFF_COLOUR, linewidths=1.0, zorder=2)
-    n_lift = int(lifts.sum())
+    n_lift = density.lifted_rows
     return Patch(facecolor="none", edgecolor=LIFT_OFF_COLOUR, hatch="////",
                  label=f"linear model predicts lift-off ({n_lift:,}): at least half of a bin")  # fmt: skip
 

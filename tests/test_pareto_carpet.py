@@ -16,6 +16,7 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
+import pyarrow.parquet as pq
 import pytest
 from matplotlib.colors import LogNorm, to_rgba
 from scipy.special import erfc
@@ -43,6 +44,16 @@ def brute_front(x: np.ndarray, y: np.ndarray) -> np.ndarray:
             if j != i and x[j] <= x[i] and y[j] <= y[i] and (x[j] < x[i] or y[j] < y[i]):
                 keep[i] = False
                 break
+    return keep
+
+
+def brute_front_chunked(x: np.ndarray, y: np.ndarray, chunk: int = 500) -> np.ndarray:
+    """``brute_front`` by comparing every pair, vectorised in chunks of rows (for 10^4-10^5 points)."""
+    keep = np.empty(len(x), dtype=bool)
+    for s in range(0, len(x), chunk):
+        xi, yi = x[s : s + chunk, None], y[s : s + chunk, None]
+        dominated = (x[None, :] <= xi) & (y[None, :] <= yi) & ((x[None, :] < xi) | (y[None, :] < yi))
+        keep[s : s + chunk] = ~dominated.any(axis=1)
     return keep
 
 
@@ -142,11 +153,12 @@ def test_pareto_carpet_has_one_line_per_level_through_the_slice(
     small_grid: Path, tmp_path: Path, captured: list
 ) -> None:
     df = pd.read_parquet(small_grid)
-    invoke(["plot", "pareto", str(small_grid), "--y", "tire_load_ratio_peak", "--out", str(tmp_path / "p.png")])
+    out = str(tmp_path / "p.png")  # mu held at 45 (the default level is analysis.middle_level's, tested apart)
+    invoke(["plot", "pareto", str(small_grid), "--y", "tire_load_ratio_peak", "--at", "mu=45", "--out", out])
     fig = captured[0]
     k1_lines, b1_lines = by_gid(fig, "carpet:k1"), by_gid(fig, "carpet:b1")
     assert len(k1_lines) == 3 and len(b1_lines) == 4  # the grid's levels
-    held = df[df.mu == 45.0]  # the centre level of (35, 45): index 2 // 2
+    held = df[df.mu == 45.0]
     for line, k1 in zip(k1_lines, sorted(df.k1.unique()), strict=True):
         want = held[held.k1 == k1].sort_values("b1")
         np.testing.assert_array_equal(line.get_xdata(), want.body_acc_rms)
@@ -388,3 +400,203 @@ def test_sensitivity_of_frequency_columns(freq_file: Path, freq_frame: pd.DataFr
             assert row["main_effect_high"] == pytest.approx(means.iloc[-1], rel=1e-9)
     # k1 sets the body mode, mu the wheel mode
     assert rows[("body_freq", "k1")]["first_order"] > 0.9 and rows[("wheel_freq", "mu")]["first_order"] > 0.9
+
+
+# --- out of core: the front, the density bins and the carpet's slice, streamed ------------------
+
+
+def big_axes(n_k1: int, n_b1: int) -> dict[str, list[float]]:
+    """Four swept axes (mu 5, k1, b1, step height 7: odd counts, one middle level), ms and k2 held."""
+    return {
+        "ms": [255.0],
+        "mu": [35.0, 37.5, 40.0, 42.5, 45.0],
+        "k1": list(np.linspace(16000.0, 24000.0, n_k1)),
+        "k2": [170000.0],
+        "b1": list(np.linspace(1000.0, 1800.0, n_b1)),
+        "step_height": [0.02, 0.04, 0.06, 0.08, 0.1, 0.12, 0.14],
+    }
+
+
+def tied_table(seed: int = 0):
+    """A 420-row grid whose metrics are small integers (many ties and duplicate points) with NaN."""
+    from test_out_of_core import synthetic_metrics, synthetic_table
+
+    axes = big_axes(3, 4)
+    metrics = synthetic_metrics((5, 3, 4, 7), seed)
+    rng = np.random.default_rng(seed)
+    metrics["body_acc_rms"] = rng.integers(0, 9, 420).astype(float)
+    metrics["tire_defl_rms"] = rng.integers(0, 9, 420).astype(float)
+    metrics["body_acc_rms"][rng.integers(0, 420, 5)] = np.nan
+    metrics["tire_defl_rms"][rng.integers(0, 420, 5)] = np.nan
+    return synthetic_table(axes, metrics)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_streamed_front_equals_the_front_of_the_whole_array(tmp_path: Path, seed: int) -> None:
+    from test_out_of_core import write_dataset, write_file
+
+    table = tied_table(seed)
+    df = table.to_pandas()
+    x, y = df.body_acc_rms.to_numpy(), df.tire_defl_rms.to_numpy()
+    want = np.flatnonzero(brute_front(x, y) & ~(np.isnan(x) | np.isnan(y)))  # NaN never on the front
+    np.testing.assert_array_equal(want, np.flatnonzero(analysis.pareto_mask(x, y)))
+    assert len(want) > 1 and len(np.unique(x[want])) < len(want)  # ties on the front: the test can fail on them
+    sources = [
+        write_file(tmp_path / "g.parquet", table, row_group=50),
+        write_dataset(tmp_path / "ds", table, [77, 200]),
+    ]
+    for path in sources:
+        for rows in (1, 5, 64, 131, 1000):
+            got = analysis.stream_front(path, "body_acc_rms", "tire_defl_rms", density=False, batch_rows=rows)
+            np.testing.assert_array_equal(got.rows, want, err_msg=f"{path.name} batch {rows}")
+            front = got.points
+            np.testing.assert_array_equal(front.x, x[want])
+            np.testing.assert_array_equal(front.y, y[want])
+            np.testing.assert_array_equal(front.lifts_off, df.lifts_off.to_numpy()[want])
+            for p in ("mu", "k1", "b1", "step_height"):
+                np.testing.assert_array_equal(front.params[p], df[p].to_numpy()[want])
+            assert got.n_rows == 420 and got.lifts_off == int(df.lifts_off.sum())
+    pd.testing.assert_frame_equal(  # pareto_front (two streamed passes) as the whole-array front, sorted by x
+        analysis.pareto_front(sources[1]).to_pandas(),
+        df.iloc[want]
+        .sort_values("body_acc_rms", kind="stable")[analysis.pareto_front(sources[0]).column_names]
+        .reset_index(drop=True),
+    )
+
+
+def test_density_bins_equal_hexbin_and_histogram2d_of_the_whole_array() -> None:
+    rng = np.random.default_rng(5)
+    n = 50_000
+    x, y = rng.random(n) ** 2, rng.normal(size=n)
+    x[:10] = np.nan
+    y[10:13] = np.inf
+    lifts = rng.random(n) < x
+    ok = np.isfinite(x) & np.isfinite(y)
+    bins = analysis.DensityBins((x[ok].min(), x[ok].max()), (y[ok].min(), y[ok].max()), 47, lifts=True)
+    for start in range(0, n, 999):  # batch by batch
+        bins.add(x[start : start + 999], y[start : start + 999], lifts[start : start + 999])
+    fig, ax = plt.subplots()
+    ref = ax.hexbin(x[ok], y[ok], gridsize=47, mincnt=1)  # matplotlib on the whole array
+    cx, cy, counts = bins.hexagons()
+    np.testing.assert_allclose(np.column_stack([cx, cy]), ref.get_offsets(), rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(counts, ref.get_array())
+    plt.close(fig)
+    edges = (np.linspace(x[ok].min(), x[ok].max(), 48), np.linspace(y[ok].min(), y[ok].max(), 48))
+    np.testing.assert_array_equal(bins.total, np.histogram2d(x[ok], y[ok], bins=edges)[0])
+    np.testing.assert_array_equal(bins.lifted, np.histogram2d(x[ok & lifts], y[ok & lifts], bins=edges)[0])
+    assert (bins.seen, bins.rows, bins.lifted_rows) == (n, ok.sum(), (ok & lifts).sum())
+
+
+def test_finite_ranges_from_statistics_or_a_streamed_pass(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from test_out_of_core import write_file
+
+    table = tied_table()
+    df = table.to_pandas()
+    path = write_file(tmp_path / "g.parquet", table, row_group=50)
+    names = ["body_acc_rms", "tire_defl_rms", "settling_time"]
+    want = {m: (np.nanmin(df[m]), np.nanmax(df[m])) for m in names}
+    assert analysis._statistics_range(path, "body_acc_rms") == want["body_acc_rms"]  # from the footers
+    assert analysis.finite_ranges(path, names) == want
+    monkeypatch.setattr(analysis, "_statistics_range", lambda path, name: None)  # no statistics: one pass
+    assert analysis.finite_ranges(path, names, batch_rows=7) == want
+    no_stats = tmp_path / "n.parquet"
+    pq.write_table(table, no_stats, write_statistics=False)
+    monkeypatch.undo()
+    assert analysis._statistics_range(no_stats, "body_acc_rms") is None
+    assert analysis.finite_ranges(no_stats, names) == want
+
+
+def test_stream_front_memory_is_the_front_and_a_batch_not_a_column(tmp_path: Path) -> None:
+    """numpy's peak (tracemalloc) while 400 000 rows stream by in batches of 4096: below one
+    column (3.2 MB) and within the bound stated in stream_front's docstring."""
+    import tracemalloc
+
+    from test_out_of_core import synthetic_table, write_file
+
+    axes = {"mu": list(np.linspace(35, 45, 20)), "k1": list(np.linspace(16e3, 24e3, 50)), "b1": list(range(400))}
+    n = 400_000
+    rng = np.random.default_rng(2)
+    u = rng.random(n)
+    metrics = {"body_acc_rms": u, "tire_defl_rms": 1.0 / (0.01 + u) + rng.random(n), "tire_load_ratio_peak": 2 * u}
+    path = write_file(tmp_path / "big.parquet", synthetic_table(axes, metrics), row_group=1 << 14)
+    batch = 1 << 12
+    tracemalloc.start()
+    try:
+        got = analysis.stream_front(path, "body_acc_rms", "tire_defl_rms", batch_rows=batch)
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    k, d = len(got.rows), 3
+    assert got.density.rows == n and 0 < got.lifts_off < n
+    assert peak < 8 * n  # less than one column
+    assert peak < analysis.FRONT_BYTES_PER_BATCH_ROW * batch + 8 * (d + 4) * k + 100_000  # the stated bound
+    np.testing.assert_array_equal(got.rows, np.flatnonzero(analysis.pareto_mask(u, metrics["tire_defl_rms"])))
+
+
+@pytest.fixture(scope="module")
+def big_dataset(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A 35 000-row dataset (above plots.SCATTER_MAX_POINTS: the streamed view), three partitions."""
+    from test_out_of_core import synthetic_metrics, synthetic_table, write_dataset
+
+    table = synthetic_table(big_axes(20, 50), synthetic_metrics((5, 20, 50, 7), 4))
+    return write_dataset(tmp_path_factory.mktemp("big") / "ds", table, [9000, 21000])
+
+
+def test_plot_pareto_streams_a_large_dataset(
+    big_dataset: Path, tmp_path: Path, captured: list, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from qcar_fast import store
+
+    df = pd.concat([pd.read_parquet(p) for p in sorted(big_dataset.glob("part-*.parquet"))], ignore_index=True)
+    assert len(df) == 35_000 > plots.SCATTER_MAX_POINTS
+    monkeypatch.setattr(store, "read_column", lambda *a: pytest.fail("a whole column was read"))
+    data = tmp_path / "d.parquet"
+    text = invoke(["plot", "pareto", str(big_dataset), "--at", "step_height=0.075", "--out", str(tmp_path / "p.png"),
+                   "--data", str(data)])  # fmt: skip
+    x, y = df.body_acc_rms.to_numpy(), df.tire_defl_rms.to_numpy()
+    front = brute_front_chunked(x, y)
+    assert f"Pareto front: {front.sum()} of 35,000 combinations" in text
+    assert "nearest grid level used: step_height=0.075 -> 0.08" in text
+    # --data: the front's rows and the carpet's (mu at its centre 40, step height 0.08), once each, grid order
+    held = (df.mu == 40.0) & (df.step_height == 0.08)
+    want = df[front | held][["mu", "k1", "b1", "step_height", "body_acc_rms", "tire_defl_rms", "lifts_off"]]
+    got = pd.read_parquet(data)
+    assert len(got) == len(want) < 2000
+    for c in want.columns:
+        np.testing.assert_array_equal(got[c].to_numpy(), want[c].to_numpy(), err_msg=c)
+    np.testing.assert_array_equal(got.on_front.to_numpy(), front[front | held])
+    # the figure: every point in the density, the front, the carpet through the slice
+    fig = captured[0]
+    (density,) = by_gid(fig, "density")
+    assert density.get_array().sum() == len(df) and "combinations per hexagon" in fig.axes[1].get_ylabel()
+    (line,) = by_gid(fig, "pareto-front")
+    order = np.argsort(x[front], kind="stable")
+    np.testing.assert_array_equal(line.get_xdata(), x[front][order])
+    k1_lines = by_gid(fig, "carpet:k1")
+    assert len(k1_lines) == plots.CARPET_MAX_LINES
+    first = df[held & (df.k1 == df.k1.min())].sort_values("b1")
+    np.testing.assert_array_equal(k1_lines[0].get_xdata(), first.body_acc_rms)
+    lifts = df.lifts_off.to_numpy()
+    assert 0 < lifts.sum() < len(df) and has_red(fig)  # some lift off: the red region
+    # the same figure as the whole-array call draws (hexbin of every point)
+    whole = plots.pareto(x, y, front, lifts, "body_acc_rms", "tire_defl_rms")
+    (ref,) = by_gid(whole, "density")
+    np.testing.assert_array_equal(ref.get_array(), density.get_array())
+    np.testing.assert_allclose(ref.get_offsets(), density.get_offsets(), rtol=0, atol=1e-12)
+    plt.close(whole)
+
+
+def test_plot_carpet_reads_only_the_slice(big_dataset: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from qcar_fast import store
+
+    monkeypatch.setattr(store, "read_column", lambda *a: pytest.fail("a whole column was read"))
+    data = tmp_path / "c.csv"
+    text = invoke(["plot", "carpet", str(big_dataset), "--x", "body_acc_rms", "--y", "tire_defl_rms", "--at",
+                   "mu=45", "--out", str(tmp_path / "c.png"), "--data", str(data)])  # fmt: skip
+    df = pd.concat([pd.read_parquet(p) for p in sorted(big_dataset.glob("part-*.parquet"))], ignore_index=True)
+    held = df[(df.mu == 45.0) & (df.step_height == 0.08)]  # step height at its middle level (of 7)
+    got = strip_units(pd.read_csv(data))
+    np.testing.assert_array_equal(got[["k1", "b1"]].to_numpy(), held[["k1", "b1"]].to_numpy())
+    want = brute_front(held.body_acc_rms.to_numpy(), held.tire_defl_rms.to_numpy())
+    np.testing.assert_array_equal(got.on_front.to_numpy(), want)
+    assert f"Pareto front of the slice: {want.sum()} of 1,000 points" in text
