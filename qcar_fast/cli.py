@@ -223,8 +223,7 @@ def complete_metric(ctx: typer.Context, incomplete: str) -> list[str]:
 def complete_metrics(ctx: typer.Context, incomplete: str) -> list[str]:
     """A comma list of metrics (``--metrics``); grid's also takes the sets basic and iso2631."""
     if "file" not in ctx.params:  # grid --metrics SET: a set's name, or the optional metrics
-        sets = () if "," in incomplete else ("basic", "iso2631")
-        return _matching((*sets, *metrics_mod.ISO2631), incomplete, comma_list=True)
+        return _matching(("basic", "iso2631", *metrics_mod.ISO2631), incomplete, comma_list=True)
     return _matching(_file_names(ctx, "metrics") or KNOWN_METRICS, incomplete, comma_list=True)
 
 
@@ -359,7 +358,7 @@ def grid(
             metavar="SET",
             autocompletion=complete_metrics,
             help="Metric columns: basic (the default set), iso2631 (basic plus the ISO 2631-1 weighted comfort "
-            "metrics and RMS values, about 1.4x the run time) or a comma list of names: "
+            "metrics and RMS values, about 1.75x the run time) or a comma list of sets and names: "
             + ", ".join(metrics_mod.ISO2631)
             + ".",
         ),
@@ -1476,17 +1475,15 @@ def describe(file: FileArg) -> None:
         for batch in store.iter_batches(file, [flag]) if flag else ():
             lifts += int(np.count_nonzero(batch.column(0).to_numpy(zero_copy_only=False)))
     axes = run["axes"]
-    solver = run.get("solver", {})
     kind = f" ({run['kind']})" if isinstance(run.get("kind"), str) else ""  # frequency, histories (simulate)
     typer.echo(f"{file}: {rows:,} rows{kind}, written by qcar-fast {run.get('version', '?')}")
     typer.echo(f"command: {run.get('command') or '(library call)'}")
-    typer.echo(
-        f"solver: {solver.get('method', '?')}, dt = {solver.get('dt_s', '?')} s, "
-        f"t_end = {solver.get('t_end_s', '?')} s, {solver.get('precision', '?')}"
-    )
-    road = run.get("road", {})
+    from qcar_fast import summary  # the same words as report's
+
+    if (words := summary.solver_words(run, precision=True)) is not None:  # none for a frequency file
+        typer.echo(f"solver: {words}")
     laws = run.get("laws", {"tire": "linear", "damper": "symmetric", "bump_stop": "none"})
-    typer.echo("road: " + ", ".join(f"{k} = {v}" for k, v in road.items()))
+    typer.echo("road: " + summary.road_words(run))
     typer.echo("laws: " + ", ".join(f"{k} = {v}" for k, v in laws.items()))
     swept = [n for n in store.axis_order(run) if len(axes[n]) > 1]
     fixed = [n for n in store.axis_order(run) if len(axes[n]) == 1]
@@ -1498,7 +1495,8 @@ def describe(file: FileArg) -> None:
         )
     typer.echo("fixed  " + ", ".join(f"{n} = {axes[n][0]:g}{_unit_suffix(n)}" for n in fixed))
     share = f"{lifts:,} of {rows:,} rows ({100 * lifts / max(rows, 1):.1f} %)"
-    typer.echo(f"lift-off: {share}" + (f" (column {flag})" if lifts else ""))
+    gaussian = None if flag else summary.gaussian_lift_off(file)  # a frequency file's lift_off_fraction
+    typer.echo(f"lift-off: {gaussian or share}" + (f" (column {flag})" if lifts else ""))
     typer.echo("columns:")
     width = max(len(n) for n in schema.names)
     for field in schema:

@@ -272,6 +272,13 @@ def check(
         raise ParameterError(f"unknown metric {unknown[0]!r}; metrics: {', '.join(metrics.METRIC_NAMES)}")
     bound, worst = spectrum_bound(lo, hi)
     n_steps = check_solver(solver.dt, solver.t_end, bound, worst, stability=m.stability)
+    if solver.weighted:
+        from qcar_fast import iso2631  # scipy.signal: only runs that ask for the weighted metrics pay
+
+        try:  # a coarse dt would silently spoil every weighted column
+            iso2631.check_dt(solver.dt)
+        except ValueError as err:
+            raise ParameterError(str(err)) from None
     if m.dtype is np.float32 and n_steps >= F32_MAX_STEPS:
         raise ParameterError(f"{n_steps:,} steps: rk4-f32 counts samples exactly only below {F32_MAX_STEPS:,}")
     if roads is not None:

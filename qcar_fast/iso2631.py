@@ -36,6 +36,7 @@ write files.
 
 from __future__ import annotations
 
+import functools
 import math
 import warnings
 
@@ -68,6 +69,7 @@ WK_TABLE_FREQS = np.array(  # nominal one-third-octave centre frequencies [Hz] (
     + [315.0, 400.0]
 )
 NOMINAL_BAND = (0.5, 80.0)  # [Hz] the standard's frequency range for health and comfort (6.4.1)
+MAX_ERROR = 0.02  # [1] largest |Wk_d|/|Wk| - 1 over NOMINAL_BAND a weighted run accepts (dt = 1 ms: 1.4 %)
 
 DISCRETISATION_NOTE = (
     "Tustin per section, prewarped at the section's pole frequency; at dt = 1 ms its magnitude differs "
@@ -218,6 +220,47 @@ def discretisation_error(dt: float, f_lo: float, f_hi: float, method: str = "tus
     """Largest relative magnitude error max | |Wk_d(f)|/|Wk(f)| - 1 | over [f_lo, f_hi] Hz."""
     f = np.geomspace(f_lo, f_hi, n)
     return float(np.max(np.abs(np.abs(discrete_response(f, dt, method)) / wk_magnitude(f) - 1.0)))
+
+
+def worst_error(
+    dt: float, f_lo: float = NOMINAL_BAND[0], f_hi: float = NOMINAL_BAND[1], n: int = 2001
+) -> tuple[float, float]:
+    """The largest relative magnitude error of ``wk_sos(dt)`` against the analogue Wk over
+    [f_lo, f_hi] Hz and the frequency [Hz] where it is (``discretisation_error`` and where)."""
+    f = np.geomspace(f_lo, f_hi, n)
+    err = np.abs(np.abs(discrete_response(f, dt)) / wk_magnitude(f) - 1.0)
+    i = int(np.argmax(err))
+    return float(err[i]), float(f[i])
+
+
+@functools.lru_cache(maxsize=8)
+def max_dt(tolerance: float = MAX_ERROR, f_lo: float = NOMINAL_BAND[0], f_hi: float = NOMINAL_BAND[1]) -> float:
+    """The largest step dt [s] whose ``wk_sos(dt)`` stays within ``tolerance`` [1] of the analogue
+    Wk over [f_lo, f_hi] Hz (the error grows monotonically with dt, as dt^2 for small dt: bisection
+    on a log scale between 1 us and the coarsest step ``wk_sos`` accepts, to 0.1 %)."""
+    lo, hi = 1e-6, 0.45 / F2 * (1.0 - 1e-9)
+    if discretisation_error(hi, f_lo, f_hi) <= tolerance:
+        return hi
+    while hi / lo > 1.001:
+        mid = math.sqrt(lo * hi)
+        lo, hi = (mid, hi) if discretisation_error(mid, f_lo, f_hi) <= tolerance else (lo, mid)
+    return lo
+
+
+def check_dt(dt: float, tolerance: float = MAX_ERROR) -> None:
+    """Refuse (``ValueError``, one line) a step dt [s] at which ``wk_sos`` is more than ``tolerance``
+    off the analogue Wk somewhere in the standard's band 0.5-80 Hz (``NOMINAL_BAND``)."""
+    limit = max_dt(tolerance)
+    if dt <= limit:
+        return
+    digits = 2 - math.floor(math.log10(limit * 1e3))  # three significant figures, rounded down
+    shown = math.floor(limit * 1e3 * 10**digits) / 10**digits
+    need = f"the ISO 2631-1 metrics need dt <= {shown:g} ms (Wk within {tolerance:.0%} over 0.5-80 Hz)"
+    try:
+        err, f = worst_error(dt)
+    except ValueError:  # beyond what wk_sos discretises at all
+        raise ValueError(f"dt = {dt * 1e3:.3g} ms is too coarse for the Wk weighting; {need}") from None
+    raise ValueError(f"dt = {dt * 1e3:.3g} ms: the discretised Wk is {err:.1%} off at {f:.3g} Hz; {need}")
 
 
 def weight(acc: np.ndarray, dt: float) -> np.ndarray:

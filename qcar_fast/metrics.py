@@ -139,20 +139,23 @@ N_OUT = len(KERNEL_ROWS)
 
 def select(text: str | None) -> tuple[str, ...]:
     """The metric columns a run writes: ``basic`` (default), ``iso2631`` (basic plus the
-    weighted ones) or a comma list of names (the basic set is always written)."""
-    if text is None or text.strip() == "basic":
-        return BASIC
-    if text.strip() == "iso2631":
-        return (*BASIC, *ISO2631)
-    names = [t.strip() for t in text.split(",") if t.strip()]
-    unknown = [n for n in names if n not in METRICS]
-    if unknown:
-        from qcar_fast.model import ParameterError
+    weighted ones) or a comma list of names, which may include ``basic`` and ``iso2631``
+    (their union, in ``METRICS`` order; the basic set is always written)."""
+    from qcar_fast.model import ParameterError
 
+    if text is None:
+        return BASIC
+    names = [t.strip() for t in text.split(",") if t.strip()]
+    if not names:
+        raise ParameterError("--metrics: empty; give basic, iso2631 or a comma list of metric names")
+    sets = {"basic": BASIC, "iso2631": ISO2631}
+    unknown = [n for n in names if n not in METRICS and n not in sets]
+    if unknown:
         raise ParameterError(
             f"--metrics: unknown metric {unknown[0]!r}; give basic, iso2631 or names from: {', '.join(METRIC_NAMES)}"
         )
-    return (*BASIC, *(n for n in ISO2631 if n in names))
+    wanted = {m for n in names for m in sets.get(n, (n,))}
+    return (*BASIC, *(n for n in ISO2631 if n in wanted))
 
 
 def finish(

@@ -275,7 +275,8 @@ def _report(table: pa.Table, sens: pa.Table, grid: analysis.GridArrays, airborne
         f"{table.num_rows} cases. Files: `paper_grid.parquet` (all metrics), `metrics.csv`, `sensitivity.json`, "
         "and the figures below.",
         "",
-        f"**Road holding** is measured by one metric throughout, `{ROAD_HOLDING}` (RMS tire deflection x2 − w "
+        f"**Road holding** is measured by one metric throughout the step study, `{ROAD_HOLDING}` (RMS tire "
+        "deflection x2 − w "
         f"over the {quantity(solver.t_end, 's')}; with this linear tire and b2 = 0 the RMS dynamic tire load is "
         f"k2 times it), the same one on the vertical axis of the Pareto figure and in the road-holding surface. "
         f"**Comfort** is `{COMFORT}`. `tire_load_ratio_peak` (peak dynamic unloading over the static tire "
@@ -456,13 +457,15 @@ def _contact_section(linear: analysis.GridArrays, contact: analysis.GridArrays) 
 
 
 ISO_CLASS, ISO_SPEED = "C", 20.0  # the random road of the paper's class-C view [-, m/s]
-ISO_ROWS = ("body_acc_rms", "body_acc_wk_rms", "susp_travel_rms", ROAD_HOLDING, "lift_off_fraction")
+ISO_COMFORT = "body_acc_wk_rms"  # comfort on the random road: ISO 2631-1 weighted a_w
+ISO_ROAD_HOLDING = "tire_load_ratio_rms"  # road holding on the random road (issue 9's conflict diagram)
+ISO_ROWS = ("body_acc_rms", ISO_COMFORT, "susp_travel_rms", ROAD_HOLDING, ISO_ROAD_HOLDING, "lift_off_fraction")
 
 
 def _iso8608_view(d: Path) -> tuple[str, list[str]]:
     """The 27 cases on an ISO 8608 class C road at 20 m/s, in closed form (frequency.py):
-    weighted comfort, road holding (the same metric as the step's), working space, and the
-    conflict diagram over k1 and b1."""
+    weighted comfort, road holding as the dynamic tire load over the static one, working space,
+    and the conflict diagram over k1 and b1 at mu = 40 kg with that slice's Pareto front."""
     from qcar_fast import frequency
 
     physics = Physics(road="iso8608", road_class=ISO_CLASS)
@@ -476,12 +479,13 @@ def _iso8608_view(d: Path) -> tuple[str, list[str]]:
     b1 = np.unique(cols["b1"])
     shape = (len(k1), len(b1))
     order = np.lexsort((cols["b1"][mid], cols["k1"][mid]))
-    x = cols["body_acc_wk_rms"][mid][order].reshape(shape)
-    y = cols[ROAD_HOLDING][mid][order].reshape(shape)
+    x = cols[ISO_COMFORT][mid][order].reshape(shape)
+    y = cols[ISO_ROAD_HOLDING][mid][order].reshape(shape)
+    front = analysis.pareto_mask(x.ravel(), y.ravel()).reshape(shape)
     road = f"ISO 8608 class {ISO_CLASS} road at {quantity(ISO_SPEED, 'm/s')}"
     fig = plots.carpet(
-        x, y, k1, b1, ("body_acc_wk_rms", ROAD_HOLDING, "k1", "b1"),
-        f"{road}, mu = {quantity(40, 'kg')}: comfort vs road holding",
+        x, y, k1, b1, (ISO_COMFORT, ISO_ROAD_HOLDING, "k1", "b1"),
+        f"{road}, mu = {quantity(40, 'kg')}: comfort vs road holding", front=front,
     )  # fmt: skip
     plots.save(fig, d / "conflict_iso8608_C.png")
     rows = []
@@ -489,8 +493,9 @@ def _iso8608_view(d: Path) -> tuple[str, list[str]]:
         v = cols[name]
         low, high = v[cols["b1"] == b1[0]].mean(), v[cols["b1"] == b1[-1]].mean()
         rows.append([_head(name), _fmt(float(v.min())), _fmt(float(v.max())), _fmt(float(low)), _fmt(float(high))])
-    best = int(np.argmin(cols["body_acc_wk_rms"]))
-    grip = int(np.argmin(cols[ROAD_HOLDING]))
+    best = int(np.argmin(cols[ISO_COMFORT]))
+    grip = int(np.argmin(cols[ISO_ROAD_HOLDING]))
+    on_front = ", ".join(f"{_fmt(float(k1[i]))}/{_fmt(float(b1[j]))}" for i, j in zip(*np.nonzero(front), strict=True))
     parts = [
         "",
         f"## On a random road: ISO 8608 class {ISO_CLASS} at {quantity(ISO_SPEED, 'm/s')}",
@@ -503,12 +508,19 @@ def _iso8608_view(d: Path) -> tuple[str, list[str]]:
             ["metric", "min", "max", f"b1 = {quantity(b1[0], 'N*s/m')}", f"b1 = {quantity(b1[-1], 'N*s/m')}"], rows
         ),
         "",
+        f"On this road road holding is `{ISO_ROAD_HOLDING}`, the RMS dynamic tire load over the static load "
+        "Fs = (ms + mu)·g, as the field draws the conflict on random roads: the share of the wheel's weight "
+        f"the road takes away and gives back. With b2 = 0 the dynamic load is k2·(x2 − w), so it equals "
+        f"k2·`{ROAD_HOLDING}`/Fs and orders the cases as `{ROAD_HOLDING}` does at a given mu; across mu it "
+        "also weighs each wheel's own static load. "
         f"The weighted comfort is best at k1 = {quantity(cols['k1'][best], 'N/m')}, "
         f"b1 = {quantity(cols['b1'][best], 'N*s/m')}, mu = {quantity(cols['mu'][best], 'kg')} "
-        f"(a_w = {quantity(cols['body_acc_wk_rms'][best], 'm/s^2', 3)}); road holding (`{ROAD_HOLDING}`, as "
-        f"for the step) is best at k1 = {quantity(cols['k1'][grip], 'N/m')}, "
-        f"b1 = {quantity(cols['b1'][grip], 'N*s/m')}, mu = {quantity(cols['mu'][grip], 'kg')}. The conflict "
-        "diagram draws one against the other with lines of constant k1 and constant b1:",
+        f"(a_w = {quantity(cols[ISO_COMFORT][best], 'm/s^2', 3)}); road holding is best at "
+        f"k1 = {quantity(cols['k1'][grip], 'N/m')}, b1 = {quantity(cols['b1'][grip], 'N*s/m')}, "
+        f"mu = {quantity(cols['mu'][grip], 'kg')} ({_fmt(float(cols[ISO_ROAD_HOLDING][grip]))} of Fs). "
+        f"The conflict diagram draws `{ISO_COMFORT}` against `{ISO_ROAD_HOLDING}` with lines of constant k1 "
+        f"and constant b1 at mu = {quantity(40, 'kg')}; its Pareto front ({int(front.sum())} of "
+        f"{front.size} cases, k1/b1 in N/m and N·s/m: {on_front}) is highlighted:",
         "",
         _figure("conflict_iso8608_C.png", f"Conflict diagram, ISO 8608 class {ISO_CLASS}"),
         "",

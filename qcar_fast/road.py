@@ -66,6 +66,15 @@ def iso8608_gd0(road_class: str) -> float:
     return ISO8608_CLASSES[key]
 
 
+def iso8608_class(gd0: float) -> str | None:
+    """The ISO 8608 class A..H whose Gd(n0) (``iso8608_gd0``) is ``gd0`` [m^3] (to 1e-9
+    relative), or None if it is no class's geometric mean."""
+    for name, value in ISO8608_CLASSES.items():
+        if math.isclose(float(gd0), value, rel_tol=1e-9):
+            return name
+    return None
+
+
 def iso8608_psd(n: np.ndarray | float, gd0: float) -> np.ndarray:
     """ISO 8608 displacement PSD Gd(n) = Gd(n0)*(n/n0)^-2 [m^3] at spatial frequency n [cycles/m]."""
     return gd0 * (np.asarray(n, dtype=np.float64) / N0) ** -WAVINESS

@@ -34,12 +34,64 @@ EFFECTS_NAME = "effects.png"  # main-effect curves, one panel per main metric
 SURFACE_NAME = "surface.png"  # the comfort metric over the two most influential parameters
 SENSITIVITY_NAME = "sensitivity.json"  # the sensitivity table as JSON rows
 SURFACE_METRIC = "body_acc_rms"  # drawn on the surface when the file has it (the paper's comfort metric)
+# an -o ending so names a file: report writes a folder (REPORT_NAME inside it) and refuses these
+FILE_SUFFIXES = (".md", ".markdown", ".html", ".htm", ".pdf", ".txt", ".png", ".svg", ".json", ".csv", ".parquet")
 
 
 def default_folder(path: str | os.PathLike[str]) -> Path:
     """``report_<name>`` in the current folder, for a file or dataset named ``<name>``."""
     name = Path(path).name.removesuffix(".parquet") or "grid"
     return Path(f"report_{name}")
+
+
+def solver_words(run: dict, precision: bool = False) -> str | None:
+    """How a grid file's rows were integrated ("rk4, dt = 0.001 s, t_end = 5 s"), from its
+    metadata ``run`` (``store.read_run``); None for a frequency file, whose rows are closed forms."""
+    if run.get("kind") == "frequency":
+        return None
+    solver = run.get("solver", {})
+    words = f"{solver.get('method', '?')}, dt = {solver.get('dt_s', '?')} s, t_end = {solver.get('t_end_s', '?')} s"
+    return words + (f", {solver.get('precision', '?')}" if precision else "")
+
+
+def road_words(run: dict) -> str:
+    """The road of a file as "kind = iso8608, road_class = C, ...": an ISO 8608 road's class from
+    its gd0 levels (``road.iso8608_class``; omitted when a level is no class's), and no seed for a
+    frequency file (its stationary RMS values need no realisation of the road)."""
+    from qcar_fast.road import iso8608_class
+
+    road = dict(run.get("road", {}))
+    if run.get("kind") == "frequency":
+        road.pop("road_seed", None)
+    gd0 = run.get("axes", {}).get("gd0")
+    if road.get("kind") == "iso8608" and gd0:
+        classes = [iso8608_class(g) for g in gd0]
+        road.pop("road_class", None)
+        if all(classes):
+            road["road_class"] = ", ".join(str(c) for c in classes)
+    return ", ".join(f"{k} = {v}" for k, v in road.items())
+
+
+def gaussian_lift_off(path: str | os.PathLike[str]) -> str | None:
+    """What a frequency file's ``lift_off_fraction`` says (one streamed pass over that column):
+    the worst combination's share of time and how many combinations predict any lift-off;
+    None if the file has no such column (no ISO 8608 road)."""
+    if "lift_off_fraction" not in store.read_schema(path).names:
+        return None
+    worst, above, rows = 0.0, 0, 0
+    for batch in store.iter_batches(path, ["lift_off_fraction"]):
+        v = batch.column(0).to_numpy(zero_copy_only=False)
+        rows += len(v)
+        if len(v):
+            worst = max(worst, float(np.nanmax(v)))
+        above += int(np.count_nonzero(v > 0.0))
+    if above == 0:
+        return f"the Gaussian model predicts no lift-off in any of the {rows:,} combinations (`lift_off_fraction` 0)"
+    return (
+        f"the Gaussian model predicts lift-off for {_num(100.0 * worst, 3)} % of the time in the worst combination; "
+        f"{above:,} of {rows:,} combinations above 0 (`lift_off_fraction`, the share of time the linear model's "
+        "Gaussian dynamic tire load exceeds the static load)"
+    )
 
 
 def check_replaceable(out: Path, force: bool) -> None:
@@ -104,6 +156,10 @@ def make_report(path: str | os.PathLike[str], out: str | os.PathLike[str] | None
     ``analysis.ACCUMULATOR_BYTES``) plus one x-y slice for the surface.
     """
     path = Path(path)
+    if out is not None and Path(out).suffix.lower() in FILE_SUFFIXES:
+        raise ParameterError(
+            f"-o {out}: report writes a folder: give a name without an extension, e.g. -o {Path(out).stem or 'rep'}"
+        )
     given = Path(out) if out is not None else default_folder(path)
     target = given.resolve()
     check_replaceable(target, force)
@@ -158,13 +214,16 @@ def surface_axes(sums: analysis.GridSums, metric: str) -> tuple[str, str]:
     return layout.swept[top[0]], layout.swept[top[1]]
 
 
-def _lift_section(sums: analysis.GridSums, tire: str) -> list[str]:
+def _lift_section(sums: analysis.GridSums, tire: str, gaussian: str | None = None) -> list[str]:
     """Whether and where the wheel lifts off: the count, and per swept parameter the levels at
-    which it does and its share at the first and last level."""
+    which it does and its share at the first and last level; a frequency file's ``gaussian``
+    words (``gaussian_lift_off``) instead where it has no ``lifts_off``."""
     layout = sums.layout
     n = layout.rows
     lines = ["## Lift-off", ""]
     if sums.lift_levels is None:
+        if gaussian:
+            return lines + [gaussian[0].upper() + gaussian[1:] + ".", ""]
         return lines + ["This file has no `lifts_off` column.", ""]
     share = 100.0 * sums.lifts_off / max(n, 1)
     if sums.lifts_off == 0:
@@ -226,8 +285,7 @@ def _write_all(d: Path, path: Path, sums: analysis.GridSums) -> None:
             f"largest total index of `{z}`), the others at their middle level: {where}."
         )
 
-    solver = run.get("solver", {})
-    road = run.get("road", {})
+    solver = solver_words(run)
     laws = run.get("laws", {})
     kind = "dataset" if path.is_dir() else "file"
     text = [
@@ -237,9 +295,8 @@ def _write_all(d: Path, path: Path, sums: analysis.GridSums) -> None:
         f"{run.get('version', '?')}; this report by qcar-fast {__version__}.",
         "",
         f"- command: `{run.get('command') or '(library call)'}`",
-        f"- solver: {solver.get('method', '?')}, dt = {solver.get('dt_s', '?')} s, "
-        f"t_end = {solver.get('t_end_s', '?')} s",
-        "- road: " + (", ".join(f"{k} = {v}" for k, v in road.items()) or "?"),
+        *([f"- solver: {solver}"] if solver else []),
+        "- road: " + (road_words(run) or "?"),
         "- laws: " + (", ".join(f"{k} = {v}" for k, v in laws.items()) or "linear tire, symmetric damper, no stop"),
         "",
         "## What was swept",
@@ -251,7 +308,7 @@ def _write_all(d: Path, path: Path, sums: analysis.GridSums) -> None:
         "",
         "Held fixed: " + (", ".join(f"{p} = {_num(v, 6)} {_unit(p)}" for p, v in layout.fixed.items()) or "nothing"),
         "",
-        *_lift_section(sums, str(laws.get("tire", "linear"))),
+        *_lift_section(sums, str(laws.get("tire", "linear")), gaussian_lift_off(path)),
         "## Best combinations",
         "",
         "The smallest value of each main metric over the grid"

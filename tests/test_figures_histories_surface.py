@@ -9,6 +9,7 @@ from pathlib import Path
 
 import matplotlib.pyplot as plt
 import numpy as np
+import pandas as pd
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -19,6 +20,7 @@ from qcar_fast import analysis, plots, report
 from qcar_fast.cli import app
 from qcar_fast.engine import Physics, SolverConfig
 from qcar_fast.grid import GridSpec
+from qcar_fast.model import G
 from qcar_fast.simulate import simulate
 from qcar_fast.sweep import write_grid
 
@@ -275,11 +277,32 @@ def test_report_numbers_as_engineers_write_them(paper: Path) -> None:
 
 def test_report_one_road_holding_metric(paper: Path) -> None:
     text = (paper / "report.md").read_text()
-    assert f"**Road holding** is measured by one metric throughout, `{report.ROAD_HOLDING}`" in text
+    assert f"**Road holding** is measured by one metric throughout the step study, `{report.ROAD_HOLDING}`" in text
     assert "tire_rebound_peak" not in text
     assert (paper / f"surface_{report.ROAD_HOLDING}.png").is_file()
     # the load ratio only as the lift-off test, never as a ranking column of the effect tables
     assert not re.search(r"^\| `tire_load_ratio_peak`", text, flags=re.M)
+
+
+def test_report_iso8608_view_draws_issue_9s_conflict(paper: Path) -> None:
+    text = (paper / "report.md").read_text()
+    view = text[text.index("## On a random road") :]
+    df = pd.read_parquet(paper / "paper_iso8608_C.parquet")
+    # with b2 = 0 the dynamic tire load is k2*(x2 - w): the ratio is k2*tire_defl_rms/Fs, Fs = (ms + mu)*g
+    np.testing.assert_allclose(df.tire_load_ratio_rms, df.k2 * df.tire_defl_rms / ((df.ms + df.mu) * G), rtol=1e-9)
+    assert "| `tire_load_ratio_rms` [-] | " + report._fmt(df.tire_load_ratio_rms.min()) in view
+    assert "k2·`tire_defl_rms`/Fs" in view and "orders the cases as `tire_defl_rms` does at a given mu" in view
+    assert "draws `body_acc_wk_rms` against `tire_load_ratio_rms`" in view
+    # the front of the mu = 40 kg slice, by brute force over its 9 cases
+    held = df[df.mu == 40.0].sort_values(["k1", "b1"])
+    x, y = held.body_acc_wk_rms.to_numpy(), held.tire_load_ratio_rms.to_numpy()
+    dominated = [
+        any(x[j] <= x[i] and y[j] <= y[i] and (x[j], y[j]) != (x[i], y[i]) for j in range(9)) for i in range(9)
+    ]
+    want = [f"{k1:g}/{b1:g}" for k1, b1, d in zip(held.k1, held.b1, dominated, strict=True) if not d]
+    assert f"Pareto front ({len(want)} of 9 cases, k1/b1 in N/m and N·s/m: {', '.join(want)})" in view
+    grip = df.loc[df.tire_load_ratio_rms.idxmin()]
+    assert f"road holding is best at k1 = {grip.k1:g} N/m, b1 = {grip.b1:g} N·s/m, mu = {grip.mu:g} kg" in view
 
 
 def _template(sentence: str) -> str:

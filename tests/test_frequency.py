@@ -14,7 +14,7 @@ import scipy.linalg
 import scipy.optimize
 import scipy.stats
 
-from qcar_fast import analysis, frequency, iso2631, store
+from qcar_fast import analysis, frequency, iso2631, metrics, store
 from qcar_fast.engine import Physics, SolverConfig, compute_metrics
 from qcar_fast.grid import GridSpec
 from qcar_fast.model import VEHICLE_AXES, G, ParameterError, state_matrix
@@ -229,27 +229,16 @@ def test_refuses_nonlinear_laws():
 
 
 def test_time_domain_engine_agrees_on_a_class_c_road():
-    # ISO 8608 class C at 20 m/s, 200 s, dt = 1 ms, b2 = 0: the engine's RMS within 3 % of the closed form
+    # ISO 8608 class C at 20 m/s, 200 s, dt = 1 ms, b2 = 0: the engine's RMS within 3 % of the closed form,
+    # the weighted ones (a_w through the kernel's own Wk biquads, the travel) from the same run
     physics = Physics(road="iso8608", road_class="C")
     spec = GridSpec.from_strings({"k1": "16000,24000", "b1": "1000,1800", "mu": "40"}, 2, physics)
     params = spec.columns(0, spec.size)
     closed = frequency.columns(params, random_road=True)
-    sim = compute_metrics(params, SolverConfig(dt=1e-3, t_end=200.0), physics)
-    names = ["body_acc_rms", "tire_defl_rms"] + [m for m in ("susp_travel_rms", "body_acc_wk_rms") if m in sim]
-    for name in names:  # measured: within 0.55 % and 0.1 %
+    sim = compute_metrics(params, SolverConfig(dt=1e-3, t_end=200.0, metrics=metrics.select("iso2631")), physics)
+    for name in ("body_acc_rms", "tire_defl_rms", "susp_travel_rms", "body_acc_wk_rms", "tire_load_ratio_rms"):
+        # measured: within 0.55 %, 0.1 %, 1.0 %, 0.16 % and 0.1 %
         np.testing.assert_allclose(sim[name], closed[name], rtol=0.03, err_msg=name)
-    # the metrics the engine does not compute yet, from full histories: the suspension travel, and
-    # a_w through the discretised Wk (iso2631.weight), its first 5 s (the filter's transient) dropped
-    from qcar_fast import simulate
-
-    two = GridSpec.from_strings({"k1": "20000", "b1": "1400", "mu": "40"}, 2, physics)  # one run: its road costs most
-    closed = frequency.columns(two.columns(0, two.size), random_road=True)
-    _, runs = simulate.simulate(two, SolverConfig(dt=1e-3, t_end=200.0))
-    for i, run in enumerate(runs):  # measured: travel within 0.8 %, a_w within 0.1 %
-        travel = math.sqrt(np.mean(run["susp_travel"][1:] ** 2))
-        assert travel == pytest.approx(closed["susp_travel_rms"][i], rel=0.03)
-        aw = iso2631.weight(run["body_acc"][1:], 1e-3)[5000:]
-        assert iso2631.aw_rms(aw) == pytest.approx(closed["body_acc_wk_rms"][i], rel=0.03)
 
 
 def test_write_and_read_back(tmp_path):

@@ -4,6 +4,7 @@ an independent state-space evaluation and closed forms of sines."""
 from __future__ import annotations
 
 import math
+import warnings
 
 import numpy as np
 import pytest
@@ -54,16 +55,61 @@ def test_poles_and_residues_expand_wk():
     np.testing.assert_allclose(expansion, iso2631.wk_laplace(s), rtol=1e-10)
 
 
+def _analogue_sections() -> list[tuple[list[float], list[float]]]:
+    """Annex A's four sections as (numerator, denominator) polynomials in s, from the formulas."""
+    w1, w2, w3, w4, w5, w6 = (2 * math.pi * f for f in (0.4, 100.0, 12.5, 12.5, 2.37, 3.35))
+    q1 = q2 = 1 / math.sqrt(2)
+    return [
+        ([1.0, 0.0, 0.0], [1.0, w1 / q1, w1**2]),  # high-pass
+        ([w2**2], [1.0, w2 / q2, w2**2]),  # low-pass
+        ([1 / w3, 1.0], [1 / w4**2, 1 / (0.63 * w4), 1.0]),  # a-v transition
+        (
+            [(w5 / w6) ** 2 / w5**2, (w5 / w6) ** 2 / (0.91 * w5), (w5 / w6) ** 2],
+            [1 / w6**2, 1 / (0.91 * w6), 1.0],
+        ),  # step
+    ]
+
+
+def _error(dt: float, f_lo: float, f_hi: float, foh: bool = False) -> float:
+    """max | |Wk_d(f)|/|Wk(f)| - 1 | over [f_lo, f_hi] Hz: scipy's sosfreqz of wk_sos(dt) (or the
+    first-order-hold discretisation of each section, scipy's cont2discrete) against the analogue
+    sections evaluated here."""
+    f = np.geomspace(f_lo, f_hi, 4001)
+    s = 2j * math.pi * f
+    analogue = np.prod([np.polyval(n, s) / np.polyval(d, s) for n, d in _analogue_sections()], axis=0)
+    if not foh:
+        _, h = scipy.signal.sosfreqz(iso2631.wk_sos(dt), worN=f, fs=1.0 / dt)
+    else:
+        h = np.ones_like(s)
+        for n, d in _analogue_sections():
+            bd, ad, _ = scipy.signal.cont2discrete((np.pad(n, (3 - len(n), 0)), d), dt, method="foh")
+            h = h * scipy.signal.freqz(np.ravel(bd), ad, worN=f, fs=1.0 / dt)[1]
+    return float(np.max(np.abs(np.abs(h) / np.abs(analogue) - 1.0)))
+
+
+def test_analogue_sections_are_wk():
+    f = np.geomspace(0.1, 400.0, 200)
+    s = 2j * math.pi * f
+    mine = np.prod([np.polyval(n, s) / np.polyval(d, s) for n, d in _analogue_sections()], axis=0)
+    np.testing.assert_allclose(mine, iso2631.wk_response(f), rtol=1e-12)
+
+
 def test_discretisation_error_at_1ms():
-    # the measured numbers quoted in DISCRETISATION_NOTE and the README
-    assert iso2631.discretisation_error(DT, 0.5, 20.0) < 1e-3
-    assert iso2631.discretisation_error(DT, 0.5, 80.0) < 0.015
-    assert iso2631.discretisation_error(DT, 0.1, 100.0) < 0.035
+    # the measured numbers quoted in DISCRETISATION_NOTE and the README, measured here independently of
+    # iso2631.discretisation_error: 0.064 %, 1.40 %, 3.3 % (FOH sections: 0.26 %, 4.2 %, 6.5 %)
+    assert 5e-4 < _error(DT, 0.5, 20.0) < 6.5e-4
+    assert 0.013 < _error(DT, 0.5, 80.0) < 0.0145
+    assert 0.03 < _error(DT, 0.1, 100.0) < 0.034
     # Tustin with prewarping beats the exact first-order-hold discretisation of each section
-    assert iso2631.discretisation_error(DT, 0.5, 80.0) < iso2631.discretisation_error(DT, 0.5, 80.0, "foh")
+    with warnings.catch_warnings():  # scipy warns about the leading zeros of the low-pass numerator
+        warnings.simplefilter("ignore", scipy.signal.BadCoefficients)
+        foh = [_error(DT, 0.5, 20.0, True), _error(DT, 0.5, 80.0, True), _error(DT, 0.1, 100.0, True)]
+    assert 0.0025 < foh[0] < 0.0027 and 0.04 < foh[1] < 0.044 and 0.063 < foh[2] < 0.067
     # and the error falls as dt^2
-    ratio = iso2631.discretisation_error(DT, 0.5, 20.0) / iso2631.discretisation_error(DT / 2, 0.5, 20.0)
+    ratio = _error(DT, 0.5, 20.0) / _error(DT / 2, 0.5, 20.0)
     assert 3.5 < ratio < 4.5
+    # the project's own measure agrees with this one
+    assert iso2631.discretisation_error(DT, 0.5, 80.0) == pytest.approx(_error(DT, 0.5, 80.0), rel=1e-3)
 
 
 def _steady_sine(f: float, amplitude: float, t_settle: float, t_keep: float) -> np.ndarray:

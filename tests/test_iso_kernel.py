@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import scipy.signal
 
 from qcar_fast import iso2631, metrics
 from qcar_fast.engine import Physics, SolverConfig, compute_metrics
@@ -67,3 +68,42 @@ def test_metric_selection() -> None:
         metrics.select("nope")
     with pytest.raises(ParameterError, match="basic metrics only"):
         check(GridSpec.paper(2), SolverConfig(method="exact", metrics=WEIGHTED))
+    # the sets inside a comma list: their union, in METRICS order; the empty text refused
+    assert metrics.select("basic,mtvv") == (*metrics.BASIC, "mtvv")
+    assert metrics.select("mtvv, iso2631") == metrics.select("iso2631")
+    assert metrics.select("susp_travel_rms,basic,body_vdv") == (*metrics.BASIC, "body_vdv", "susp_travel_rms")
+    for empty in ("", " , "):
+        with pytest.raises(ParameterError, match="empty"):
+            metrics.select(empty)
+
+
+def _independent_wk_error(dt: float, f: np.ndarray) -> np.ndarray:
+    """| |Wk_d|/|Wk| - 1 | at f [Hz]: scipy's sosfreqz of the kernel's biquads against Annex A's
+    four analogue sections, multiplied out here (not iso2631's own response functions)."""
+    _, h = scipy.signal.sosfreqz(iso2631.wk_sos(dt), worN=f, fs=1.0 / dt)
+    s = 2j * np.pi * f
+    w1, w2, w3, w4, w5, w6 = (2 * np.pi * x for x in (0.4, 100.0, 12.5, 12.5, 2.37, 3.35))
+    q = 1 / np.sqrt(2)
+    wk = (s**2 / (s**2 + w1 / q * s + w1**2)) * (w2**2 / (s**2 + w2 / q * s + w2**2))
+    wk *= (1 + s / w3) / (1 + s / (0.63 * w4) + (s / w4) ** 2)
+    wk *= (1 + s / (0.91 * w5) + (s / w5) ** 2) / (1 + s / (0.91 * w6) + (s / w6) ** 2) * (w5 / w6) ** 2
+    return np.abs(np.abs(h) / np.abs(wk) - 1.0)
+
+
+def test_coarse_dt_is_refused_with_the_weighted_metrics() -> None:
+    f = np.geomspace(0.5, 80.0, 4001)
+    limit = iso2631.max_dt()
+    # the limit is where the Wk error over 0.5-80 Hz crosses the tolerance (independent error, finer grid)
+    assert _independent_wk_error(limit, f).max() <= iso2631.MAX_ERROR * (1 + 1e-6)
+    assert _independent_wk_error(limit * 1.01, f).max() > iso2631.MAX_ERROR
+    assert 1e-3 < limit < 1.25e-3  # the default dt passes (1.4 % at 80 Hz), 1.2 ms does not
+    spec = GridSpec.paper(2)
+    check(spec, SolverConfig(metrics=WEIGHTED))  # the default dt = 1 ms
+    check(spec, SolverConfig(dt=4e-3, t_end=1.0))  # the basic metrics do not care
+    err = _independent_wk_error(4e-3, f)
+    want = f"{err.max():.1%} off at {f[np.argmax(err)]:.3g} Hz"
+    assert want == "26.4% off at 80 Hz"
+    with pytest.raises(ParameterError, match=rf"^dt = 4 ms: the discretised Wk is {want}; .* need dt <= 1\.19 ms"):
+        check(spec, SolverConfig(dt=4e-3, t_end=1.0, metrics=metrics.select("mtvv")))
+    with pytest.raises(ValueError, match=r"^dt = 5 ms is too coarse for the Wk weighting"):  # beyond wk_sos
+        iso2631.check_dt(5e-3)
