@@ -106,9 +106,28 @@ def unit(column: str) -> str:
     return spec.unit
 
 
-def require_metric(name: str, what: str = "metric") -> None:
-    """Refuse a name that is not one of the continuous metrics."""
-    if name not in SENSITIVITY_METRICS:
+def middle_level(levels: Sequence[float] | np.ndarray) -> float:
+    """The one default level of a swept parameter: of its n sorted levels the ((n - 1) // 2)-th,
+    the middle for odd n and the lower of the two middle ones for even n (100 levels over
+    35..45 kg: 39.9495 kg).  Always a real level.  ``plot surface``, ``plot pareto``, ``plot
+    carpet``, ``report`` and the explorer's sliders all start there."""
+    values = np.sort(np.asarray(levels, dtype=np.float64))
+    if values.size == 0:
+        raise ParameterError("a parameter without levels has no middle level")
+    return float(values[(values.size - 1) // 2])
+
+
+def require_metric(name: str, what: str = "metric", path: str | Path | None = None) -> None:
+    """Refuse a name that is not one of the continuous metrics, or with ``path`` not one of
+    that file's (``file_metrics``); the error lists the valid names (the file's own)."""
+    if path is not None:
+        _refuse_histories(Path(path), store.read_run(path))
+        valid = file_metrics(path)
+        if name not in valid:
+            why = "is not a metric of this file" if name in SENSITIVITY_METRICS else "is not a metric"
+            hint = " (grid files have it with --metrics iso2631)" if name in ISO2631 else ""
+            raise ParameterError(f"{what} {name!r} {why}{hint}; its metrics: {', '.join(valid) or 'none'}")
+    elif name not in SENSITIVITY_METRICS:
         raise ParameterError(f"{what} {name!r} is not a metric; metrics: {', '.join(SENSITIVITY_METRICS)}")
 
 
@@ -689,17 +708,22 @@ class GridLayout:
         return GridArrays(swept=self.swept, levels=dict(self.levels), fixed=dict(self.fixed), metrics=metrics)
 
 
+def _refuse_histories(path: Path, run: Mapping[str, Any]) -> None:
+    """Refuse simulate's time histories where a grid of combinations is needed (one line)."""
+    if run.get("kind") == "histories":  # simulate --out: rows are time samples, not combinations
+        raise ParameterError(
+            f"{path}: time histories (simulate --out), one row per sample, not a grid of combinations; "
+            "query and describe read it, the grid commands need a grid file or dataset"
+        )
+
+
 def grid_layout(path: str | Path, metrics: Sequence[str] = ()) -> GridLayout:
     """The layout of a full-factorial grid file or dataset from its metadata and footers only
     (nothing else is read): its axes, the columns ``metrics`` checked to exist, and its row
     count checked against the axes."""
     path = Path(path)
     run = store.read_run(path)
-    if run.get("kind") == "histories":  # simulate --out: rows are time samples, not combinations
-        raise ParameterError(
-            f"{path}: time histories (simulate --out), one row per sample, not a grid of combinations; "
-            "query and describe read it, the grid commands need a grid file or dataset"
-        )
+    _refuse_histories(path, run)
     names = store.axis_order(run)
     axes = {name: np.asarray(run["axes"][name], dtype=np.float64) for name in names}
     swept = tuple(n for n in names if len(axes[n]) > 1)
@@ -1091,8 +1115,7 @@ def _row_blocks(path: Path, columns: Sequence[str], block_rows: int) -> Iterator
 def _chosen_metrics(path: str | Path, metrics: Sequence[str] | None) -> tuple[str, ...]:
     chosen = tuple(metrics) if metrics else file_metrics(path)
     for m in chosen:
-        if m not in SENSITIVITY_METRICS:
-            raise ParameterError(f"{m!r} is not a metric sensitivity covers: {', '.join(SENSITIVITY_METRICS)}")
+        require_metric(m, "--metrics", path)
     return chosen
 
 
@@ -1144,7 +1167,7 @@ def main_effect_curves(path: str | Path, metrics: Sequence[str] | None = None) -
     sums (8 * sum_i n_i bytes per metric beside one batch; no column held)."""
     chosen = tuple(metrics) if metrics else file_metrics(path)
     for m in chosen:
-        require_metric(m)
+        require_metric(m, "--metrics", path)
     sums = stream_sums(path, chosen, totals=False)
     layout = sums.layout
     rows: dict[str, list] = {"metric": [], "parameter": [], "level": [], "mean": []}
@@ -1162,7 +1185,7 @@ def load_effects(path: str | Path, metrics: Sequence[str]) -> GridArrays:
     """A ``GridArrays`` whose metrics are ``MainEffects`` from one streamed pass of level sums:
     what ``plots.effects`` draws, with no metric column in memory."""
     for m in metrics:
-        require_metric(m)
+        require_metric(m, "--metrics", path)
     sums = stream_sums(path, metrics, totals=False)
     return sums.layout.grid_arrays({m: sums.metrics[m].main_effects() for m in metrics})
 
@@ -1393,8 +1416,8 @@ def carpet_held(
     levels: Mapping[str, np.ndarray], a: str, b: str, at: Mapping[str, float] | None = None
 ) -> dict[str, float]:
     """The level at which a carpet of ``a`` and ``b`` holds each other swept parameter: its value
-    in ``at`` snapped to the nearest level (``nearest_levels``), else its centre level (index
-    n // 2 of its sorted levels).  Refuses a or b not swept, a == b, and ``at`` naming a or b."""
+    in ``at`` snapped to the nearest level (``nearest_levels``), else its middle level
+    (``middle_level``).  Refuses a or b not swept, a == b, and ``at`` naming a or b."""
     for name in (a, b):
         if name not in levels:
             raise ParameterError(f"{name!r} was not swept in this file; swept: {', '.join(levels) or 'none'}")
@@ -1404,14 +1427,14 @@ def carpet_held(
     for name in at:
         if name in (a, b):
             raise ParameterError(f"--at {name}: {name} is already a family of carpet lines")
-    centre = {p: float(v[len(v) // 2]) for p, v in levels.items() if p not in (a, b)}
+    centre = {p: middle_level(v) for p, v in levels.items() if p not in (a, b)}
     return {**centre, **nearest_levels(levels, at)}
 
 
 def carpet_slice(points: ConflictPoints, a: str, b: str, at: Mapping[str, float] | None = None) -> Carpet:
     """The carpet of lines of constant ``a`` and constant ``b`` through ``points``, every other
     swept parameter held at its level in ``at`` (snapped to the nearest grid level,
-    ``nearest_levels``) or, if not given, at its centre level (index n // 2, as ``plot surface``).
+    ``nearest_levels``) or, if not given, at its middle level (``middle_level``, as ``plot surface``).
 
     Raises ParameterError if a or b was not swept, if they are the same, if ``at`` names a or b,
     or if two rows of the slice share an (a, b) pair (the file sweeps something else as well).

@@ -128,37 +128,100 @@ def _axis_help(name: str, default: str | None = None) -> str:
 # a value (255), a range of --n points (16000:24000), of its own count (16000:24000:5) or
 # log-spaced (1e4:1e6:5:log), or a list (16000,20000,24000).
 RANGE = "RANGE"
-MsOpt = Annotated[str | None, typer.Option(metavar=RANGE, help=_axis_help("ms"))]
-MuOpt = Annotated[str | None, typer.Option(metavar=RANGE, help=_axis_help("mu"))]
-K1Opt = Annotated[str | None, typer.Option(metavar=RANGE, help=_axis_help("k1"))]
-K2Opt = Annotated[str | None, typer.Option(metavar=RANGE, help=_axis_help("k2"))]
-B1Opt = Annotated[str | None, typer.Option(metavar=RANGE, help=_axis_help("b1"))]
-B2Opt = Annotated[str | None, typer.Option(metavar=RANGE, help=_axis_help("b2"))]
+
+
+def _refuse_at_parse(message: str) -> None:
+    """A value refused while the command line is parsed: one line on stderr, exit 2, the same
+    as a ParameterError later (click's own usage text would add a Usage line and a hint)."""
+    _error(message)
+    raise typer.Exit(EXIT_BAD_INPUT)
+
+
+class RangeType:
+    """The RANGE type of an axis option, checked at parse time: one value, ``a:b``, ``a:b:n``,
+    ``a:b:n:log`` or a comma list (``grid.Axis.parse``, numbers as ``grid.NUMBER`` reads them),
+    and the parameter's own bounds; a bad one ends the command (one line naming the forms,
+    exit 2) before anything else runs.  The value stays the text the user gave: the axis is
+    made from it later, with --n.
+
+    click's ParamType shape (``name``, ``convert``, ``fail``), used as typer's ``parser``: the
+    typer installed here (its own copy of click) has no ``click_type`` hook and gives a parser
+    no click parameter, so each instance knows the parameter it reads."""
+
+    name = RANGE
+
+    def __init__(self, parameter: str) -> None:
+        self.parameter = parameter
+
+    def __call__(self, value: object) -> str:
+        return self.convert(value)
+
+    def convert(self, value: object, param: object = None, ctx: object = None) -> str:
+        text = str(value)
+        try:
+            grid_mod.Axis.parse(self.parameter, text, 2)  # syntax, point count, ends and bounds
+        except ParameterError as err:
+            self.fail(str(err))  # a syntax error names the forms (grid.Axis.parse)
+        return text
+
+    def fail(self, message: str, param: object = None, ctx: object = None) -> None:
+        option = "--" + self.parameter.replace("_", "-")
+        _refuse_at_parse(f"{option} {message}" if not message.startswith(self.parameter) else message)
+
+
+def _range_option(parameter: str, note: str = "", default: str | None = None) -> object:
+    """A typer option of the axis form (RANGE) for ``parameter``: help ``_axis_help`` (its own
+    ``default`` text if given), then ``note``."""
+    help_text = _axis_help(parameter, default) + (f" {note}" if note else "")
+    return typer.Option(metavar=RANGE, parser=RangeType(parameter), help=help_text)
+
+
+MsOpt = Annotated[str | None, _range_option("ms")]
+MuOpt = Annotated[str | None, _range_option("mu")]
+K1Opt = Annotated[str | None, _range_option("k1")]
+K2Opt = Annotated[str | None, _range_option("k2")]
+B1Opt = Annotated[str | None, _range_option("b1")]
+B2Opt = Annotated[str | None, _range_option("b2")]
 RoadOpt = Annotated[Road, typer.Option(help="Road input: " + ", ".join(ROAD_AXES) + ".")]  # type: ignore[valid-type]
-StepOpt = Annotated[str | None, typer.Option(metavar=RANGE, help=_axis_help("step_height") + " Road step.")]
-BumpHOpt = Annotated[str | None, typer.Option(metavar=RANGE, help=_axis_help("bump_height") + " Road bump.")]
-BumpLOpt = Annotated[str | None, typer.Option(metavar=RANGE, help=_axis_help("bump_length") + " Road bump.")]
-SpeedOpt = Annotated[
-    str | None,
-    typer.Option(metavar=RANGE, help=_axis_help("speed", "10 (iso8608: 20)") + " Roads bump, iso8608, profile."),
-]
-DelayOpt = Annotated[str | None, typer.Option(metavar=RANGE, help=_axis_help("road_delay") + " Road bump.")]
-SineAOpt = Annotated[str | None, typer.Option(metavar=RANGE, help=_axis_help("sine_amplitude") + " Road sine.")]
-SineFOpt = Annotated[str | None, typer.Option(metavar=RANGE, help=_axis_help("sine_freq") + " Road sine.")]
-Gd0Opt = Annotated[
-    str | None, typer.Option(metavar=RANGE, help=_axis_help("gd0", "class C, 256e-6") + " Road iso8608.")
-]
+StepOpt = Annotated[str | None, _range_option("step_height", "Road step.")]
+BumpHOpt = Annotated[str | None, _range_option("bump_height", "Road bump.")]
+BumpLOpt = Annotated[str | None, _range_option("bump_length", "Road bump.")]
+SpeedOpt = Annotated[str | None, _range_option("speed", "Roads bump, iso8608, profile.", "10 (iso8608: 20)")]
+DelayOpt = Annotated[str | None, _range_option("road_delay", "Road bump.")]
+SineAOpt = Annotated[str | None, _range_option("sine_amplitude", "Road sine.")]
+SineFOpt = Annotated[str | None, _range_option("sine_freq", "Road sine.")]
+Gd0Opt = Annotated[str | None, _range_option("gd0", "Road iso8608.", "class C, 256e-6")]
+ROAD_CLASSES = tuple("ABCDEFGH")  # ISO 8608 road classes (road.iso8608_gd0)
+
+
+def road_class_choice(value: object) -> str:
+    """--road-class as a choice of A..H, any case: the class, upper case; else a usage error."""
+    text = str(value).strip().upper()
+    if text not in ROAD_CLASSES:
+        choices = ", ".join(ROAD_CLASSES)
+        _refuse_at_parse(f"--road-class {value!r} is not an ISO 8608 road class; choose one of {choices}")
+    return text
+
+
+def complete_road_class(incomplete: str) -> list[str]:
+    return [c for c in ROAD_CLASSES if c.startswith(incomplete.upper())]
+
+
 ClassOpt = Annotated[
-    str | None, typer.Option(help="ISO 8608 road class A..H (sets --gd0 to its geometric mean). Road iso8608.")
+    str | None,
+    typer.Option(
+        metavar="[" + "|".join(ROAD_CLASSES) + "]",
+        parser=road_class_choice,
+        autocompletion=complete_road_class,
+        help="ISO 8608 road class, any case (sets --gd0 to its geometric mean). Road iso8608.",
+    ),
 ]
 SeedOpt = Annotated[int | None, typer.Option(help="Seed of the ISO 8608 road's random phases [default: 0].")]
 FileOpt = Annotated[Path | None, typer.Option(help="Measured road profile, CSV of x [m], z [m]. Road profile.")]
 TireOpt = Annotated[Tire, typer.Option(help="Tire law: linear (glued, the paper's) or contact (can leave the ground).")]  # type: ignore[valid-type]
-ReboundOpt = Annotated[str | None, typer.Option(metavar=RANGE, help=_axis_help("rebound_ratio"))]
-GapOpt = Annotated[str | None, typer.Option(metavar=RANGE, help=_axis_help("stop_gap", "no stop") + " Needs --stop-k.")]
-StopKOpt = Annotated[
-    str | None, typer.Option(metavar=RANGE, help=_axis_help("stop_k", "no stop") + " Needs --stop-gap.")
-]
+ReboundOpt = Annotated[str | None, _range_option("rebound_ratio")]
+GapOpt = Annotated[str | None, _range_option("stop_gap", "Needs --stop-k.", "no stop")]
+StopKOpt = Annotated[str | None, _range_option("stop_k", "Needs --stop-gap.", "no stop")]
 
 
 # --- names that list themselves: shell completion of metric, parameter and column options --------
@@ -396,7 +459,8 @@ def grid(
     """Sweep a full-factorial grid and write one row of metrics per combination to Parquet.
 
     Each parameter option takes one value (255), a range swept with --n points, ends included
-    (16000:24000), a range with its own count (16000:24000:5) or a list (16000,20000,24000).
+    (16000:24000), a range with its own count (16000:24000:5), log-spaced (1e4:1e6:5:log) or a
+    list (16000,20000,24000).
     With no options this is the seed paper's 27-case study: k1, b1 and mu swept, 3 points each,
     a 0.1 m step, the linear (glued) tire.  --config study.toml gives the same settings in a
     file; --from-file OLD.parquet repeats the run stored in OLD's metadata; options given on
@@ -713,7 +777,8 @@ def _emit_table(
     table_rows: int | None,
     units: Mapping[str, str] | None = None,
 ) -> None:
-    header = [name if u is None else f"{name} [{u}]" for name, u in zip(names, _units(names, units), strict=True)]
+    shown = [None if u is None else store.unit_label(u) for u in _units(names, units)]  # dimensionless: [-]
+    header = [name if u is None else f"{name} [{u}]" for name, u in zip(names, shown, strict=True)]
     cells: list[list[str]] = []
     total = 0
     for batch in batches:
@@ -844,6 +909,10 @@ def query(
     typer.echo(f"wrote {out}", err=True)
 
 
+# said once on stderr whenever sensitivity -o is given (0.1's -o printed the table and wrote a copy)
+SENSITIVITY_OUT_NOTE = "note: sensitivity -o now writes the table instead of printing it (since 0.2)"
+
+
 @app.command()
 def sensitivity(
     file: FileArg,
@@ -883,6 +952,7 @@ def sensitivity(
         fmt_out = _out_format(out, fmt, (".csv", ".json", ".parquet"), "sensitivity tables")  # before any work
         if out is not None:
             store.check_writable(out, force)
+            typer.echo(SENSITIVITY_OUT_NOTE, err=True)
         table = analysis.main_effect_curves(file, chosen) if curves else analysis.sensitivity(file, chosen)
         if out is None:
             _emit(table.to_batches(), table.column_names, fmt_out)
@@ -966,7 +1036,7 @@ def plot_surface(
       qcar-fast plot surface g.parquet --z tire_load_ratio_peak --out load.svg
     """
     with user_errors():
-        analysis.require_metric(z, "--z")
+        analysis.require_metric(z, "--z", file)
         wanted = _parse_at(at)
         path = out or Path(f"surface_{z}_{x}_{y}.png")
         _check_figure(path, force)
@@ -980,7 +1050,7 @@ def plot_surface(
         for name in wanted:
             if name in (x, y):
                 raise ParameterError(f"--at {name}: {name} is already on an axis")
-        centre = plots.centre_levels({p: v for p, v in grid.levels.items() if p not in (x, y)})
+        centre = {p: analysis.middle_level(v) for p, v in grid.levels.items() if p not in (x, y)}
         chosen = {**centre, **analysis.nearest_levels(grid.levels, wanted)}
         number = plots.number
         moved = [f"{p}={number(wanted[p])} -> {number(chosen[p])}" for p in wanted if wanted[p] != chosen[p]]
@@ -1012,7 +1082,7 @@ def plot_effects(
     with user_errors():
         chosen = _split(metrics) or analysis.default_effect_metrics(file)
         for m in chosen:
-            analysis.require_metric(m, "--metrics")
+            analysis.require_metric(m, "--metrics", file)
         path = out or Path("effects.png")
         _check_figure(path, force)
         grid = analysis.load_effects(file, chosen)  # one streamed pass of level sums
@@ -1060,8 +1130,8 @@ def plot_pareto(
       qcar-fast plot pareto g.parquet --y airborne_time --out pareto.png
     """
     with user_errors():
-        analysis.require_metric(x, "--x")
-        analysis.require_metric(y, "--y")
+        analysis.require_metric(x, "--x", file)
+        analysis.require_metric(y, "--y", file)
         a, b = _carpet_lines(lines)
         wanted = _parse_at(at)
         path = out or Path(f"pareto_{x}_{y}.png")
@@ -1081,7 +1151,7 @@ def plot_pareto(
                 order = {p: points.params[p] for p in [*first, *(q for q in points.params if q not in first)]}
                 labels, key = plots.point_labels(order)
             fig = plots.pareto(points.x, points.y, points.front, points.lifts_off, x, y, title,
-                               carpet=carpet, labels=labels, labels_key=key)  # fmt: skip
+                               carpet=carpet, labels=labels, labels_key=key, held_levels=points.levels)  # fmt: skip
             table = analysis.conflict_table(points) if data is not None else None
             on_front = int(points.front.sum())
         else:  # streamed: the front, the bins of the density view, and the carpet's slice read alone
@@ -1093,7 +1163,7 @@ def plot_pareto(
             found = analysis.stream_front(file, x, y, gridsize=plots.HEXBIN_GRIDSIZE)
             front = found.points
             fig = plots.pareto(front.x, front.y, front.front, front.lifts_off, x, y, title, carpet=carpet,
-                               density=found.density)  # fmt: skip
+                               density=found.density, held_levels=levels)  # fmt: skip
             table = None
             if data is not None:
                 table = analysis.conflict_table(front) if part is None else analysis.front_and_slice_table(front, part)
@@ -1142,8 +1212,8 @@ def plot_carpet(
       qcar-fast plot carpet g.parquet --x body_acc_rms --y tire_load_ratio_peak
     """
     with user_errors():
-        analysis.require_metric(x, "--x")
-        analysis.require_metric(y, "--y")
+        analysis.require_metric(x, "--x", file)
+        analysis.require_metric(y, "--y", file)
         a, b = _carpet_lines(lines)
         wanted = _parse_at(at)
         path = out or Path(f"carpet_{x}_{y}.png")
@@ -1160,7 +1230,7 @@ def plot_carpet(
             lifts = np.zeros(present.shape, dtype=bool)
             lifts[present] = points.lifts_off[rows]
         plots = _plots()
-        note = ("other swept parameters held at " + plots.fixed_text(carpet.held)) if carpet.held else ""
+        note = ("other swept parameters held at " + plots.held_text(carpet.held, points.levels)) if carpet.held else ""
         total = store.count_rows(file)
         fig = plots.carpet(carpet.x, carpet.y, carpet.a_levels, carpet.b_levels, (x, y, a, b),
                            f"Comfort vs road holding: {file.name}, {len(rows):,} of {total:,} combinations",
@@ -1212,12 +1282,12 @@ TRANSMISSIBILITY_MAX_CURVES = 16  # combinations plot transmissibility overlays 
 
 @plot_app.command("transmissibility")
 def plot_transmissibility(
-    n: Annotated[int, typer.Option(min=1, help="Points per swept range.")] = 3,
+    n: Annotated[int, typer.Option("-n", "--n", min=1, help="Points per swept range (ends included).")] = 3,
     ms: MsOpt = None,
-    mu: Annotated[str | None, typer.Option(help=_axis_help("mu", "40"))] = None,
-    k1: Annotated[str | None, typer.Option(help=_axis_help("k1", "20000"))] = None,
+    mu: Annotated[str | None, _range_option("mu", default="40")] = None,
+    k1: Annotated[str | None, _range_option("k1", default="20000")] = None,
     k2: K2Opt = None,
-    b1: Annotated[str | None, typer.Option(help=_axis_help("b1", "1400"))] = None,
+    b1: Annotated[str | None, _range_option("b1", default="1400")] = None,
     b2: B2Opt = None,
     f_min: Annotated[float, typer.Option(help="Lowest frequency [Hz].")] = 0.1,
     f_max: Annotated[float, typer.Option(help="Highest frequency [Hz].")] = 100.0,
@@ -1226,10 +1296,16 @@ def plot_transmissibility(
 ) -> None:
     """Bode magnitudes of body acceleration, suspension travel and tire load per road
     displacement (linear model) for a few combinations overlaid, with the ISO 2631-1 Wk
-    weighting on a second axis.  Vehicle parameters as in grid; each defaults to the paper's
-    middle case.
+    weighting on a second axis.  Vehicle parameters take grid's forms (a value, a:b with -n
+    points, a:b:n, a:b:n:log or a list); each defaults to the paper's middle case.  At most 16
+    combinations.
 
-    Example: qcar-fast plot transmissibility --b1 1000,1800 --out bode.png
+    Examples:
+
+    
+      qcar-fast plot transmissibility --b1 1000,1800 --out bode.png
+      qcar-fast plot transmissibility --k1 16000:24000 -n 4 --f-max 30
+      qcar-fast plot transmissibility --mu 30:60:3:log --out wheel_mass.svg
     """
     import numpy as np
 
@@ -1267,10 +1343,10 @@ def plot_transmissibility(
 def simulate(
     n: Annotated[int, typer.Option("-n", "--n", min=1, help="Points per swept range.")] = 3,
     ms: MsOpt = None,
-    mu: Annotated[str | None, typer.Option(metavar=RANGE, help=_axis_help("mu", "40"))] = None,
-    k1: Annotated[str | None, typer.Option(metavar=RANGE, help=_axis_help("k1", "20000"))] = None,
+    mu: Annotated[str | None, _range_option("mu", default="40")] = None,
+    k1: Annotated[str | None, _range_option("k1", default="20000")] = None,
     k2: K2Opt = None,
-    b1: Annotated[str | None, typer.Option(metavar=RANGE, help=_axis_help("b1", "1400"))] = None,
+    b1: Annotated[str | None, _range_option("b1", default="1400")] = None,
     b2: B2Opt = None,
     road: RoadOpt = Road.step,  # type: ignore[attr-defined]
     step_height: StepOpt = None,
@@ -1304,8 +1380,9 @@ def simulate(
 ) -> None:
     """Full time histories of one or a few combinations, overlaid (the paper's Figures 6-11).
 
-    Parameters, roads and laws take the same forms as in grid; unlike grid, each vehicle
-    parameter defaults to one value, the paper's middle case.  With neither --out nor --plot,
+    Parameters, roads and laws take the same forms as in grid (a value, a:b with --n points,
+    a:b:n, a:b:n:log or a list); unlike grid, each vehicle parameter defaults to one value, the
+    paper's middle case.  With neither --out nor --plot,
     writes simulate.png.
 
     Examples:
@@ -1490,7 +1567,8 @@ def describe(file: FileArg) -> None:
     for name in swept:
         values = axes[name]
         typer.echo(
-            f"swept  {name} [{analysis.unit(name)}]: {len(values)} levels, {values[0]:g} .. {values[-1]:g}"
+            f"swept  {name} [{store.unit_label(analysis.unit(name))}]: "
+            f"{len(values)} levels, {values[0]:g} .. {values[-1]:g}"
             + (f" ({', '.join(f'{v:g}' for v in values)})" if len(values) <= 8 else "")
         )
     typer.echo("fixed  " + ", ".join(f"{n} = {axes[n][0]:g}{_unit_suffix(n)}" for n in fixed))
@@ -1503,7 +1581,7 @@ def describe(file: FileArg) -> None:
         meta = field.metadata or {}
         unit = meta.get(b"unit", b"").decode()
         text = meta.get(b"description", b"").decode()
-        typer.echo(f"  {field.name.ljust(width)}  [{unit}]  {text}")
+        typer.echo(f"  {field.name.ljust(width)}  [{store.unit_label(unit)}]  {text}")
     _describe_study(file, run.get("study"))
 
 
@@ -1542,6 +1620,7 @@ def frequency(
     progress: Annotated[
         bool | None, typer.Option(help="Progress bar on stderr [default: when stderr is a terminal].")
     ] = None,
+    quiet: Annotated[bool, typer.Option("-q", "--quiet", help="No progress output; the summary only.")] = False,
     config: ConfigOpt = None,
     from_file: FromFileOpt = None,
 ) -> None:
@@ -1553,9 +1632,15 @@ def frequency(
     ISO 2631-1 Wk-weighted body acceleration, suspension travel, tire deflection and tire load,
     and the Gaussian lift-off fraction.  Axis options as in grid.  Nonlinear laws (--tire
     contact, --rebound-ratio other than 1, a bump stop) are refused.  --config and --from-file
-    as in grid (a frequency study has no [solver] table and no road_seed).
+    as in grid (a frequency study has no [solver] table and no road_seed).  Axis options take
+    one value, a:b (--n points), a:b:n, a:b:n:log (log-spaced) or a list.
 
-    Example: qcar-fast frequency --n 100 --road-class C --speed 20
+    Examples:
+
+    
+      qcar-fast frequency -n 100 --road-class C --speed 20
+      qcar-fast frequency --k1 1e4:1e5:50:log --b1 500:3000 -n 50 -q -o freq.parquet
+      qcar-fast frequency --config study.toml -o study_frequency.parquet
     """
     from qcar_fast import frequency as freq_mod
 
@@ -1574,7 +1659,7 @@ def frequency(
         spec = grid_mod.GridSpec.from_strings(texts, n, physics)
         freq_mod.check(spec)
         path = Path(study.out) if study.out is not None else Path(f"qcar_frequency_n{n}.parquet")
-        show = sys.stderr.isatty() if progress is None else progress
+        show = not quiet and (sys.stderr.isatty() if progress is None else progress)
         with _progress_bar(spec.size, show) as advance:
             summary = freq_mod.write_frequency(
                 spec, path, force=force, command=_command_line(), progress=advance, study=study.record()

@@ -2,7 +2,8 @@
 
 ``write_explorer`` reads the file's metric columns once, in batches (memory bounded by the
 kept cells plus one batch, whatever the grid's size), keeps a subsample of every swept axis
-(``kept_levels``: at most ``max_points`` levels, evenly spaced in index, both ends kept; fewer
+(``kept_levels``: at most ``max_points`` levels, evenly spaced in index, both ends and the
+middle level kept, where the sliders start, as ``plot surface`` holds them; fewer
 when the whole page would exceed ``SIZE_BUDGET``), and writes a page holding plotly.js, the kept
 values as base64 float32 arrays and a small script: the user picks a metric and the two
 parameters on the axes, moves one slider per other swept parameter (at its kept grid levels),
@@ -72,7 +73,9 @@ class ExploreSummary:
 def kept_levels(n: int, max_points: int) -> np.ndarray:
     """Indices of the levels kept of an axis of ``n`` levels: all of them if ``n <= max_points``,
     else ``max_points`` indices evenly spaced from 0 to n - 1 (rounded to the nearest, both ends
-    kept; every k-th level when (n - 1) is a multiple of (max_points - 1)).
+    kept; every k-th level when (n - 1) is a multiple of (max_points - 1)), and from 3 points on
+    the middle level (index (n - 1) // 2, ``analysis.middle_level``) too, each half spaced evenly
+    on its own: the slider starts at the level ``plot surface`` holds.
 
     Parameters
     ----------
@@ -85,7 +88,20 @@ def kept_levels(n: int, max_points: int) -> np.ndarray:
         raise ParameterError(f"--max-points {max_points}: keep at least 2 levels per axis")
     if n <= max_points:
         return np.arange(n, dtype=np.int64)
-    return np.floor(np.linspace(0.0, n - 1.0, max_points) + 0.5).astype(np.int64)
+    if max_points < 3:
+        return np.floor(np.linspace(0.0, n - 1.0, max_points) + 0.5).astype(np.int64)
+    mid = (n - 1) // 2
+    left = min(max(round(mid / (n - 1) * (max_points - 1)) + 1, 2), max_points - 1)  # points in 0..mid
+    halves = np.concatenate([np.linspace(0.0, mid, left), np.linspace(mid, n - 1.0, max_points - left + 1)[1:]])
+    return np.unique(np.floor(halves + 0.5).astype(np.int64))
+
+
+def initial_index(levels: np.ndarray, kept: np.ndarray) -> int:
+    """Where a slider starts: the position among the ``kept`` level indices of the axis's middle
+    level (``analysis.middle_level`` of ``levels``), or of the kept level nearest to it."""
+    values = np.asarray(levels, dtype=np.float64)
+    middle = analysis.middle_level(values)
+    return int(np.argmin(np.abs(values[np.asarray(kept)] - middle)))
 
 
 def value_cap(plotly_bytes: int) -> int:
@@ -253,7 +269,7 @@ def page_data(s: Sample) -> dict[str, Any]:
         "fixed": [{"name": k, "unit": analysis.unit(k), "value": v} for k, v in s.fixed.items()],
         "metrics": metrics,
         "boundary": boundary,
-        "initial": {"x": x, "y": y, "metric": z},
+        "initial": {"x": x, "y": y, "metric": z, "at": {p: initial_index(s.levels[p], s.kept[p]) for p in s.swept}},
     }
 
 
@@ -270,7 +286,7 @@ def _kept_summary(d: dict[str, Any]) -> str:
     """How many levels of each swept axis the page holds, e.g. 'k1: 25 of 100'."""
     parts = [f"{a['name']}: {len(a['levels'])} of {a['total']}" for a in d["swept"]]
     subsampled = any(len(a["levels"]) < a["total"] for a in d["swept"])
-    return ", ".join(parts) + (" (evenly spaced in index, both ends kept)" if subsampled else " (all)")
+    return ", ".join(parts) + (" (evenly spaced in index, both ends and the middle kept)" if subsampled else " (all)")
 
 
 def _kept_text(d: dict[str, Any]) -> str:
@@ -278,7 +294,7 @@ def _kept_text(d: dict[str, Any]) -> str:
     items = []
     for a in d["swept"]:
         n, total = len(a["levels"]), a["total"]
-        how = "all levels" if n == total else f"{n} of {total} levels, evenly spaced in index, both ends kept"
+        how = "all levels" if n == total else f"{n} of {total} levels, evenly spaced in index, ends and middle kept"
         listed = ", ".join(f"{v:g}" for v in a["levels"])
         items.append(
             f"<li><b>{html.escape(a['name'])}</b>: {how} ({a['first']:g} .. {a['last']:g} "
@@ -395,7 +411,7 @@ _JS = r"""
 
   const state = {
     metric: D.initial.metric, x: D.initial.x, y: D.initial.y,
-    at: Object.fromEntries(axes.map(a => [a.name, Math.floor(a.levels.length / 2)])),
+    at: Object.fromEntries(axes.map(a => [a.name, D.initial.at[a.name]])),  // middle levels (page_data)
   };
 
   function fmt(v) { return String(Number(Number(v).toPrecision(5))); }

@@ -27,7 +27,7 @@ from matplotlib.patches import Patch  # noqa: E402
 from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter  # noqa: E402
 
 from qcar_fast import store  # noqa: E402
-from qcar_fast.analysis import DensityBins, GridArrays, main_effects, unit  # noqa: E402
+from qcar_fast.analysis import DensityBins, GridArrays, main_effects, middle_level, unit  # noqa: E402
 from qcar_fast.model import PARAMETERS, ParameterError  # noqa: E402
 
 SURFACE_CMAP = "viridis"  # perceptually uniform, monotonic lightness
@@ -69,9 +69,9 @@ PRETTY = {
 
 
 def label(column: str) -> str:
-    """Axis label with unit, e.g. 'suspension stiffness k1 [N/m]'; '[-]' for a dimensionless column."""
-    u = unit(column)
-    return f"{PRETTY.get(column, column)} [{u}]" if u != "1" else f"{PRETTY.get(column, column)} [-]"
+    """Axis label with unit, e.g. 'suspension stiffness k1 [N/m]'; '[-]' for a dimensionless column
+    (``store.unit_label``)."""
+    return f"{PRETTY.get(column, column)} [{store.unit_label(unit(column))}]"
 
 
 def number(value: float, digits: int = 6) -> str:
@@ -88,10 +88,21 @@ def number(value: float, digits: int = 6) -> str:
     return np.format_float_positional(value, precision=digits, unique=False, fractional=False, trim="-")
 
 
-def fixed_text(fixed: Mapping[str, float]) -> str:
-    """'mu = 40 kg, k2 = 170000 N/m, rebound_ratio = 1': names, values (``number``) and units,
-    no unit after a dimensionless value."""
-    return ", ".join(f"{k} = {number(v)}" + (f" {unit(k)}" if unit(k) != "1" else "") for k, v in fixed.items())
+def fixed_text(fixed: Mapping[str, float], digits: int = 6) -> str:
+    """'mu = 40 kg, k2 = 170000 N/m, rebound_ratio = 1': names, values (``number`` with
+    ``digits`` significant digits) and units, no unit after a dimensionless value."""
+    return ", ".join(f"{k} = {number(v, digits)}" + (f" {unit(k)}" if unit(k) != "1" else "") for k, v in fixed.items())
+
+
+HELD_DIGITS = 4  # significant digits of a held level in a title (39.95 kg, not 39.9495 kg)
+
+
+def held_text(held: Mapping[str, float], levels: Mapping[str, np.ndarray] | None = None) -> str:
+    """The held levels as every figure's title says them: 'mu = 39.95 kg (lower middle of 100
+    levels)', four significant digits, the words when a value is the default level
+    (``analysis.middle_level``) of its ``levels``."""
+    levels = levels or {}
+    return ", ".join(_held_words(p, v, levels.get(p)) for p, v in held.items())
 
 
 def save(fig: Figure, path: str | Path, force: bool = False) -> Path:
@@ -120,15 +131,15 @@ def _wrap(text: str, width: int) -> str:
 
 
 def centre_levels(levels: Mapping[str, np.ndarray]) -> dict[str, float]:
-    """Per parameter, its middle grid level: of n sorted levels the ((n - 1) // 2)-th, i.e. the
-    centre for odd n and the lower of the two middle levels for even n (100 levels over 35..45 kg:
-    39.9495 kg; there is no level at 40).  Always a real level, never an interpolated value."""
-    return {p: float(np.sort(np.asarray(v, dtype=np.float64))[(len(v) - 1) // 2]) for p, v in levels.items()}
+    """Per parameter, its middle grid level (``analysis.middle_level``): of n sorted levels the
+    ((n - 1) // 2)-th, i.e. the centre for odd n and the lower of the two middle levels for even n
+    (100 levels over 35..45 kg: 39.9495 kg; there is no level at 40).  Always a real level."""
+    return {p: middle_level(v) for p, v in levels.items()}
 
 
 def _held_words(p: str, value: float, levels: np.ndarray | None) -> str:
     """'mu = 40 kg (middle of 3 levels)' when ``value`` is the middle level of ``levels``."""
-    text = fixed_text({p: value})
+    text = fixed_text({p: value}, HELD_DIGITS)
     if levels is not None and len(levels) > 1 and value == centre_levels({p: levels})[p]:
         n = len(levels)
         text += f" (middle of {n} levels)" if n % 2 else f" (lower middle of {n} levels)"
@@ -492,6 +503,7 @@ def pareto(
     labels: Sequence[str] | None = None,
     labels_key: str = "",
     density: DensityBins | None = None,
+    held_levels: Mapping[str, np.ndarray] | None = None,
 ) -> Figure:
     """The conflict diagram (the paper's Figure 1) from data, as engineers draw it: every
     combination, a carpet of lines of constant a and constant b (``analysis.Carpet``, the
@@ -520,6 +532,9 @@ def pareto(
         Every combination's bin, counted batch by batch (``analysis.stream_front``): the density
         view is drawn from it, and x, y, front and lifts_off are then only the points to mark
         (the front's rows); without it, more than ``SCATTER_MAX_POINTS`` points are binned here.
+    held_levels : mapping, optional
+        The grid levels of the carpet's held parameters: the title says '(middle of N levels)'
+        where one is held at its default level (``held_text``).
     """
     x, y, front = np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64), np.asarray(front, dtype=bool)
     finite = np.isfinite(x) & np.isfinite(y)
@@ -559,7 +574,7 @@ def pareto(
                                            (carpet.a, carpet.b))  # fmt: skip
         handles += more
         if carpet.held:
-            held = f"lines of constant {carpet.a} and {carpet.b} at " + fixed_text(carpet.held)
+            held = f"lines of constant {carpet.a} and {carpet.b} at " + held_text(carpet.held, held_levels)
     point_texts = labels is not None and n <= LABEL_MAX_POINTS
     if point_texts and labels_key:
         held = "; ".join(t for t in (held, f"points: {labels_key}") if t)

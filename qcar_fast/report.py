@@ -134,8 +134,8 @@ def _unit(column: str) -> str:
 
 
 def _head(column: str) -> str:
-    """'`body_acc_rms` [m/s²]', '`lift_off_fraction` [-]'."""
-    return f"`{column}` [{_unit(column) or '-'}]"
+    """'`body_acc_rms` [m/s²]', '`lift_off_fraction` [-]' (``store.unit_label``)."""
+    return f"`{column}` [{store.unit_label(_unit(column))}]"
 
 
 def _levels(values: np.ndarray, unit: str) -> str:

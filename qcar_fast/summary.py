@@ -191,8 +191,8 @@ def _index(value: float) -> str:
 
 
 def _unit(name: str) -> str:
-    u = analysis.unit(name)
-    return "-" if u == "1" else u
+    """The unit as the tables print it: '-' for a dimensionless column (``store.unit_label``)."""
+    return store.unit_label(analysis.unit(name))
 
 
 def _table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:

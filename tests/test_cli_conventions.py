@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import io
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -213,7 +214,7 @@ def test_bench_out_and_the_deprecated_json(tiny_bench: list[dict], tmp_path: Pat
 def test_wrong_names_are_refused_with_the_valid_ones(grid_file: Path, tmp_path: Path) -> None:
     g = str(grid_file)
     columns = pq.read_schema(grid_file).names
-    continuous = list(analysis.SENSITIVITY_METRICS)
+    continuous = [c for c in columns if c in analysis.SENSITIVITY_METRICS]  # the FILE's metrics, no others
     cases = [
         (["query", g, "--sort", "nope"], columns),
         (["query", g, "--best", "nope"], columns),
@@ -231,6 +232,8 @@ def test_wrong_names_are_refused_with_the_valid_ones(grid_file: Path, tmp_path: 
         assert "'nope'" in line, line
         listed = {w.strip(" .;:") for w in line.replace(",", " ").split()}
         assert set(names) <= listed, (args, set(names) - listed)
+        if args[0] != "grid":  # a command on a file: a known metric the file does not hold is not listed
+            assert "body_acc_wk_rms" not in listed, line
 
 
 def complete(words: str, cword: int) -> list[str]:
@@ -308,7 +311,7 @@ def test_booleans_are_true_false_in_every_output(grid_file: Path, tmp_path: Path
     rows = json.loads(ok(["query", str(grid_file), "--format", "json"]).stdout)
     assert {r["lifts_off"] for r in rows} == {True, False}  # JSON true/false
     table = ok(["query", str(grid_file), "--columns", "lifts_off", "--limit", "40"]).stdout
-    assert set(table.split()[2:]) == {"true", "false"}  # after the header "lifts_off [1]"
+    assert set(table.split()[2:]) == {"true", "false"}  # after the header "lifts_off [-]"
     out = tmp_path / "h.csv"
     ok(["simulate", "--t-end", "1", "-o", str(out)])
     airborne = strip_units(pd.read_csv(out, dtype=str)).airborne
@@ -363,3 +366,206 @@ def test_grid_commands_refuse_a_simulate_file_saying_what_it_is(
     lines = result.output.strip().splitlines()
     assert len(lines) == 1 and "time histories (simulate --out)" in lines[0], result.output
     assert not list(tmp_path.iterdir())  # nothing written
+
+
+# --- axis options: the RANGE type, checked at parse time -------------------------------------------
+
+AXIS_COMMANDS = (["grid"], ["simulate"], ["frequency"], ["plot", "transmissibility"])
+
+
+def by_words() -> dict[str, object]:
+    return {" ".join(w): c for w, c in commands()}
+
+
+@pytest.mark.parametrize("words", AXIS_COMMANDS, ids=" ".join)
+def test_every_axis_option_shows_range_in_its_help(words: list[str]) -> None:
+    command = by_words()[" ".join(words)]
+    axes = [p for p in command.params if p.name in PARAMETERS]
+    assert {"ms", "mu", "k1", "k2", "b1", "b2"} <= {p.name for p in axes}, words
+    text = ok([*words, "-h"]).stdout
+    for p in axes:
+        option = "--" + p.name.replace("_", "-")
+        assert re.search(rf"^\s*{re.escape(option)}\s+RANGE\b", text, re.MULTILINE), (words, option)
+    assert "-n" in options(command)["n"], words
+    assert "a:b:n:log" in " ".join(text.split()) or "1e4:1e6:5:log" in text, words  # the log form is listed
+
+
+def example_lines(text: str) -> list[str]:
+    """The lines after the first line starting 'Example' that start with 'qcar-fast '."""
+    lines = text.splitlines()
+    start = next(i for i, line in enumerate(lines) if line.strip().startswith("Example"))
+    return [line.strip() for line in lines[start + 1 :] if line.strip().startswith("qcar-fast ")]
+
+
+def test_every_command_help_has_two_or_three_examples() -> None:
+    leaves = [(w, c) for w, c in commands() if not hasattr(c, "commands")]
+    assert len(leaves) >= 14
+    for words, _ in leaves:
+        text = ok([*words, "-h"]).stdout
+        assert "Example" in text, words
+        found = example_lines(text)
+        assert 2 <= len(found) <= 3, (words, found)
+        assert all(line.startswith("qcar-fast " + " ".join(words)) or "&&" in line for line in found), found
+
+
+BAD_RANGES = ["16000:", "1:2:3:lin", "16000:24000:2.5", "a,b", "1_6000", "16000:24000:5:log:x", ""]
+
+
+@pytest.mark.parametrize("words", AXIS_COMMANDS, ids=" ".join)
+@pytest.mark.parametrize("text", BAD_RANGES)
+def test_range_type_refuses_bad_syntax_at_parse_time(
+    words: list[str], text: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    def no_work(*args: object, **kwargs: object) -> None:
+        raise AssertionError("the command ran: the range was not refused at parse time")
+
+    monkeypatch.setattr(GridSpec, "from_strings", no_work)
+    monkeypatch.setattr(cli, "_study", no_work)
+    monkeypatch.chdir(tmp_path)
+    line = one_line_error([*words, "--k1", text])
+    assert f"k1: cannot read {text!r}" in line, line
+    for form in ("16000:24000", "16000:24000:5", "1e4:1e6:5:log", "16000,20000,24000"):  # the forms it names
+        assert form in line, (form, line)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_range_type_through_main_is_one_line(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    assert cli.main(["grid", "--b1", "1000:2000:x", "-o", str(tmp_path / "g.parquet")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("Error: b1: cannot read '1000:2000:x'"), err
+
+
+def test_range_type_keeps_the_text_and_checks_bounds() -> None:
+    k1 = cli.RangeType("k1")
+    assert cli.RangeType.name == "RANGE"
+    for text in ("255", "16000:24000", "16000:24000:5", "1e4:1e6:5:log", "1E4:1e6:5:LOG", "16000, 20000,24000"):
+        assert k1(text) == text and isinstance(k1(text), str)  # the value stays a str
+    with pytest.raises(typer.Exit) as refused:
+        k1("-5")  # the parameter's own bounds are checked as well
+    assert refused.value.exit_code == 2
+
+
+# --- --road-class: a choice of A..H -------------------------------------------------------------------
+
+
+def test_road_class_is_a_case_insensitive_choice(tmp_path: Path) -> None:
+    found = 0
+    for words, command in commands():
+        for p in command.params:
+            if p.name == "road_class":
+                found += 1
+                assert "[A|B|C|D|E|F|G|H]" in ok([*words, "-h"]).stdout, words
+    assert found >= 3  # grid, simulate, frequency
+    for spelled in ("c", " C "):
+        assert cli.road_class_choice(spelled) == "C"
+    out = tmp_path / "f.parquet"
+    ok(["frequency", "-n", "2", "--road-class", "d", "--speed", "20", "-q", "-o", str(out)])
+    run = json.loads(pq.read_schema(out).metadata[b"qcar_fast"])
+    assert run["road"]["road_class"] == "D"
+    assert run["axes"]["gd0"] == [pytest.approx(1024e-6)]  # ISO 8608 class D: 1024e-6 m^3 (geometric mean)
+    for bad in ("Z", "CD", "1"):
+        line = one_line_error(["grid", "--road", "iso8608", "--road-class", bad, "-o", str(tmp_path / "x.parquet")])
+        assert repr(bad) in line and "A, B, C, D, E, F, G, H" in line, line
+
+
+def test_frequency_quiet_prints_no_progress(tmp_path: Path) -> None:
+    result = ok(["frequency", "-n", "2", "--progress", "-q", "-o", str(tmp_path / "f.parquet")])
+    assert result.stderr == "" and "combinations" in result.stdout
+    assert "-q" in options(by_words()["frequency"])["quiet"]
+
+
+def test_sensitivity_out_says_once_that_it_writes_now(grid_file: Path, tmp_path: Path) -> None:
+    result = ok(["sensitivity", str(grid_file), "--metrics", "body_acc_rms", "-o", str(tmp_path / "s.csv")])
+    notes = [line for line in result.stderr.splitlines() if line.startswith("note:")]
+    assert notes == ["note: sensitivity -o now writes the table instead of printing it (since 0.2)"]
+    printed = ok(["sensitivity", str(grid_file), "--metrics", "body_acc_rms"])
+    assert "note:" not in printed.stderr and "note:" not in printed.stdout
+
+
+# --- wrong metric names on a file list the FILE's metrics ----------------------------------------------
+
+
+def test_wrong_metric_lists_the_files_metrics(grid_file: Path, tmp_path: Path) -> None:
+    g = str(grid_file)
+    own = [c for c in pq.read_schema(grid_file).names if c in analysis.SENSITIVITY_METRICS]
+    assert own and len(own) < len(analysis.SENSITIVITY_METRICS)
+    cases = [
+        ["plot", "surface", g, "--z", "{m}", "-o", str(tmp_path / "s.png")],
+        ["plot", "pareto", g, "--x", "{m}", "-o", str(tmp_path / "p.png")],
+        ["plot", "pareto", g, "--y", "{m}", "-o", str(tmp_path / "p.png")],
+        ["plot", "carpet", g, "--x", "{m}", "--y", "body_acc_rms", "-o", str(tmp_path / "c.png")],
+        ["plot", "carpet", g, "--x", "body_acc_rms", "--y", "{m}", "-o", str(tmp_path / "c.png")],
+        ["plot", "effects", g, "--metrics", "{m}", "-o", str(tmp_path / "e.png")],
+        ["sensitivity", g, "--metrics", "{m}"],
+    ]
+    for args in cases:
+        for wrong in ("nope", "body_acc_wk_rms"):  # unknown, and known but not in this file
+            line = one_line_error([a.replace("{m}", wrong) for a in args])
+            assert f"{wrong!r}" in line, line
+            listed = line.split("its metrics: ")[1].split(", ")
+            assert listed == own, (args, listed)
+            if wrong == "body_acc_wk_rms":
+                assert "not a metric of this file" in line and "--metrics iso2631" in line, line
+    assert not list(tmp_path.iterdir())
+
+
+# --- one default level: surface, carpet, pareto titles and the explorer's sliders -------------------
+
+
+@pytest.fixture(scope="module", params=[3, 4], ids=["odd", "even"])
+def level_file(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, int]:
+    n_mu = request.param
+    path = tmp_path_factory.mktemp(f"levels{n_mu}") / "g.parquet"
+    axes = {"mu": f"35:45:{n_mu}", "k1": "16000:24000:3", "b1": "1000:1800:3", "step_height": "0.05"}
+    write_grid(GridSpec.from_strings(axes, 3), path, SolverConfig(t_end=0.5))
+    return path, n_mu
+
+
+def figure_texts(monkeypatch: pytest.MonkeyPatch, args: list[str]) -> str:
+    """Every text of the figure the command draws (plots.save captured, nothing written)."""
+    from matplotlib.text import Text
+
+    from qcar_fast import plots
+
+    figures: list = []
+    monkeypatch.setattr(plots, "save", lambda fig, out, force=False: figures.append(fig))
+    ok(args)
+    assert len(figures) == 1
+    return "\n".join(t.get_text() for t in figures[0].findobj(Text))
+
+
+def test_one_default_level_everywhere(
+    level_file: tuple[Path, int], monkeypatch: pytest.MonkeyPatch, tmp_path: Path
+) -> None:
+    from qcar_fast import explore
+
+    monkeypatch.chdir(tmp_path)
+    path, n_mu = level_file
+    levels = np.linspace(35.0, 45.0, n_mu)
+    level = levels[(n_mu - 1) // 2]  # the lower middle of an even count, the middle of an odd one
+    assert analysis.middle_level(levels[::-1]) == level
+    words = "middle of 3 levels" if n_mu == 3 else "lower middle of 4 levels"
+    want = f"mu = {level:.4g} kg ({words})"  # four significant digits: 38.33 kg for 4 levels
+    g = str(path)
+    surface = figure_texts(monkeypatch, ["plot", "surface", g, "-o", "s.png"])
+    carpet = figure_texts(monkeypatch, ["plot", "carpet", g, "--x", "body_acc_rms", "--y", "tire_defl_rms"])
+    pareto = figure_texts(monkeypatch, ["plot", "pareto", g, "-o", "p.png"])
+    for name, text in (("surface", surface), ("carpet", carpet), ("pareto", pareto)):
+        assert want in text, (name, want, text)
+    data = explore.page_data(explore.sample(path))
+    mu = next(a for a in data["swept"] if a["name"] == "mu")
+    assert mu["levels"][data["initial"]["at"]["mu"]] == level
+    start = data["initial"]["at"]
+    assert all(a["levels"][start[a["name"]]] == analysis.middle_level(a["levels"]) for a in data["swept"])
+
+
+def test_explorer_keeps_the_middle_level_when_it_subsamples() -> None:
+    from qcar_fast import explore
+
+    for n in range(3, 80):
+        for m in range(3, 12):
+            kept = explore.kept_levels(n, m)
+            assert len(kept) == min(n, m) and kept[0] == 0 and kept[-1] == n - 1, (n, m, kept)
+            assert np.all(np.diff(kept) > 0) and (n - 1) // 2 in kept, (n, m, kept)
+            levels = np.linspace(1.0, 2.0, n)
+            assert levels[kept][explore.initial_index(levels, kept)] == levels[(n - 1) // 2]

@@ -115,10 +115,11 @@ def test_embedded_values_are_the_files_at_the_kept_levels(grid_file: Path, tmp_p
     data = embedded(page)
     swept = [a["name"] for a in data["swept"]]
     assert swept == ["step_height", "mu", "k1", "b1"]  # grid order
-    want_kept = {"step_height": [0, 1, 2], "mu": [0, 1, 2], "k1": [0, 2, 3], "b1": [0, 2, 4]}
+    want_kept = {"step_height": [0, 1, 2], "mu": [0, 1, 2], "k1": [0, 1, 3], "b1": [0, 2, 4]}  # middles kept
     assert "<b>k1</b>: 3 of 4 levels" in page and "<b>b1</b>: 3 of 5 levels" in page
     assert "<b>mu</b>: all levels" in page
     assert "Levels kept: step_height: 3 of 3, mu: 3 of 3, k1: 3 of 4, b1: 3 of 5 (evenly spaced in index" in page
+    assert data["initial"]["at"] == {"step_height": 1, "mu": 1, "k1": 1, "b1": 1}  # the middle levels: 1 of 0..2
     names = [m["name"] for m in data["metrics"]]
     assert "tire_load_ratio_peak" in names and "lifts_off" not in names  # the flag is no metric
     assert data["boundary"] == {"kind": "ratio", "metric": "tire_load_ratio_peak", "level": 1.0}

@@ -192,12 +192,13 @@ def test_default_slice_is_a_real_grid_level(crossing: Path) -> None:
     levels = np.sort(grid.levels["mu"])  # 35, 38.33, 41.67, 45: no level at the centre 40
     fig = plots.surface(grid, "k1", "b1", "body_acc_rms")
     ax = fig.axes[0]
-    assert f"mu = {levels[1]:g} kg (lower middle of 4 levels)" in ax.get_title()
+    assert f"mu = {levels[1]:.4g} kg (lower middle of 4 levels)" in ax.get_title()  # 4 digits: 38.33
     mesh = ax.collections[0].get_array().reshape(5, 4)
     np.testing.assert_array_equal(mesh, grid.metrics["body_acc_rms"][1].T)
     plt.close(fig)
     fig = plots.surface(grid, "mu", "b1", "body_acc_rms")  # k1: 4 levels as well
-    assert f"k1 = {np.sort(grid.levels['k1'])[1]:g} N/m" in fig.axes[0].get_title()
+    k1 = np.sort(grid.levels["k1"])[1]  # 18666.67 N/m, held levels in 4 significant digits
+    assert f"k1 = {round(k1, -1):.0f} N/m (lower middle of 4 levels)" in fig.axes[0].get_title()
     plt.close(fig)
     fig = plots.surface(grid, "k1", "mu", "body_acc_rms")  # b1: 5 levels, the middle one is 1400
     assert "b1 = 1400 N*s/m (middle of 5 levels)" in fig.axes[0].get_title()
@@ -245,7 +246,7 @@ def test_plot_surface_command_reads_the_ratio_and_defaults_to_a_level(
     result = runner.invoke(app, ["plot", "surface", str(crossing), "--at", "mu=39", "--out", str(out), "--force"])
     assert result.exit_code == 0 and "mu=39 -> 38.3333" in result.output
     (t0, n0), (t1, n1) = seen
-    assert "mu = 38.3333 kg (lower middle of 4 levels)" in t0 and n0 == 1
+    assert "mu = 38.33 kg (lower middle of 4 levels)" in t0 and n0 == 1
     assert "nearest grid level used: mu=39 -> 38.3333" in t1 and n1 == 1
 
 
