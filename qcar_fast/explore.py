@@ -423,6 +423,7 @@ _JS = r"""
     return { start: Math.ceil(m.min / size) * size, end: Math.floor(m.max / size) * size, size: size };
   }
   function unitText(u) { return u === "1" ? "" : " " + u; }
+  function unitLabel(u) { return u === "1" || !u ? "-" : u; }  // between brackets, as store.unit_label
 
   // z[r][c] over y (rows) and x (columns), the other axes at their slider levels
   function slice(arr) {
@@ -447,7 +448,7 @@ _JS = r"""
     options.forEach(o => {
       const opt = document.createElement("option");
       opt.value = o.name;
-      opt.textContent = o.name + (o.unit && o.unit !== "1" ? " [" + o.unit + "]" : "");
+      opt.textContent = o.name + " [" + unitLabel(o.unit) + "]";
       opt.title = o.description || "";
       el.appendChild(opt);
     });
@@ -520,7 +521,7 @@ _JS = r"""
     const traces = [{
       type: "heatmap", x: ax.levels, y: ay.levels, z: z, customdata: off, colorscale: "Viridis",
       zmin: m.min, zmax: m.max, hovertemplate: hover,
-      colorbar: { title: { text: state.metric + " [" + (m.unit === "1" ? "-" : m.unit) + "]", side: "right" } },
+      colorbar: { title: { text: state.metric + " [" + unitLabel(m.unit) + "]", side: "right" } },
     }];
     const steps = levels(m);
     if (steps && shape[names.indexOf(state.x)] >= 3 && shape[names.indexOf(state.y)] >= 3) {
@@ -546,8 +547,8 @@ _JS = r"""
       : "No lift-off boundary: the file has neither tire_load_ratio_peak nor lifts_off.";
     const layout = {
       title: { text: state.metric + " over " + state.x + " and " + state.y, font: { size: 15 } },
-      xaxis: { title: { text: state.x + " [" + ax.unit + "]" } },
-      yaxis: { title: { text: state.y + " [" + ay.unit + "]" } },
+      xaxis: { title: { text: state.x + " [" + unitLabel(ax.unit) + "]" } },
+      yaxis: { title: { text: state.y + " [" + unitLabel(ay.unit) + "]" } },
       legend: { orientation: "h", y: -0.15 }, margin: { t: 50 },
       uirevision: state.x + "/" + state.y,
     };

@@ -418,18 +418,51 @@ def _end_label(ax: plt.Axes, xs: np.ndarray, ys: np.ndarray, text: str, colour: 
                        bbox=LABEL_BOX)  # fmt: skip
 
 
+LABEL_NUDGE = 6.0  # [points] offset of a label moved off its line's end (above, below, beside the point)
+
+
 def _hide_overlaps(ax: plt.Axes, texts: Sequence[object]) -> None:
-    """Hide labels that overlap one already kept, trying them ends first (the first and last
-    label of each family stay), so that no label overprints another."""
+    """Place labels ends first (the first label of a family names its parameter): each keeps its
+    place at the end of its line if it fits inside the axes frame without touching a label
+    already placed, else takes the first of above, below, right of or left of its point that
+    does, else its first place free of other labels even across the frame; a label with no such
+    place is hidden, so that no label overprints another or the frame when room exists."""
     ax.figure.canvas.draw()
     renderer = ax.figure.canvas.get_renderer()
+    frame = ax.get_window_extent(renderer)
     kept: list = []
+    n = LABEL_NUDGE
     for text in texts:
-        box = text.get_window_extent(renderer).padded(2.0)  # [px] a gap between labels
-        if any(box.overlaps(other) for other in kept):
+        places = [
+            (text.xyann, text.get_ha(), text.get_va()),  # at the line's end, pushed outwards
+            ((0.0, n), "center", "bottom"),
+            ((0.0, -n), "center", "top"),
+            ((n, 0.0), "left", "center"),
+            ((-n, 0.0), "right", "center"),
+        ]
+        free = []  # the places that touch no placed label; the first inside the frame wins
+        for place in places:
+            box = _place_label(text, place, renderer)
+            if not any(box.overlaps(other) for other in kept):
+                free.append((place, box))
+                if frame.contains(box.x0, box.y0) and frame.contains(box.x1, box.y1):
+                    free.insert(0, free.pop())
+                    break
+        if not free:
             text.set_visible(False)
-        else:
-            kept.append(box)
+            continue
+        place, box = free[0]
+        _place_label(text, place, renderer)
+        kept.append(box)
+
+
+def _place_label(text: object, place: tuple, renderer: object) -> object:
+    """Move an annotation to ``place`` (offset [points], ha, va); returns its padded box [px]."""
+    offset, ha, va = place
+    text.xyann = offset
+    text.set_ha(ha)
+    text.set_va(va)
+    return text.get_window_extent(renderer).padded(2.0)  # [px] a gap between labels
 
 
 def _draw_carpet(

@@ -569,3 +569,39 @@ def test_explorer_keeps_the_middle_level_when_it_subsamples() -> None:
             assert np.all(np.diff(kept) > 0) and (n - 1) // 2 in kept, (n, m, kept)
             levels = np.linspace(1.0, 2.0, n)
             assert levels[kept][explore.initial_index(levels, kept)] == levels[(n - 1) // 2]
+
+
+# --- carpet labels: inside the frame, none over another, each family named ---------------------------
+
+
+@pytest.fixture(scope="module")
+def fine_carpet_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    path = tmp_path_factory.mktemp("carpet") / "g.parquet"
+    write_grid(GridSpec.from_strings({"k1": "16000:24000:7", "b1": "1000:1800:7"}, 3), path, SolverConfig(t_end=1.0))
+    return path
+
+
+@pytest.mark.parametrize("command", ["carpet", "pareto"])
+def test_carpet_labels_stay_inside_the_frame_and_apart(
+    command: str, fine_carpet_file: Path, monkeypatch: pytest.MonkeyPatch, tmp_path: Path
+) -> None:
+    from qcar_fast import plots
+
+    figures: list = []
+    monkeypatch.setattr(plots, "save", lambda fig, out, force=False: figures.append(fig))
+    metrics_ = ["--x", "body_acc_rms", "--y", "tire_defl_rms"]
+    ok(["plot", command, str(fine_carpet_file), *metrics_, "-o", str(tmp_path / "c.png")])
+    fig = figures[0]
+    ax = fig.axes[0]
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    frame = ax.get_window_extent(renderer)
+    labels = [t for t in ax.texts if str(t.get_gid()).startswith("carpet-label") and t.get_visible()]
+    texts = {t.get_text() for t in labels}
+    assert {"k1 = 16000", "b1 = 1000"} <= texts, texts  # the first label of each family names it
+    boxes = [t.get_window_extent(renderer) for t in labels]
+    for t, box in zip(labels, boxes, strict=True):
+        assert frame.x0 <= box.x0 and box.x1 <= frame.x1 and frame.y0 <= box.y0 and box.y1 <= frame.y1, t.get_text()
+    for i, a in enumerate(boxes):
+        for b in boxes[i + 1 :]:
+            assert not a.overlaps(b), (a, b)
