@@ -1455,7 +1455,9 @@ def paper(
 
 @app.command()
 def bench(
-    quick: Annotated[bool, typer.Option(help="About 1 minute: fewer combinations, two rounds, 3 processes.")] = False,
+    quick: Annotated[
+        bool, typer.Option(help="Half a minute (idle) to a minute: fewer combinations, two rounds, 3 processes.")
+    ] = False,
     out: Annotated[
         Path | None, typer.Option("-o", "--out", help="Write the records as JSON here (.json) as well as the table.")
     ] = None,
