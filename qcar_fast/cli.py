@@ -1089,6 +1089,20 @@ def plot_effects(
         _finish_plot(_plots().effects(grid, chosen), path, force)
 
 
+def _conflict_inputs(
+    file: Path, x: str, y: str, lines: str | None, at: str | None, path: Path, force: bool, data: Path | None
+) -> tuple[str, str, dict[str, float], Path]:
+    """plot pareto's and plot carpet's inputs checked before any work: the two metrics of the
+    file, the carpet's two parameters, --at, the figure and --data names; (a, b, at, figure)."""
+    analysis.require_metric(x, "--x", file)
+    analysis.require_metric(y, "--y", file)
+    a, b = _carpet_lines(lines)
+    wanted = _parse_at(at)
+    _check_figure(path, force)
+    _check_data(data, force)
+    return a, b, wanted, path
+
+
 @plot_app.command("pareto")
 def plot_pareto(
     file: FileArg,
@@ -1130,13 +1144,7 @@ def plot_pareto(
       qcar-fast plot pareto g.parquet --y airborne_time --out pareto.png
     """
     with user_errors():
-        analysis.require_metric(x, "--x", file)
-        analysis.require_metric(y, "--y", file)
-        a, b = _carpet_lines(lines)
-        wanted = _parse_at(at)
-        path = out or Path(f"pareto_{x}_{y}.png")
-        _check_figure(path, force)
-        _check_data(data, force)
+        a, b, wanted, path = _conflict_inputs(file, x, y, lines, at, out or Path(f"pareto_{x}_{y}.png"), force, data)
         plots = _plots()
         n = store.count_rows(file)
         title = f"{file.name}, {n:,} combinations"
@@ -1212,13 +1220,7 @@ def plot_carpet(
       qcar-fast plot carpet g.parquet --x body_acc_rms --y tire_load_ratio_peak
     """
     with user_errors():
-        analysis.require_metric(x, "--x", file)
-        analysis.require_metric(y, "--y", file)
-        a, b = _carpet_lines(lines)
-        wanted = _parse_at(at)
-        path = out or Path(f"carpet_{x}_{y}.png")
-        _check_figure(path, force)
-        _check_data(data, force)
+        a, b, wanted, path = _conflict_inputs(file, x, y, lines, at, out or Path(f"carpet_{x}_{y}.png"), force, data)
         points, held = analysis.slice_points(file, x, y, a, b, wanted)  # only the slice's rows are read
         carpet = analysis.carpet_slice(points, a, b, held)
         present = carpet.rows >= 0

@@ -10,8 +10,6 @@ only a folder that an earlier ``paper`` wrote (it holds ``MARKER``) is ever repl
 from __future__ import annotations
 
 import json
-import os
-import shutil
 from pathlib import Path
 
 import numpy as np
@@ -19,9 +17,8 @@ import pyarrow as pa
 
 from qcar_fast import analysis, plots, store
 from qcar_fast import grid as grid_mod
-from qcar_fast._version import __version__
 from qcar_fast.engine import Physics, SolverConfig
-from qcar_fast.model import PAPER_AXES, ParameterError
+from qcar_fast.model import PAPER_AXES
 from qcar_fast.simulate import simulate
 from qcar_fast.sweep import write_grid
 
@@ -42,79 +39,21 @@ def _middle_strings() -> dict[str, str]:
     return {p: repr(sum(PAPER_AXES[p]) / 2) for p in PAPER_SWEPT}
 
 
-def _check_replaceable(out: Path, force: bool) -> None:
-    """Refuse an output folder that ``paper`` may not create or replace.
-
-    ``out`` is resolved first (so ``x/..`` is the folder it names).  The current folder and its
-    parents are never replaced; an existing folder only with ``force`` and only if it holds
-    ``MARKER``, i.e. is an earlier ``paper`` output.
-    """
-    cwd = Path.cwd().resolve()
-    if out == cwd or cwd.is_relative_to(out):
-        raise ParameterError(f"--out {out}: the current folder or one of its parents; give a new folder's name")
-    if not out.parent.is_dir():
-        raise ParameterError(f"folder {out.parent} does not exist")
-    if out.is_symlink() or (out.exists() and not out.is_dir()):
-        raise ParameterError(f"--out {out} exists and is not a folder; give a new folder's name")
-    if out.exists():
-        if not force:
-            raise ParameterError(f"{out} exists; pass --force to replace it or --out to choose another")
-        if not (out / MARKER).is_file():
-            raise ParameterError(
-                f"{out} was not written by qcar-fast paper (no {MARKER} in it); it is left as it is: "
-                "choose another --out, or remove it yourself"
-            )
-
-
 def make_paper(out: Path, force: bool = False) -> list[Path]:
     """Write the whole study into folder ``out``; return the files written (final paths).
 
     Everything is built in a temporary folder unique to this run, beside ``out``, and swapped
-    in at the end; ``force`` replaces ``out`` only if it is an earlier ``paper`` output
-    (``_check_replaceable``).  Without ``force`` the swap is exclusive: if ``out`` appeared
-    meanwhile (another run), it is left as it is and this run's folder is removed.
+    in at the end (``store.publish_marked_folder``); ``force`` replaces ``out`` only if it is an
+    earlier ``paper`` output, holding ``MARKER`` (``store.check_marked_folder``: never the
+    current folder or a parent; ``out`` is resolved first, so ``x/..`` is the folder it names).
+    Without ``force`` the swap is exclusive: if ``out`` appeared meanwhile (another run), it is
+    left as it is and this run's folder is removed.
     """
     given = Path(out)
     out = given.resolve()
-    _check_replaceable(out, force)
-    store.remove_stale_temps(out)
-    store.remove_stale_temps(_aside(out))
-    tmp = store.temp_path(out)
-    tmp.mkdir()
-    try:
-        names = _write_all(tmp)
-        (tmp / MARKER).write_text(json.dumps({"written_by": "qcar-fast paper", "version": __version__}) + "\n")
-        _swap_in(tmp, out, force)
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
+    store.check_marked_folder(out, force, MARKER, "paper")
+    names = store.publish_marked_folder(out, force, MARKER, "paper", _write_all)
     return [given / n for n in names]
-
-
-def _aside(out: Path) -> Path:
-    """Where an earlier output is moved while the new one is swapped in (a temp_path of it)."""
-    return out.with_name(out.name + ".old")
-
-
-def _swap_in(tmp: Path, out: Path, force: bool) -> None:
-    """Put the finished folder ``tmp`` at ``out``: an earlier paper output there is moved aside
-    (and checked again to be one) before the rename, then deleted."""
-    if out.exists() and force:
-        old = store.temp_path(_aside(out))
-        os.rename(out, old)
-        if not (old / MARKER).is_file():  # replaced by something else since the check: put it back
-            os.rename(old, out)
-            raise ParameterError(f"{out} changed while this run was writing; it is left as it is")
-        os.rename(tmp, out)
-        shutil.rmtree(old, ignore_errors=True)
-        return
-    try:
-        os.mkdir(out)  # claim the name exclusively; a rename then replaces this empty folder
-    except FileExistsError:
-        raise ParameterError(
-            f"{out} appeared while this run was writing it (another run?); it was left as it is and "
-            "this run's output discarded"
-        ) from None
-    os.rename(tmp, out)
 
 
 def quantity(value: float, unit: str, digits: int = 6) -> str:

@@ -119,6 +119,69 @@ def check_suffix(path: Path, allowed: Sequence[str], what: str) -> None:
         raise ParameterError(f"{path}: {what} are written as {words}; give a name ending so")
 
 
+def check_marked_folder(out: Path, force: bool, marker: str, command: str) -> None:
+    """Refuse an output folder that ``command`` (paper, report) may not create or replace.
+
+    ``out`` is resolved by the caller (so ``x/..`` is the folder it names).  The current folder
+    and its parents are never replaced; anything that is not a folder is refused; an existing
+    folder only with ``force`` and only if it holds ``marker``, i.e. is an earlier output of
+    ``command``."""
+    cwd = Path.cwd().resolve()
+    if out == cwd or cwd.is_relative_to(out):
+        raise ParameterError(f"-o {out}: the current folder or one of its parents; give a new folder's name")
+    if not out.parent.is_dir():
+        raise ParameterError(f"folder {out.parent} does not exist")
+    if out.is_symlink() or (out.exists() and not out.is_dir()):
+        raise ParameterError(f"-o {out} exists and is not a folder; give a new folder's name")
+    if out.exists():
+        if not force:
+            raise ParameterError(f"{out} exists; pass --force to replace it or -o to choose another")
+        if not (out / marker).is_file():
+            raise ParameterError(
+                f"{out} was not written by qcar-fast {command} (no {marker} in it); it is left as it is: "
+                "choose another -o, or remove it yourself"
+            )
+
+
+def publish_marked_folder(out: Path, force: bool, marker: str, command: str, write: Callable[[Path], Any]) -> Any:
+    """Build a folder for ``out`` and swap it in whole: ``write(tmp)`` fills a temporary folder
+    unique to this run beside ``out`` (returning the names it wrote), ``marker`` is added, and the
+    folder takes ``out``'s place.  With ``force`` an earlier output there (checked again to hold
+    ``marker``) is moved aside, then deleted; without it the name is claimed exclusively, so a
+    folder that appeared meanwhile (another run) is left as it is and this run's discarded.
+    Nothing is left behind on any exception.  Check first with ``check_marked_folder``."""
+    aside = out.with_name(out.name + ".old")
+    remove_stale_temps(out)
+    remove_stale_temps(aside)
+    tmp = temp_path(out)
+    tmp.mkdir()
+    try:
+        names = write(tmp)
+        from qcar_fast._version import __version__
+
+        (tmp / marker).write_text(json.dumps({"written_by": f"qcar-fast {command}", "version": __version__}) + "\n")
+        if out.exists() and force:
+            old = temp_path(aside)
+            os.rename(out, old)
+            if not (old / marker).is_file():  # replaced by something else since the check: put it back
+                os.rename(old, out)
+                raise ParameterError(f"{out} changed while this run was writing; it is left as it is")
+            os.rename(tmp, out)
+            shutil.rmtree(old, ignore_errors=True)
+            return names
+        try:
+            os.mkdir(out)  # claim the name exclusively; the rename then replaces this empty folder
+        except FileExistsError:
+            raise ParameterError(
+                f"{out} appeared while this run was writing it (another run?); it was left as it is and "
+                "this run's output discarded"
+            ) from None
+        os.rename(tmp, out)
+        return names
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
 def csv_header(name: str, unit: str | None) -> str:
     """A CSV column name with its unit, ``body_acc_rms [m/s^2]``, as every CSV qcar-fast writes
     has them; dimensionless columns (unit ``1``) and columns without one stay bare."""

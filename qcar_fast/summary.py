@@ -18,7 +18,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import shutil
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -94,50 +93,6 @@ def gaussian_lift_off(path: str | os.PathLike[str]) -> str | None:
     )
 
 
-def check_replaceable(out: Path, force: bool) -> None:
-    """Refuse an output folder that ``report`` may not create or replace: the current folder
-    or a parent, anything that is not a folder, an existing folder without ``force``, and one
-    with ``force`` that an earlier ``report`` did not write (no ``MARKER``)."""
-    cwd = Path.cwd().resolve()
-    if out == cwd or cwd.is_relative_to(out):
-        raise ParameterError(f"-o {out}: the current folder or one of its parents; give a new folder's name")
-    if not out.parent.is_dir():
-        raise ParameterError(f"folder {out.parent} does not exist")
-    if out.is_symlink() or (out.exists() and not out.is_dir()):
-        raise ParameterError(f"-o {out} exists and is not a folder; give a new folder's name")
-    if out.exists():
-        if not force:
-            raise ParameterError(f"{out} exists; pass --force to replace it or -o to choose another")
-        if not (out / MARKER).is_file():
-            raise ParameterError(
-                f"{out} was not written by qcar-fast report (no {MARKER} in it); it is left as it is: "
-                "choose another -o, or remove it yourself"
-            )
-
-
-def _swap_in(tmp: Path, out: Path, force: bool) -> None:
-    """Put the finished folder ``tmp`` at ``out``: an earlier report there is moved aside (and
-    checked again to be one) before the rename, then deleted; without ``force`` the name is
-    claimed exclusively, so a folder that appeared meanwhile is left as it is."""
-    if out.exists() and force:
-        old = store.temp_path(out.with_name(out.name + ".old"))
-        os.rename(out, old)
-        if not (old / MARKER).is_file():  # replaced by something else since the check: put it back
-            os.rename(old, out)
-            raise ParameterError(f"{out} changed while this run was writing; it is left as it is")
-        os.rename(tmp, out)
-        shutil.rmtree(old, ignore_errors=True)
-        return
-    try:
-        os.mkdir(out)
-    except FileExistsError:
-        raise ParameterError(
-            f"{out} appeared while this run was writing it (another run?); it was left as it is and "
-            "this run's report discarded"
-        ) from None
-    os.rename(tmp, out)
-
-
 def make_report(path: str | os.PathLike[str], out: str | os.PathLike[str] | None = None, force: bool = False) -> Path:
     """Write the report of the grid file or dataset ``path`` into folder ``out``; return it.
 
@@ -147,7 +102,7 @@ def make_report(path: str | os.PathLike[str], out: str | os.PathLike[str] | None
         A grid file (``grid -o g.parquet``) or a complete dataset folder (``grid -o DIR/``).
     out : str or Path, optional
         The report folder [default: ``default_folder(path)``]; ``force`` replaces only an
-        earlier report (``check_replaceable``).
+        earlier report (``store.check_marked_folder``).
 
     Notes
     -----
@@ -162,20 +117,12 @@ def make_report(path: str | os.PathLike[str], out: str | os.PathLike[str] | None
         )
     given = Path(out) if out is not None else default_folder(path)
     target = given.resolve()
-    check_replaceable(target, force)
+    store.check_marked_folder(target, force, MARKER, "report")
     metrics = analysis.file_metrics(path)
     if not metrics:
         raise ParameterError(f"{path}: no continuous metric columns to report on")
     sums = analysis.stream_sums(path, metrics, totals=True, optimum=True)
-    store.remove_stale_temps(target)
-    tmp = store.temp_path(target)
-    tmp.mkdir()
-    try:
-        _write_all(tmp, path, sums)
-        (tmp / MARKER).write_text(json.dumps({"written_by": "qcar-fast report", "version": __version__}) + "\n")
-        _swap_in(tmp, target, force)
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
+    store.publish_marked_folder(target, force, MARKER, "report", lambda tmp: _write_all(tmp, path, sums))
     return given
 
 
