@@ -142,13 +142,19 @@ def _unit(name: str) -> str:
     return store.unit_label(analysis.unit(name))
 
 
+def _value(name: str, value: float) -> str:
+    """``name = value unit`` as engineers write it; a dimensionless value has no unit after it."""
+    unit = analysis.unit(name)
+    return f"{name} = {_num(value, 6)}" + ("" if unit in ("", "1") else f" {unit}")
+
+
 def _table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     return "\n".join(lines + ["| " + " | ".join(r) + " |" for r in rows])
 
 
 def _combination(layout: analysis.GridLayout, row: int) -> str:
-    return ", ".join(f"{p} = {_num(v, 6)} {_unit(p)}" for p, v in layout.combination(row).items())
+    return ", ".join(_value(p, v) for p, v in layout.combination(row).items())
 
 
 def surface_axes(sums: analysis.GridSums, metric: str) -> tuple[str, str]:
@@ -226,7 +232,7 @@ def _write_all(d: Path, path: Path, sums: analysis.GridSums) -> None:
         extra = [analysis.SLICE_EXTRA] if analysis.SLICE_EXTRA in sums.metrics and z != analysis.SLICE_EXTRA else []
         grid = analysis.load_slice(path, x, y, [z, *extra], at)
         plots.save(plots.surface(grid, x, y, z, at), d / SURFACE_NAME)
-        where = ", ".join(f"{p} = {_num(v, 6)} {_unit(p)}" for p, v in at.items()) or "no other swept parameter"
+        where = ", ".join(_value(p, v) for p, v in at.items()) or "no other swept parameter"
         surface = (
             f"![{z} over {x} and {y}]({SURFACE_NAME})\n\n`{z}` over `{x}` and `{y}` (the two parameters with the "
             f"largest total index of `{z}`), the others at their middle level: {where}."
@@ -253,7 +259,7 @@ def _write_all(d: Path, path: Path, sums: analysis.GridSums) -> None:
             [[f"`{p}`", _unit(p), str(len(v)), _num(v.min(), 6), _num(v.max(), 6)] for p, v in layout.levels.items()],
         ),
         "",
-        "Held fixed: " + (", ".join(f"{p} = {_num(v, 6)} {_unit(p)}" for p, v in layout.fixed.items()) or "nothing"),
+        "Held fixed: " + (", ".join(_value(p, v) for p, v in layout.fixed.items()) or "nothing"),
         "",
         *_lift_section(sums, str(laws.get("tire", "linear")), gaussian_lift_off(path)),
         "## Best combinations",

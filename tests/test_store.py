@@ -192,3 +192,14 @@ def test_units_are_in_the_file_level_json_that_duckdb_reads(tmp_path: Path) -> N
     for name in schema.names:
         assert columns[name]["unit"] == schema.field(name).metadata[b"unit"].decode()
     assert columns["body_acc_rms"]["unit"] == "m/s^2" and columns["k1"]["unit"] == "N/m"
+
+
+def test_polars_reads_the_units_and_the_rows(tmp_path: Path) -> None:
+    # the README's polars one-liner: read_parquet_metadata gives the file-level JSON with the units
+    pl = pytest.importorskip("polars")
+    path = tmp_path / "g.parquet"
+    write_grid(SPEC, path, SHORT)
+    columns = json.loads(pl.read_parquet_metadata(str(path))["qcar_fast"])["columns"]
+    assert columns["body_acc_rms"]["unit"] == "m/s^2" and columns["k1"]["unit"] == "N/m"
+    frame = pl.read_parquet(path)
+    assert frame.height == pq.ParquetFile(path).metadata.num_rows and frame["lifts_off"].dtype == pl.Boolean
