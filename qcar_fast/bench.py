@@ -62,7 +62,10 @@ FMA_CHAIN = 8  # dependent multiply-adds per load in the peak-FLOP kernel
 FLOPS_MATRIX_STEP = 42  # 4x4 matrix-vector: 28, body acceleration and tire force: 8, metric sums and airborne count: 6
 SPREAD_PROCESSES = {True: 3, False: 5}  # fresh processes for the spread check, quick and full mode
 SPREAD_REPEATS = 3  # best of this many runs in each of them
-RATIO_FLOOR = 8.0  # CI: engine-rk4 / numba-naive, median over the run's processes, must reach this
+# CI: engine-rk4 / numba-naive, median over the run's processes, must reach this.  Measured 8.1-18.5
+# (8.1-12 in this round's CI runs after the full suite); a lane loop that stopped vectorising is
+# 5-10x slower, i.e. 1-2.5x: 5 tells the two apart without failing a sound run on a busy machine.
+RATIO_FLOOR = 5.0
 
 
 @dataclass

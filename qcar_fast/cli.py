@@ -1469,7 +1469,7 @@ def bench(
     force: Annotated[bool, typer.Option("-f", "--force", help="Overwrite --out if it exists.")] = False,
     check: Annotated[
         bool,
-        typer.Option(help="Exit 1 if engine-rk4 is below 8x numba-naive (median over the run's processes; CI)."),
+        typer.Option(help="Exit 1 if engine-rk4 is below 5x numba-naive (median over the run's processes; CI)."),
     ] = False,
 ) -> None:
     """Benchmark the engine beside scipy, numpy and a naive numba kernel on this machine.
