@@ -605,3 +605,41 @@ def test_carpet_labels_stay_inside_the_frame_and_apart(
     for i, a in enumerate(boxes):
         for b in boxes[i + 1 :]:
             assert not a.overlaps(b), (a, b)
+
+
+def test_terminal_progress_bar_shows_at_once_then_percent_rate_and_eta(monkeypatch: pytest.MonkeyPatch) -> None:
+    # the bar grid draws on a terminal (rich): on screen within a second, then %, count and rate
+    # after the first chunk, and an ETA at the end
+    import io
+    import re
+    import sys
+    import time
+
+    from qcar_fast import cli
+
+    class Terminal(io.StringIO):
+        first: float | None = None
+
+        def isatty(self) -> bool:
+            return True
+
+        def write(self, text: str) -> int:
+            if text and self.first is None:
+                self.first = time.perf_counter()
+            return super().write(text)
+
+    monkeypatch.setenv("COLUMNS", "160")
+    screen = Terminal()
+    monkeypatch.setattr(sys, "stderr", screen)
+    t0 = time.perf_counter()
+    with cli._progress_bar(1_000_000, True) as advance:
+        time.sleep(0.3)
+        after_start = len(screen.getvalue())
+        advance(65_536)
+        time.sleep(0.3)
+        advance(1_000_000)
+    shown = re.sub(r"\x1b\[[0-9;?]*[a-zA-Z]", "", screen.getvalue())
+    assert screen.first is not None and screen.first - t0 < 1.0 and after_start > 0
+    frames = shown.split("\r")
+    assert any("7%" in f and "65536/1000000" in f and "/s" in f for f in frames), shown
+    assert "100%" in frames[-2] + frames[-1] and "ETA" in shown
