@@ -33,8 +33,8 @@ from qcar_fast import study as study_mod
 from qcar_fast._version import __version__
 from qcar_fast.model import (
     LAW_AXES,
-    PAPER_AXES,
     PAPER_DT,
+    PAPER_MIDDLE,
     PAPER_T_END,
     PARAMETERS,
     ROAD_AXES,
@@ -305,6 +305,18 @@ def complete_parameter(ctx: typer.Context, incomplete: str) -> list[str]:
     return _matching(_file_names(ctx, "swept") or tuple(PARAMETERS), incomplete)
 
 
+# The axis options grid, simulate and frequency share (the shared option set above), by name.
+AXIS_OPTIONS = (
+    "ms", "mu", "k1", "k2", "b1", "b2", "step_height", "bump_height", "bump_length", "speed", "road_delay",
+    "sine_amplitude", "sine_freq", "gd0", "rebound_ratio", "stop_gap", "stop_k",
+)  # fmt: skip
+
+
+def _axis_options(ctx: typer.Context) -> dict[str, str | None]:
+    """The shared axis options' texts as the command received them (None: not given)."""
+    return {name: ctx.params[name] for name in AXIS_OPTIONS}
+
+
 def _sweep_inputs(
     road: str,
     tire: str,
@@ -474,12 +486,7 @@ def grid(
       qcar-fast grid --config study.toml -n 100 -o study.parquet
     """
     with user_errors():
-        given = {
-            "ms": ms, "mu": mu, "k1": k1, "k2": k2, "b1": b1, "b2": b2, "step_height": step_height,
-            "bump_height": bump_height, "bump_length": bump_length, "speed": speed, "road_delay": road_delay,
-            "sine_amplitude": sine_amplitude, "sine_freq": sine_freq, "gd0": gd0,
-            "rebound_ratio": rebound_ratio, "stop_gap": stop_gap, "stop_k": stop_k,
-        }  # fmt: skip
+        given = _axis_options(ctx)
         study = _study(ctx, "grid", given, config, from_file)
         physics, texts = _sweep_inputs(
             study.road, study.tire, study.axis_texts(), study.road_class, study.road_seed, study.road_file
@@ -1316,7 +1323,7 @@ def plot_transmissibility(
 
     with user_errors():
         given = {"ms": ms, "mu": mu, "k1": k1, "k2": k2, "b1": b1, "b2": b2}
-        middle = {p: repr(sum(PAPER_AXES[p]) / len(PAPER_AXES[p])) for p in VEHICLE_AXES}
+        middle = {p: repr(PAPER_MIDDLE[p]) for p in VEHICLE_AXES}
         texts = {p: v if v is not None else middle[p] for p, v in given.items()}
         spec = grid_mod.GridSpec.from_strings(texts, n, engine.Physics())
         if spec.size > TRANSMISSIBILITY_MAX_CURVES:
@@ -1343,6 +1350,7 @@ def plot_transmissibility(
 
 @app.command()
 def simulate(
+    ctx: typer.Context,
     n: Annotated[int, typer.Option("-n", "--n", min=1, help="Points per swept range.")] = 3,
     ms: MsOpt = None,
     mu: Annotated[str | None, _range_option("mu", default="40")] = None,
@@ -1397,14 +1405,9 @@ def simulate(
     from qcar_fast import simulate as sim
 
     with user_errors():
-        given = {
-            "ms": ms, "mu": mu, "k1": k1, "k2": k2, "b1": b1, "b2": b2, "step_height": step_height,
-            "bump_height": bump_height, "bump_length": bump_length, "speed": speed, "road_delay": road_delay,
-            "sine_amplitude": sine_amplitude, "sine_freq": sine_freq, "gd0": gd0,
-            "rebound_ratio": rebound_ratio, "stop_gap": stop_gap, "stop_k": stop_k,
-        }  # fmt: skip
+        given = _axis_options(ctx)
         physics, texts = _sweep_inputs(road.value, tire.value, given, road_class, road_seed, road_file)
-        middle = {p: repr(sum(PAPER_AXES[p]) / len(PAPER_AXES[p])) for p in VEHICLE_AXES}
+        middle = {p: repr(PAPER_MIDDLE[p]) for p in VEHICLE_AXES}
         texts = {p: v if v is not None or p not in middle else middle[p] for p, v in texts.items()}
         spec = grid_mod.GridSpec.from_strings(texts, n, physics)
         if out is None and plot is None:
@@ -1649,12 +1652,7 @@ def frequency(
     from qcar_fast import frequency as freq_mod
 
     with user_errors():
-        given = {
-            "ms": ms, "mu": mu, "k1": k1, "k2": k2, "b1": b1, "b2": b2, "step_height": step_height,
-            "bump_height": bump_height, "bump_length": bump_length, "speed": speed, "road_delay": road_delay,
-            "sine_amplitude": sine_amplitude, "sine_freq": sine_freq, "gd0": gd0,
-            "rebound_ratio": rebound_ratio, "stop_gap": stop_gap, "stop_k": stop_k,
-        }  # fmt: skip
+        given = _axis_options(ctx)
         study = _study(ctx, "frequency", given, config, from_file)
         physics, texts = _sweep_inputs(
             study.road, study.tire, study.axis_texts(), study.road_class, None, study.road_file

@@ -104,6 +104,8 @@ def default_values(road: str, name: str) -> tuple[float, ...]:
 PAPER_PARAMS = (*VEHICLE_AXES, "step_height")
 # The seed paper's 3x3x3 study: k1, b1 and mu are swept, the rest is fixed.
 PAPER_AXES: dict[str, tuple[float, ...]] = {name: PARAMETERS[name].default for name in axis_names("step")}
+# The paper's middle case: each parameter at the middle of its range (k1 = 20000 N/m, ...).
+PAPER_MIDDLE: dict[str, float] = {name: sum(values) / len(values) for name, values in PAPER_AXES.items()}
 PAPER_T_END = 5.0  # simulated time [s]
 PAPER_DT = 1e-3  # RK4 step [s]
 

@@ -18,7 +18,7 @@ import pyarrow as pa
 from qcar_fast import analysis, plots, store
 from qcar_fast import grid as grid_mod
 from qcar_fast.engine import Physics, SolverConfig
-from qcar_fast.model import PAPER_AXES
+from qcar_fast.model import PAPER_MIDDLE
 from qcar_fast.simulate import simulate
 from qcar_fast.sweep import write_grid
 
@@ -36,7 +36,7 @@ MARKER = ".qcar-fast-paper"  # file in every paper output folder: `paper --force
 
 def _middle_strings() -> dict[str, str]:
     """The paper's middle level of each swept parameter, as axis strings."""
-    return {p: repr(sum(PAPER_AXES[p]) / 2) for p in PAPER_SWEPT}
+    return {p: repr(PAPER_MIDDLE[p]) for p in PAPER_SWEPT}
 
 
 def make_paper(out: Path, force: bool = False) -> list[Path]:
