@@ -46,7 +46,6 @@ time-domain engine is ``engine.py``) and draws nothing (``plots.py``).
 
 from __future__ import annotations
 
-import json
 import math
 import time
 from collections.abc import Mapping
@@ -62,7 +61,7 @@ from qcar_fast import frequency_kernel as fk
 from qcar_fast import iso2631, store
 from qcar_fast._version import __version__
 from qcar_fast.metrics import FREQUENCY_METRICS, MODE_METRICS, Metric
-from qcar_fast.model import PARAMETERS, G, ParameterError
+from qcar_fast.model import G, ParameterError
 from qcar_fast.road import ISO_N_MAX, N0
 
 if TYPE_CHECKING:  # grid imports the engine and its kernels, which this module does not need
@@ -215,10 +214,7 @@ def run_description(spec: GridSpec, command: str | None, study: Mapping[str, Any
         "laws": {"tire": physics.tire, "damper": "symmetric", "bump_stop": "none"},
         "model": "2-DOF quarter car, linear (tire always in contact)",
         "gravity_m_s2": G,
-        "columns": {
-            **{n: {"unit": PARAMETERS[n].unit, "description": PARAMETERS[n].description} for n in spec.columns_order},
-            **{n: {"unit": m.unit, "description": m.description} for n, m in metrics_of(spec).items()},
-        },
+        "columns": store.column_units(spec.columns_order, list(metrics_of(spec)), metrics_of(spec)),
         "axes": spec.describe(),
         "axis_order": list(spec.names),
         "grid_order": "row-major over " + ", ".join(spec.names) + " (last fastest)",
@@ -231,29 +227,16 @@ def run_description(spec: GridSpec, command: str | None, study: Mapping[str, Any
 
 def schema(spec: GridSpec, command: str | None = None, study: Mapping[str, Any] | None = None) -> pa.Schema:
     """Schema of a frequency file: axis columns (file order, ``spec.columns_order``), then the
-    metrics; units and descriptions in each field's metadata, the run in the file's."""
-    fields = [
-        pa.field(
-            n,
-            pa.float64(),
-            nullable=False,
-            metadata={"unit": PARAMETERS[n].unit, "description": PARAMETERS[n].description},
-        )
-        for n in spec.columns_order
-    ]
-    fields += [
-        pa.field(n, pa.float64(), nullable=False, metadata={"unit": m.unit, "description": m.description})
-        for n, m in metrics_of(spec).items()
-    ]
-    run = run_description(spec, command, study)
-    return pa.schema(fields, metadata={store.METADATA_KEY: json.dumps(run, sort_keys=True)})
+    metrics; units and descriptions in each field's metadata, the run in the file's (``store.schema``)."""
+    definitions = metrics_of(spec)
+    return store.schema(spec.columns_order, run_description(spec, command, study), list(definitions), definitions)
 
 
 def chunk_table(spec: GridSpec, start: int, stop: int, table_schema: pa.Schema) -> pa.Table:
     """Rows ``start <= i < stop`` of the grid: axes and metrics, as a table of ``table_schema``."""
     params = spec.columns(start, stop)
     metrics = columns(params, spec.physics.road == "iso8608")
-    return pa.Table.from_pydict({**params, **metrics}, schema=table_schema)
+    return store.table({**params, **metrics}, table_schema)  # from Arrow buffers: no pandas import
 
 
 def frequency_table(spec: GridSpec, command: str | None = None, chunk_rows: int = CHUNK_ROWS) -> pa.Table:
@@ -311,8 +294,8 @@ def write_frequency(
     if chunk_rows < 1:
         raise ParameterError(f"chunk_rows = {chunk_rows}: must be >= 1")
     path = Path(path)
-    n_metrics = len(metrics_of(spec))
-    store.check_output(path, force, spec.size, 8 * n_metrics + len(spec.names))
+    definitions = metrics_of(spec)
+    store.check_output(path, force, spec.size, store.bytes_per_row(spec.names, list(definitions), definitions))
     table_schema = schema(spec, command, study)
     t0 = time.perf_counter()
     try:

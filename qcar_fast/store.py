@@ -19,7 +19,7 @@ from typing import Any
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from qcar_fast.metrics import BASIC, METRICS
+from qcar_fast.metrics import BASIC, METRICS, Metric
 from qcar_fast.model import PARAMETERS, ParameterError
 
 METADATA_KEY = b"qcar_fast"  # file-level key holding the run description as JSON
@@ -50,10 +50,13 @@ def _field(name: str, unit: str, description: str) -> pa.Field:
     )
 
 
-def bytes_per_row(axes: Sequence[str], metrics: Sequence[str] = BASIC) -> int:
+def bytes_per_row(
+    axes: Sequence[str], metrics: Sequence[str] = BASIC, definitions: Mapping[str, Metric] = METRICS
+) -> int:
     """Estimated file bytes per row of a grid with these axis and metric columns (an upper
-    bound): 8 per float metric, 1 per flag and 1 per axis column."""
-    floats = sum(1 for m in metrics if not METRICS[m].flag)
+    bound): 8 per float metric, 1 per flag and 1 per axis column.  ``definitions`` holds the
+    metrics (``metrics.METRICS`` for grid files; a frequency file's own, ``metrics.FREQUENCY_METRICS``)."""
+    floats = sum(1 for m in metrics if not definitions[m].flag)
     return 8 * floats + (len(metrics) - floats) + len(axes)
 
 
@@ -75,16 +78,21 @@ def table(columns: Mapping[str, Any], table_schema: pa.Schema) -> pa.Table:
     return pa.Table.from_arrays(arrays, schema=table_schema)
 
 
-def column_units(axes: Sequence[str], metrics: Sequence[str] | None = None) -> dict[str, dict[str, str]]:
-    """Unit and description of every column of a grid with these axes (and metrics, all by
-    default), for the file-level JSON."""
+def column_units(
+    axes: Sequence[str], metrics: Sequence[str] | None = None, definitions: Mapping[str, Metric] = METRICS
+) -> dict[str, dict[str, str]]:
+    """Unit and description of every column of a grid with these axes (and metrics, all of
+    ``definitions`` by default), for the file-level JSON."""
     out = {n: {"unit": PARAMETERS[n].unit, "description": PARAMETERS[n].description} for n in axes}
-    out |= {n: {"unit": METRICS[n].unit, "description": METRICS[n].description} for n in metrics or METRICS}
+    out |= {n: {"unit": definitions[n].unit, "description": definitions[n].description} for n in metrics or definitions}
     return out
 
 
 def schema(
-    axes: Sequence[str], run: Mapping[str, Any] | None = None, metrics: Sequence[str] | None = None
+    axes: Sequence[str],
+    run: Mapping[str, Any] | None = None,
+    metrics: Sequence[str] | None = None,
+    definitions: Mapping[str, Metric] = METRICS,
 ) -> pa.Schema:
     """Schema of a grid file: parameter columns (``axes``, in grid order), then metric columns.
 
@@ -96,9 +104,11 @@ def schema(
         Run description stored as JSON under the file metadata key ``qcar_fast``.
     metrics : sequence of str, optional
         The metric columns (default: ``metrics.BASIC``).
+    definitions : mapping, optional
+        Where the metrics are defined (``metrics.METRICS``; a frequency file's own set).
     """
     fields = [_field(n, PARAMETERS[n].unit, PARAMETERS[n].description) for n in axes]
-    fields += [_field(n, METRICS[n].unit, METRICS[n].description) for n in (metrics or BASIC)]
+    fields += [_field(n, definitions[n].unit, definitions[n].description) for n in (metrics or BASIC)]
     meta = None if run is None else {METADATA_KEY: json.dumps(dict(run), sort_keys=True)}
     return pa.schema(fields, metadata=meta)
 
