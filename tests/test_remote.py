@@ -106,8 +106,12 @@ def test_resume_removes_temp_objects_of_killed_writers_and_replaces_a_damaged_pa
     root = memory_url.removeprefix("memory://").rstrip("/")
     fs.pipe_file(f"{root}/.part-000003.parquet{store.TEMP_TAG}999999-abcd.parquet", b"half a file")
     fs.pipe_file(f"{root}/part-000002.parquet", b"not parquet")  # damaged: recomputed
+    fs.pipe_file(f"{root}/.DS_Store", b"the user's")  # dotfiles that are not a writer's temporary objects stay
+    fs.pipe_file(f"{root}/.notes{store.TEMP_TAG}1-ab.txt", b"the user's")
     summary = _write(memory_url, resume=True)
-    assert summary.computed == 1 and _memory_bytes(memory_url) == local
+    left = _memory_bytes(memory_url)
+    assert left.pop(".DS_Store") == left.pop(f".notes{store.TEMP_TAG}1-ab.txt") == b"the user's"
+    assert summary.computed == 1 and left == local
 
 
 def test_refusals(memory_url: str, tmp_path: Path) -> None:
