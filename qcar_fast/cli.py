@@ -364,9 +364,9 @@ ConfigOpt = Annotated[
     typer.Option(
         "--config",
         metavar="TOML",
-        help="Study file (TOML): n, road, tire, road_class, road_seed (grid), road_file, out, an [axes] table "
+        help="Study file (TOML): n, road, tire, road_class, road_seed (grid), road_file_sha256, an [axes] table "
         "with the axis options' forms, and for grid a [solver] table (dt, t_end, method, metrics). Options given "
-        "override it.",
+        "override it. A study never chooses the output (-o) or a file to read (--road-file).",
     ),
 ]
 FromFileOpt = Annotated[
@@ -375,7 +375,7 @@ FromFileOpt = Annotated[
         "--from-file",
         metavar="FILE",
         help="Repeat the study stored in this output file or dataset (its metadata), options given and "
-        "--config overriding it; give a new --out.",
+        "--config overriding it; give a new --out (and --road-file for a measured road: its data are checked).",
     ),
 ]
 STUDY_OPTIONS = ("n", "road", "tire", "road_class", "road_seed", "road_file", "out", "dt", "t_end", "method", "metrics")

@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import json
 import os
-import re
 import time
 from collections.abc import Callable, Iterator, Mapping
 from concurrent.futures import Future, ThreadPoolExecutor
@@ -38,7 +37,6 @@ from qcar_fast.grid import GridSpec
 from qcar_fast.model import ParameterError
 
 PARTITION_ROWS = 1 << 20  # grid rows per partition file by default (16 chunks of sweep.CHUNK_ROWS)
-_TEMP = re.compile(r"^\.(.+)" + re.escape(store.TEMP_TAG) + r"\d+")  # group 1: the target a temporary file is for
 
 
 @dataclass(frozen=True)
@@ -273,10 +271,14 @@ def _write_manifest(folder: Path | remote.Folder, manifest: dict[str, Any]) -> N
 
 
 def _remove_stale_temps(folder: Path) -> None:
-    """Temporary files of killed runs in ``folder`` (``store.remove_stale_temps`` per target)."""
-    targets = {m.group(1) for e in folder.iterdir() if (m := _TEMP.match(e.name)) and store.TEMP_TAG in e.name}
-    for target in targets:
-        store.remove_stale_temps(folder / target)
+    """Temporary files of killed runs in ``folder``: exactly the names ``store.dataset_temp_pid``
+    recognises (a partition's or the manifest's), whose writer is no longer running; nothing else
+    (the same rule as ``remote.Folder.remove_temps``)."""
+    for entry in folder.iterdir():
+        pid = store.dataset_temp_pid(entry.name)
+        if pid is None or pid == os.getpid() or store.pid_alive(pid) or entry.is_dir():
+            continue
+        entry.unlink(missing_ok=True)
 
 
 def _continued(folder: object, manifest: dict[str, Any], run: dict[str, Any], plan: Plan, resume: bool) -> None:
@@ -313,7 +315,7 @@ def _open_remote_checked(folder: remote.Folder, run: dict[str, Any], plan: Plan,
         _continued(folder, manifest, run, plan, resume)
         folder.remove_temps()
         return manifest
-    if any(not n.startswith(".") for n in folder.names()):
+    if store.foreign_names(folder.names()):
         raise ParameterError(
             f"{folder} exists and is not a qcar-fast dataset (no {store.MANIFEST_NAME}); give a new or empty folder"
         )
@@ -366,7 +368,7 @@ def _open(folder: Path | remote.Folder, run: dict[str, Any], plan: Plan, resume:
         return manifest
     if folder.is_dir():
         store.remove_stale_temps(folder / store.MANIFEST_NAME)  # a run killed while writing its first manifest
-        if any(folder.iterdir()):
+        if store.foreign_names(e.name for e in folder.iterdir()):
             raise ParameterError(
                 f"{folder} exists and is not a qcar-fast dataset (no {store.MANIFEST_NAME}); give a new or empty folder"
             )

@@ -89,20 +89,6 @@ def _put_atomic(fs: Any, path: str, write: Callable[[Any], None]) -> None:
         raise
 
 
-_PART = re.compile(re.escape(store.PART_NAME).replace(re.escape("{:06d}"), r"\d{6}"))  # part-000012.parquet
-
-
-def _is_temp_of_dataset_file(name: str) -> bool:
-    """Whether ``name`` is exactly the temporary name a writer of a partition or manifest gives
-    (``store``'s pattern: ``.<target>.partial-<pid>-<token><suffix>``), nothing a user put there."""
-    match = re.match(r"^\.(.+?)" + re.escape(store.TEMP_TAG), name)
-    if match is None:
-        return False
-    target = match.group(1)
-    known = _PART.fullmatch(target) or target in (store.MANIFEST_NAME, store.LEGACY_MANIFEST_NAME)
-    return bool(known) and store._temp_pattern(Path(target)).fullmatch(name) is not None
-
-
 class Folder:
     """A dataset folder at an fsspec URL.  Picklable (the URL only), so a Dask task can carry
     it; the filesystem object is made again in each process."""
@@ -222,7 +208,7 @@ class Folder:
     def remove_temps(self) -> list[str]:
         """Temporary objects left by killed writers (resume only: no writer of this dataset runs
         then; a PID on another host cannot be checked, so every one is removed)."""
-        gone = [n for n in self.names() if _is_temp_of_dataset_file(n)]
+        gone = [n for n in self.names() if store.dataset_temp_pid(n) is not None]
         for name in gone:
             self.fs.rm(self.path(name))
         return gone

@@ -19,6 +19,7 @@ from typing import Any
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from qcar_fast import untrusted
 from qcar_fast.metrics import BASIC, METRICS, Metric
 from qcar_fast.model import PARAMETERS, ParameterError
 
@@ -222,7 +223,7 @@ def write_csv(table: pa.Table, path: Path) -> None:
         pacsv.write_csv(table, handle, pacsv.WriteOptions(include_header=False, quoting_style="needed"))
 
 
-def _pid_alive(pid: int) -> bool:
+def pid_alive(pid: int) -> bool:
     try:
         os.kill(pid, 0)
     except ProcessLookupError:
@@ -237,6 +238,30 @@ def _temp_pattern(path: Path) -> re.Pattern[str]:
     return re.compile(re.escape(f".{path.name}{TEMP_TAG}") + r"(\d+)(?:-[0-9a-f]+)?" + re.escape(path.suffix) + "$")
 
 
+_PART_PATTERN = re.compile(r"part-\d{6}\.parquet")  # PART_NAME's names: part-000012.parquet
+
+
+def dataset_temp_pid(name: str) -> int | None:
+    """The writer's PID if ``name`` is exactly the temporary name this module gives a dataset's
+    partition or manifest while it is written (``.<target>.partial-<pid>-<token><suffix>``,
+    ``temp_path``), else None: a user's ``.notes.txt.partial-1-ab.txt`` is not one.  The one rule
+    for local folders (``dataset``) and folders at a URL (``remote``)."""
+    match = re.match(r"^\.(.+?)" + re.escape(TEMP_TAG), name)
+    if match is None:
+        return None
+    target = match.group(1)
+    if not (_PART_PATTERN.fullmatch(target) or target in (MANIFEST_NAME, LEGACY_MANIFEST_NAME)):
+        return None
+    full = _temp_pattern(Path(target)).fullmatch(name)
+    return None if full is None else int(full.group(1))
+
+
+def foreign_names(names: Iterable[str]) -> list[str]:
+    """Of a folder's entry ``names``, those a new dataset may not be written beside: everything
+    but temporary files of its own kind (``dataset_temp_pid``).  A dotfile is foreign too."""
+    return [n for n in names if dataset_temp_pid(n) is None]
+
+
 def remove_stale_temps(path: Path) -> list[Path]:
     """Delete the temporary files and folders that runs writing ``path`` left behind when they
     were killed (SIGKILL, power loss): those whose PID, in the name, is no longer running.
@@ -249,7 +274,7 @@ def remove_stale_temps(path: Path) -> list[Path]:
         return removed
     for entry in entries:
         match = pattern.match(entry.name)
-        if match is None or int(match.group(1)) == os.getpid() or _pid_alive(int(match.group(1))):
+        if match is None or int(match.group(1)) == os.getpid() or pid_alive(int(match.group(1))):
             continue
         try:
             if entry.is_dir() and not entry.is_symlink():
@@ -399,11 +424,13 @@ def stream_tables(
             pending.result()
 
 
-def read_run(path: str | os.PathLike[str]) -> dict[str, Any]:
-    """The run description of a qcar-fast file, its axes checked; a one-line error naming the
-    path for anything else: a folder, a file that is not Parquet, a Parquet file of another
-    program, or metadata that is not a run description (not JSON, not an object, no usable
-    ``axes``)."""
+def read_run(path: str | os.PathLike[str], *, partition: bool = False) -> dict[str, Any]:
+    """The run description of a qcar-fast file, validated against ``untrusted.RUN`` and its
+    axes checked; a one-line error naming the path for anything else: a folder, a file that is
+    not Parquet, a Parquet file of another program, metadata that is not a run description (not
+    JSON, not an object, a key of the wrong type, no usable ``axes``), or a footer whose row
+    count disagrees with its row groups or with the grid its axes describe (``partition``: a
+    dataset's partition file, which holds a block of that grid: ``dataset_parts`` checks its rows)."""
     path = Path(path)
     if path.is_dir():  # a dataset folder: its manifest's run description, once every partition is done
         dataset_parts(path)
@@ -412,26 +439,66 @@ def read_run(path: str | os.PathLike[str]) -> dict[str, Any]:
         return run
     with _parquet_file(path) as f:
         meta = f.schema_arrow.metadata or {}
+        footer_rows = _footer_rows(path, f)
+    if partition or _is_partition(path):
+        footer_rows = None  # a block of the grid its axes describe
+    return _run_of(path, meta, footer_rows)
+
+
+def _is_partition(path: Path) -> bool:
+    """Whether ``path`` is named as a dataset's partition, in a folder with a manifest."""
+    return re.fullmatch(r"part-\d{6}\.parquet", path.name) is not None and manifest_path(path.parent).exists()
+
+
+def _run_of(path: Path, meta: Mapping[bytes, bytes], footer_rows: int | None) -> dict[str, Any]:
+    """The validated run description of a file's metadata ``meta``."""
     if METADATA_KEY not in meta:
         raise ParameterError(f"{path}: not a qcar-fast file (no '{METADATA_KEY.decode()}' metadata)")
     key = METADATA_KEY.decode()
+    raw = meta[METADATA_KEY]
+    where = f"{path}: damaged qcar-fast file: its '{key}' metadata"
+    if len(raw) > untrusted.MAX_METADATA_BYTES:
+        raise ParameterError(f"{where} is {len(raw):,} bytes, more than a qcar-fast file writes")
     try:
-        run = json.loads(meta[METADATA_KEY])
-    except (ValueError, RecursionError):
-        raise ParameterError(f"{path}: damaged qcar-fast file: its '{key}' metadata is not JSON") from None
+        run = untrusted.load_json(raw, where)
+    except ParameterError as err:
+        raise ParameterError(str(err).replace(f"{where}: not JSON", f"{where} is not JSON")) from None
     if not isinstance(run, dict):
-        raise ParameterError(f"{path}: damaged qcar-fast file: its '{key}' metadata is not a JSON object")
+        raise ParameterError(f"{where} is not a JSON object")
+    untrusted.validate(run, untrusted.RUN, where)
     _check_axes(path, run)
+    if footer_rows is not None and run.get("kind", "grid") != "histories":
+        levels = 1
+        for name in axis_order(run):
+            levels *= len(run["axes"][name])
+        if levels != footer_rows:
+            raise ParameterError(
+                f"{path}: damaged qcar-fast file: its footer says {footer_rows:,} rows but its axes make a grid of "
+                f"{levels:,}"
+            )
     return run
 
 
-def read_table(path: str | os.PathLike[str], columns: Sequence[str] | None = None) -> pa.Table:
+def _footer_rows(path: Path, f: pq.ParquetFile) -> int:
+    """The footer's row count, checked against the sum of its row groups' counts."""
+    meta = f.metadata
+    groups = sum(meta.row_group(i).num_rows for i in range(meta.num_row_groups))
+    if groups != meta.num_rows or meta.num_rows < 0:
+        raise ParameterError(
+            f"{path}: damaged file: its footer says {meta.num_rows:,} rows but its row groups hold {groups:,}"
+        )
+    return int(meta.num_rows)
+
+
+def read_table(
+    path: str | os.PathLike[str], columns: Sequence[str] | None = None, *, partition: bool = False
+) -> pa.Table:
     """Read a qcar-fast file, only the ``columns`` asked for (all by default), whole: for
     bounded memory use ``read_column`` or ``iter_batches``."""
     path = Path(path)
     if path.is_dir():
-        return pa.concat_tables(read_table(part, columns) for part in dataset_parts(path))
-    read_run(path)
+        return pa.concat_tables(read_table(part, columns, partition=True) for part in dataset_parts(path))
+    read_run(path, partition=partition)
     _check_columns(path, columns)
     with _parquet_file(path) as f:
         try:
@@ -444,9 +511,16 @@ def read_schema(path: str | os.PathLike[str]) -> pa.Schema:
     """Column names and types of a qcar-fast file (its footer only)."""
     path = Path(path)
     if path.is_dir():
-        return read_schema(dataset_parts(path)[0])
+        return read_schema_of_part(dataset_parts(path)[0])
     read_run(path)
     with _parquet_file(path) as f:
+        return f.schema_arrow
+
+
+def read_schema_of_part(part: Path) -> pa.Schema:
+    """The schema of a dataset's partition file (``dataset_parts`` checked it)."""
+    read_run(part, partition=True)
+    with _parquet_file(part) as f:
         return f.schema_arrow
 
 
@@ -550,16 +624,13 @@ def _check_columns(path: Path, columns: Sequence[str] | None) -> None:
 
 
 def read_manifest(path: Path) -> dict[str, Any]:
-    """The manifest of the dataset folder ``path`` (``dataset.py`` writes it), its layout
-    checked; a one-line error for a folder that is not a qcar-fast dataset."""
+    """The manifest of the dataset folder ``path`` (``dataset.py`` writes it), validated
+    (``parse_manifest``); a one-line error for a folder that is not a qcar-fast dataset."""
     file = manifest_path(path)
-    if not file.is_file():
+    if not file.exists() and not file.is_symlink():
         raise ParameterError(f"{path}: is a folder, not a qcar-fast file or dataset (it has no {MANIFEST_NAME})")
-    try:
-        text = file.read_text(encoding="utf-8")
-    except (OSError, ValueError) as err:
-        raise ParameterError(f"{path}: damaged qcar-fast dataset: {MANIFEST_NAME} is not JSON ({err})") from None
-    return parse_manifest(text, path)
+    data = untrusted.read_bytes(file, "dataset manifest", untrusted.MAX_MANIFEST_BYTES)
+    return parse_manifest(data, path)
 
 
 def manifest_name(names: Iterable[str]) -> str:
@@ -574,37 +645,107 @@ def manifest_path(folder: Path) -> Path:
     return legacy if legacy.is_file() and not (folder / MANIFEST_NAME).exists() else folder / MANIFEST_NAME
 
 
-def parse_manifest(text: str, where: object) -> dict[str, Any]:
-    """A manifest's JSON text, its layout checked (``where`` names the dataset in errors)."""
-    path = where
+def parse_manifest(text: str | bytes, where: object) -> dict[str, Any]:
+    """A manifest's JSON text, validated against ``untrusted.MANIFEST`` and its plan checked for
+    consistency (``where`` names the dataset in errors): the partition count is what the rows
+    and partition size make, every done partition is one of them with its rows, and the rows are
+    the grid the run's axes describe.  Nothing is sized from a count that fails these."""
+    what = f"{where}: damaged qcar-fast dataset: {MANIFEST_NAME}"
     try:
-        manifest = json.loads(text)
-    except (ValueError, RecursionError) as err:
-        raise ParameterError(f"{path}: damaged qcar-fast dataset: {MANIFEST_NAME} is not JSON ({err})") from None
-    ok = isinstance(manifest, dict) and manifest.get("format") == DATASET_FORMAT
-    ok = ok and isinstance(manifest.get("run"), dict) and isinstance(manifest.get("done"), dict)
-    plan = manifest.get("plan") if ok else None
-    ok = isinstance(plan, dict) and all(
-        isinstance(plan.get(k), int) and plan[k] >= 0 for k in ("rows", "partition_rows", "partitions")
-    )
-    if not ok:
-        raise ParameterError(f"{path}: damaged qcar-fast dataset: {MANIFEST_NAME} is not a dataset manifest")
+        manifest = untrusted.load_json(text, what)
+    except ParameterError as err:
+        raise ParameterError(str(err).replace(f"{what}: not JSON", f"{what} is not JSON")) from None
+    if not isinstance(manifest, dict) or manifest.get("format") != DATASET_FORMAT:
+        raise ParameterError(f"{what} is not a dataset manifest")
+    untrusted.validate(manifest, untrusted.MANIFEST, what)
+    plan, done, run = manifest["plan"], manifest["done"], manifest["run"]
+    rows, size, partitions = plan["rows"], plan["partition_rows"], plan["partitions"]
+    if partitions != -(-rows // size):
+        raise ParameterError(
+            f"{what}: plan.partitions = {partitions:,} is not what {rows:,} rows in partitions of {size:,} make"
+        )
+    _check_axes(Path(str(where)), run)
+    levels = 1
+    for name in axis_order(run):
+        levels *= len(run["axes"][name])
+    if levels != rows:
+        raise ParameterError(f"{what}: plan.rows = {rows:,} but the run's axes make a grid of {levels:,}")
+    for index, entry in done.items():
+        i = int(index)
+        if i >= partitions:
+            raise ParameterError(f"{what}: done names partition {i}, but the plan has {partitions:,}")
+        if entry["rows"] != min(size, rows - i * size):
+            raise ParameterError(f"{what}: done.{i}.rows = {entry['rows']:,} is not partition {i}'s row count")
     return manifest
 
 
 def dataset_parts(path: Path) -> list[Path]:
-    """The partition files of the complete dataset folder ``path``, in grid order; an
-    incomplete dataset is refused, saying how to finish it."""
+    """The partition files of the complete dataset folder ``path``, in grid order, each checked
+    before any row is read: a regular file, its footer's rows those of the plan, its schema
+    (column names, order, types, units) and run description the first partition's and the
+    manifest's.  An incomplete dataset is refused, saying how to finish it."""
     manifest = read_manifest(path)
-    n = manifest["plan"]["partitions"]
-    done = manifest["done"]
-    missing = [i for i in range(n) if str(i) not in done]
-    if missing:
+    plan = manifest["plan"]
+    n, size, rows = plan["partitions"], plan["partition_rows"], plan["rows"]
+    done = len(manifest["done"])  # validated: only partition numbers below n
+    if done < n:
         raise ParameterError(
-            f"{path}: incomplete dataset, {n - len(missing)} of {n} partitions done; "
+            f"{path}: incomplete dataset, {done} of {n} partitions done; "
             "finish it by running its grid command again with --resume"
         )
-    return [path / PART_NAME.format(i) for i in range(n)]
+    parts = [path / PART_NAME.format(i) for i in range(n)]
+    first: pa.Schema | None = None
+    for i, part in enumerate(parts):
+        if not untrusted.is_regular(part):
+            what = "missing" if not part.exists() else "not a regular file"
+            raise ParameterError(f"{path}: damaged qcar-fast dataset: partition {part.name} is {what}")
+        with _parquet_file(part) as f:
+            schema, footer = f.schema_arrow, _footer_rows(part, f)
+        if footer != min(size, rows - i * size):
+            raise ParameterError(
+                f"{path}: damaged qcar-fast dataset: partition {part.name} has {footer:,} rows, its plan "
+                f"{min(size, rows - i * size):,}"
+            )
+        if first is None:
+            _check_partition_schema(path, part, schema, manifest["run"])
+            first = schema
+        elif not schema.equals(first, check_metadata=True):
+            raise ParameterError(
+                f"{path}: damaged qcar-fast dataset: partition {part.name} has other columns, types, units or "
+                f"metadata than {parts[0].name}; {_schema_difference(first, schema)}"
+            )
+    return parts
+
+
+def _check_partition_schema(path: Path, part: Path, schema: pa.Schema, run: Mapping[str, Any]) -> None:
+    """The first partition: the manifest's run description, its axis columns first in grid order
+    (float64), every other column float64 or the bool flag, the units of the run's columns."""
+    where = f"{path}: damaged qcar-fast dataset: partition {part.name}"
+    stored = (schema.metadata or {}).get(METADATA_KEY)
+    if stored is None or untrusted.load_json(stored, where) != run:
+        raise ParameterError(f"{where} holds another run description than the manifest")
+    order = list(axis_order(run))
+    if sorted(schema.names[: len(order)]) != sorted(order):
+        raise ParameterError(f"{where}: its first columns are not the axes {', '.join(order)}")
+    units = run.get("columns", {})
+    for f in schema:
+        if f.type not in (pa.float64(), pa.bool_()) or (f.name in order and f.type != pa.float64()):
+            raise ParameterError(f"{where}: column {f.name} is {f.type}, not float64")
+        unit = (f.metadata or {}).get(b"unit", b"").decode("utf-8", "replace")
+        if f.name in units and units[f.name].get("unit", unit) != unit:
+            raise ParameterError(f"{where}: column {f.name}'s unit {unit!r} is not the manifest's")
+
+
+def _schema_difference(a: pa.Schema, b: pa.Schema) -> str:
+    """The first difference of two schemas, in words."""
+    if a.names != b.names:
+        return f"its columns are {', '.join(b.names[:8])}{' ...' if len(b.names) > 8 else ''}"
+    for fa, fb in zip(a, b, strict=True):
+        if fa.type != fb.type:
+            return f"column {fb.name} is {fb.type}, not {fa.type}"
+        if fa.metadata != fb.metadata:
+            return f"column {fb.name}'s unit or description differs"
+    return "its run description differs"
 
 
 # Files written before the road and force-law axes existed hold the paper's parameters only, in

@@ -15,8 +15,7 @@ The schema (every key optional)::
     tire = "contact"            # linear, contact
     road_class = "C"            # iso8608 only (instead of axes.gd0)
     road_seed = 0               # iso8608 only, grid only
-    road_file = "profile.csv"   # profile only; relative to the config file's folder
-    out = "study.parquet"       # relative to the config file's folder; "DIR/" for a dataset
+    road_file_sha256 = "..."    # profile only: the profile given with --road-file must hold these data
     [axes]                      # "a:b", "a:b:n", "a:b:n:log", "a,b,c", a list of numbers or a number
     k1 = "16000:24000:9"
     b1 = [1000, 1400, 1800]
@@ -41,7 +40,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from qcar_fast import engine, metrics, road, store
+from qcar_fast import engine, metrics, road, store, untrusted
 from qcar_fast.grid import NUMBER, Axis
 from qcar_fast.model import (
     PAPER_DT,
@@ -54,15 +53,16 @@ from qcar_fast.model import (
     default_values,
 )
 
-try:
-    import tomllib
-except ModuleNotFoundError:  # pragma: no cover - Python 3.10
-    import tomli as tomllib
-
 COMMAND_LINE = "the command line"  # the source name of options given as options
-TOP_KEYS = ("n", "road", "tire", "road_class", "road_seed", "road_file", "out")  # keys outside a table
+TOP_KEYS = ("n", "road", "tire", "road_class", "road_seed", "road_file_sha256")  # keys outside a table
 SOLVER_KEYS = ("dt", "t_end", "method", "metrics")  # keys of [solver]
-PATH_KEYS = ("road_file", "out")  # paths, read relative to the config file's folder
+# Keys a study file may not hold: a file never chooses where results go, nor a file to read
+# (the road profile is named on the command line; the study may hold its sha256 to check it).
+NOT_IN_FILES = {
+    "out": "a study file does not choose where results go: give -o/--out on the command line",
+    "road_file": "a study file names no file to read: give --road-file on the command line (the study may "
+    "hold road_file_sha256 = \"...\" to check that it is the same profile)",
+}
 
 
 @dataclass(frozen=True)
@@ -114,13 +114,6 @@ def _axis_text(value: object) -> str | None:
     return None
 
 
-def _relative(text: str, base: Path | None) -> str:
-    """A path from a config file, relative to its folder (a trailing / kept: it means a dataset)."""
-    if base is None or str(base) in ("", ".") or os.path.isabs(text) or "://" in text:  # a URL: s3://...
-        return text
-    return os.path.join(base, text)
-
-
 def _check_value(key: str, value: object) -> object:
     """One setting checked on its own (its type and its value); returns it in the form the
     merge uses (axis texts, metrics as text).  Raises ParameterError without the source."""
@@ -160,12 +153,12 @@ def _check_value(key: str, value: object) -> object:
     if key == "road_class":
         road.iso8608_gd0(value)
         return value.strip().upper()
-    if key in PATH_KEYS and not value.strip():
-        raise ParameterError("must name a file, not be empty")
+    if key == "road_file_sha256" and (len(value) != 64 or any(c not in "0123456789abcdef" for c in value)):
+        raise ParameterError("must be 64 lowercase hexadecimal digits (sha256sum's output)")
     return value
 
 
-def parse_toml(text: str, source: str, command: str = "grid", base: Path | None = None) -> dict[str, Any]:
+def parse_toml(text: str, source: str, command: str = "grid") -> dict[str, Any]:
     """The settings of a study's TOML text, checked key by key.
 
     Parameters
@@ -176,8 +169,6 @@ def parse_toml(text: str, source: str, command: str = "grid", base: Path | None 
         Names the text in messages (the file's path).
     command : str
         ``grid`` or ``frequency``: which keys are allowed.
-    base : Path, optional
-        Folder that relative paths (``road_file``, ``out``) are read from.
 
     Returns
     -------
@@ -185,10 +176,7 @@ def parse_toml(text: str, source: str, command: str = "grid", base: Path | None 
         Flat keys (``n``, ``axes.k1``, ``solver.dt``); axis values as the CLI's axis text.
     """
     cmd = _command(command)
-    try:
-        doc = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as err:
-        raise ParameterError(f"{source}: not valid TOML: {err}") from None
+    doc = untrusted.load_toml(text, source)
     flat: dict[str, Any] = {}
     tables = ("axes", "solver") if cmd.solver else ("axes",)
     for key, value in doc.items():
@@ -199,6 +187,8 @@ def parse_toml(text: str, source: str, command: str = "grid", base: Path | None 
                 flat[f"{key}.{name}"] = item
         elif key in cmd.top:
             flat[key] = value
+        elif key in NOT_IN_FILES:
+            raise ParameterError(f"{source}: {key}: {NOT_IN_FILES[key]}")
         else:
             raise ParameterError(f"{source}: {_unknown(key, cmd)}")
     out: dict[str, Any] = {}
@@ -212,7 +202,7 @@ def parse_toml(text: str, source: str, command: str = "grid", base: Path | None 
             checked = _check_value(key, value)
         except ParameterError as err:
             raise ParameterError(f"{source}: {key}: {_without_name(str(err), name or key)}") from None
-        out[key] = _relative(checked, base) if key in PATH_KEYS else checked  # type: ignore[arg-type]
+        out[key] = checked
     return out
 
 
@@ -235,13 +225,8 @@ def _without_name(message: str, name: str) -> str:
 def load_config(path: str | os.PathLike[str], command: str = "grid") -> tuple[dict[str, Any], str]:
     """Read a ``--config`` file; return its settings (``parse_toml``) and its text."""
     path = Path(path)
-    try:
-        text = path.read_bytes().decode("utf-8")
-    except OSError as err:
-        raise ParameterError(f"{path}: cannot read the study: {err.strerror or err}") from None
-    except UnicodeDecodeError:
-        raise ParameterError(f"{path}: not valid TOML: not UTF-8 text") from None
-    return parse_toml(text, str(path), command, path.parent), text
+    text = untrusted.read_text(path, "study", untrusted.MAX_STUDY_BYTES)
+    return parse_toml(text, str(path), command), text
 
 
 def stored_study(path: str | os.PathLike[str], command: str = "grid") -> dict[str, Any]:
@@ -364,7 +349,8 @@ class Study:
             if cmd.solver:
                 out["road_seed"] = self.road_seed or 0
         if self.road == "profile" and self.road_file is not None:
-            out["road_file"] = os.path.abspath(self.road_file)  # repeatable from any folder
+            # the data, not the name: a study never names a file to read (the user gives it again)
+            out["road_file_sha256"] = road.ProfileRoad.from_csv(self.road_file, speed=1.0).checksum()
         for name in axis_names(self.road):
             if name == "gd0" and self.road_class is not None:
                 continue  # the class gives it
@@ -456,9 +442,8 @@ def resolve(
     _command(command)
     layers: list[tuple[str, dict[str, Any]]] = []
     config_text = None
-    stored_run: dict[str, Any] = {}
     if from_file is not None:
-        stored, stored_run = _stored(Path(from_file), command)
+        stored, _ = _stored(Path(from_file), command)
         layers.append((str(from_file), stored))
     if config is not None:
         settings, config_text = load_config(config, command)
@@ -487,21 +472,28 @@ def resolve(
         None if from_file is None else str(from_file),
     )
     _check_files(study)
-    if study.road == "profile" and study.sources.get("road_file") == str(from_file):
-        _check_profile(study, stored_run)
+    if study.road == "profile":
+        _check_profile(study)
     return study
 
 
-def _check_profile(study: Study, run: Mapping[str, Any]) -> None:
-    """A repeat's measured profile must hold the data the stored run read (its sha256)."""
-    want = run.get("road", {}).get("road_file_sha256")
-    path = study.settings["road_file"]
-    if want is None or not Path(path).is_file():
-        return  # no checksum stored, or the file is gone: the road itself says so when it is read
-    if road.ProfileRoad.from_csv(path, speed=1.0).checksum() != want:
+def _check_profile(study: Study) -> None:
+    """A measured road: the profile comes from --road-file, typed by the user, never from a file;
+    where a layer holds ``road_file_sha256`` (a stored study, a config), the profile given must
+    hold the same data."""
+    want = study.settings.get("road_file_sha256")
+    source = study.sources.get("road_file_sha256", "")
+    if study.road_file is None:
+        if want is not None:
+            raise ParameterError(
+                f"{source}: road = profile, a measured road: give its profile with --road-file PATH (a study names "
+                f"no file to read; the profile's data must have sha256 {want})"
+            )
+        return  # the road's own check says --road-file is missing
+    if want is not None and road.ProfileRoad.from_csv(study.road_file, speed=1.0).checksum() != want:
         raise ParameterError(
-            f"{study.from_file}: road_file {path} holds other data than when the run was made (its sha256 "
-            "differs): the repeat would not be the same run; give --road-file to use it anyway"
+            f"--road-file {study.road_file}: holds other data than the study's profile (road_file_sha256 from "
+            f"{source}): the run would not be the same; give the same profile, or drop the sha256 from the study"
         )
 
 
@@ -511,7 +503,7 @@ def _check_files(study: Study) -> None:
     own = axis_names(road_kind)
     road_from = study.sources.get("road", "the default")
     said = f"road = {road_kind}" + ("" if road_from == "the default" else f" (from {road_from})")
-    extras = {"road_class": "iso8608", "road_seed": "iso8608", "road_file": "profile"}
+    extras = {"road_class": "iso8608", "road_seed": "iso8608", "road_file_sha256": "profile"}
     for key, source in study.sources.items():
         if source == COMMAND_LINE:
             continue

@@ -78,9 +78,9 @@ SAME_OPTIONS = [
 
 
 def test_config_alone_equals_the_same_options(tmp_path: Path) -> None:
-    config = write(tmp_path / "study.toml", 'out = "from_config.parquet"\n' + STUDY)
-    run("grid", "--config", config, "-q")
-    from_config = tmp_path / "from_config.parquet"  # out is read relative to the config file's folder
+    config = write(tmp_path / "study.toml", STUDY)
+    from_config = tmp_path / "from_config.parquet"
+    run("grid", "--config", config, "-q", "-o", from_config)
     from_options = tmp_path / "options.parquet"
     run("grid", *SAME_OPTIONS, "-q", "-o", from_options)
     assert_same_columns(from_config, from_options)
@@ -89,15 +89,14 @@ def test_config_alone_equals_the_same_options(tmp_path: Path) -> None:
     assert sorted(set(table["speed"].to_pylist())) == pytest.approx(np.geomspace(2, 20, 3), rel=1e-15)
     assert "body_vdv" in table.column_names  # the [solver] metrics set was used
     record = store.read_run(from_config)["study"]
-    assert record["command"] == "grid" and record["config"] == 'out = "from_config.parquet"\n' + STUDY
+    assert record["command"] == "grid" and record["config"] == STUDY
     assert record["config_file"] == str(config) and record["from_file"] is None
 
 
 def test_options_override_the_file(tmp_path: Path) -> None:
-    config = write(tmp_path / "study.toml", 'out = "not_this.parquet"\n' + STUDY)
+    config = write(tmp_path / "study.toml", STUDY)
     out = tmp_path / "o.parquet"
     run("grid", "--config", config, "--k1", "20000", "-n", "3", "--metrics", "basic", "-q", "-o", out)
-    assert not (tmp_path / "not_this.parquet").exists()
     table = pq.read_table(out)
     assert set(table["k1"].to_pylist()) == {20000.0}  # the option replaced the file's range
     assert sorted(set(table["mu"].to_pylist())) == [35.0, 40.0, 45.0]  # -n 3 on the default mu range
@@ -145,7 +144,11 @@ BAD = {
     "method": ('[solver]\nmethod = "euler"', "solver.method: 'euler' is not one of rk4"),
     "metrics": ('[solver]\nmetrics = ["body_acc_rms", "comfort"]', "solver.metrics: unknown metric 'comfort'"),
     "table not a table": ("axes = 3", "axes: must be a table ([axes]), not an integer"),
-    "empty out": ('out = ""', "out: must name a file, not be empty"),
+    "out": ('out = "elsewhere.parquet"', "out: a study file does not choose where results go"),
+    "out URL": ('out = "memory://x/"', "out: a study file does not choose where results go"),
+    "road_file": ('road = "profile"\nroad_file = "/etc/passwd"', "road_file: a study file names no file to read"),
+    "sha256": ('road = "profile"\nroad_file_sha256 = "abc"', "road_file_sha256: must be 64 lowercase hexadecimal"),
+    "nested": ("x = " + "[" * 5000 + "]" * 5000, "nested"),
 }
 
 
@@ -161,10 +164,11 @@ def test_every_bad_config_is_one_line_naming_file_and_key(tmp_path: Path, case: 
 
 def test_unreadable_configs(tmp_path: Path) -> None:
     missing = tmp_path / "missing.toml"
-    assert "cannot read the study" in refused("grid", "--config", missing)
+    assert refused("grid", "--config", missing) == f"Error: study {missing}: no such file"
     binary = tmp_path / "latin1.toml"
     binary.write_bytes(b'road = "caf\xe9"\n')
-    assert refused("grid", "--config", binary) == f"Error: {binary}: not valid TOML: not UTF-8 text"
+    line = refused("grid", "--config", binary)
+    assert line == f"Error: study {binary}: not UTF-8 text (byte 11 on line 1 is 0xe9); save it as UTF-8"
 
 
 def test_a_cli_mistake_still_names_the_option(tmp_path: Path) -> None:
@@ -259,8 +263,8 @@ def test_describe_shows_the_stored_study(tmp_path: Path) -> None:
 
 def test_a_dataset_stores_the_study_and_resumes_from_options(tmp_path: Path) -> None:
     folder = tmp_path / "ds"
-    config = write(tmp_path / "study.toml", 'n = 2\nout = "ds/"\n[solver]\nt_end = 0.2\n')
-    run("grid", "--config", config, "-q")
+    config = write(tmp_path / "study.toml", 'n = 2\n[solver]\nt_end = 0.2\n')
+    run("grid", "--config", config, "-q", "-o", f"{folder}/")
     manifest = json.loads((folder / store.MANIFEST_NAME).read_text())
     assert manifest["run"]["study"]["config_file"] == str(config)
     # the same settings from options: --resume accepts it (where the settings came from is not compared)
@@ -275,12 +279,12 @@ def test_a_dataset_stores_the_study_and_resumes_from_options(tmp_path: Path) -> 
 
 
 def test_resolved_toml_reads_back_to_the_same_settings() -> None:
-    """to_toml/parse_toml round trip, strings with quotes, backslashes and non-ASCII included."""
+    """to_toml/parse_toml round trip."""
     settings = {
         "n": 7,
         "road": "profile",
         "tire": "linear",
-        "road_file": '/tmp/a "quoted" \\ path/caf\u00e9\x7f\x01.csv',
+        "road_file_sha256": "0" * 64,
         "axes.speed": "1:30:4:log",
         "axes.k1": "16000.0,20000.0",
         "axes.ms": "255.0",
@@ -300,21 +304,24 @@ def test_library_files_are_unchanged_without_a_study() -> None:
     assert "study" not in sweep.run_description(spec, engine.SolverConfig(), None)
 
 
-def test_profile_road_file_relative_to_the_config_and_checked_on_repeat(tmp_path: Path) -> None:
-    sub = tmp_path / "sub"
-    sub.mkdir()
+def test_a_measured_road_is_named_on_the_command_line_and_checked_on_repeat(tmp_path: Path) -> None:
+    """A study never names a file to read: it stores the profile's sha256; a repeat needs
+    --road-file, and a profile with other data is refused."""
     x = np.linspace(0.0, 50.0, 501)
-    csv = sub / "road.csv"
+    csv = tmp_path / "road.csv"
     np.savetxt(csv, np.c_[x, 0.01 * np.sin(x)], delimiter=",", header="x,z", comments="")
-    config = write(sub / "s.toml", 'road = "profile"\nroad_file = "road.csv"\nn = 2\n[axes]\nspeed = 10\n')
     a, b, c = tmp_path / "a.parquet", tmp_path / "b.parquet", tmp_path / "c.parquet"
-    run("grid", "--config", config, *SHORT, "-o", a)  # road.csv is found next to the config, not in the cwd
-    run("grid", "--road", "profile", "--road-file", csv, "--speed", "10", "-n", "2", *SHORT, "-o", b)
+    run("grid", "--road", "profile", "--road-file", csv, "--speed", "10", "-n", "2", *SHORT, "-o", a)
+    toml = store.read_run(a)["study"]["toml"]
+    assert "road_file" not in toml.replace("road_file_sha256", "") and str(csv) not in toml
+    assert "road_file_sha256" in toml
+    line = refused("grid", "--from-file", a, "-o", c)
+    assert "give its profile with --road-file PATH" in line and not c.exists()
+    run("grid", "--from-file", a, "--road-file", csv, "-q", "-o", b)
     assert_same_columns(a, b)
     np.savetxt(csv, np.c_[x, 0.02 * np.sin(x)], delimiter=",", header="x,z", comments="")
-    line = refused("grid", "--from-file", a, "-o", c)
-    assert "holds other data than when the run was made" in line and not c.exists()
-    run("grid", "--from-file", a, "--road-file", csv, "-q", "-o", c)  # given explicitly: used as it is
+    line = refused("grid", "--from-file", a, "--road-file", csv, "-o", c)
+    assert "holds other data than the study's profile" in line and not c.exists()
 
 
 def test_road_class_and_gd0_the_later_layer_wins(tmp_path: Path) -> None:

@@ -146,9 +146,9 @@ def test_main_returns_2_with_one_line_and_no_traceback(
     [
         ("metadata not JSON", "metadata is not JSON"),
         ("metadata a JSON list", "is not a JSON object"),
-        ("no axes", "no 'axes' object"),
+        ("no axes", "no key 'axes'"),
         ("axis missing", "no list of values for axis 'k1'"),
-        ("axis with NaN", "axis 'k1' that is not a finite number"),
+        ("axis with NaN", r"key 'axes.k1\[0\]' must be a finite number, not NaN"),
         ("Parquet from pandas", "not a qcar-fast file"),
         ("text", "not a Parquet file"),
         ("folder", "is a folder"),

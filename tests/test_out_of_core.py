@@ -77,17 +77,18 @@ def write_file(path: Path, table: pa.Table, row_group: int = 777) -> Path:
     return path
 
 
-def write_dataset(folder: Path, table: pa.Table, bounds: list[int]) -> Path:
-    """A dataset folder as dataset.py lays it out, partitions cut at ``bounds`` (uneven)."""
+def write_dataset(folder: Path, table: pa.Table, partition_rows: int) -> Path:
+    """A dataset folder as dataset.py lays it out: partitions of ``partition_rows`` rows (the
+    last one shorter), row groups of 500 rows that do not line up with them."""
     folder.mkdir()
-    cuts = [0, *bounds, table.num_rows]
+    cuts = [*range(0, table.num_rows, partition_rows), table.num_rows]
     for i, (a, b) in enumerate(zip(cuts[:-1], cuts[1:], strict=True)):
         pq.write_table(table.slice(a, b - a), folder / store.PART_NAME.format(i), row_group_size=500)
     run = json.loads(table.schema.metadata[store.METADATA_KEY])
     manifest = {
         "format": store.DATASET_FORMAT,
         "run": run,
-        "plan": {"rows": table.num_rows, "partition_rows": 1, "partitions": len(cuts) - 1},
+        "plan": {"rows": table.num_rows, "partition_rows": partition_rows, "partitions": len(cuts) - 1},
         "done": {str(i): {"rows": b - a} for i, (a, b) in enumerate(zip(cuts[:-1], cuts[1:], strict=True))},
     }
     (folder / store.MANIFEST_NAME).write_text(json.dumps(manifest))
@@ -106,7 +107,7 @@ def grid(tmp_path_factory: pytest.TempPathFactory, table: pa.Table) -> Path:
 
 @pytest.fixture(scope="module")
 def folder(tmp_path_factory: pytest.TempPathFactory, table: pa.Table) -> Path:
-    return write_dataset(tmp_path_factory.mktemp("ooc") / "ds", table, [1000, 1333, 1334])
+    return write_dataset(tmp_path_factory.mktemp("ooc") / "ds", table, 777)
 
 
 def oracle(path: Path, metrics: list[str], dtype: type = np.float64) -> dict[tuple[str, str], tuple[float, ...]]:

@@ -443,7 +443,7 @@ def test_streamed_front_equals_the_front_of_the_whole_array(tmp_path: Path, seed
     assert len(want) > 1 and len(np.unique(x[want])) < len(want)  # ties on the front: the test can fail on them
     sources = [
         write_file(tmp_path / "g.parquet", table, row_group=50),
-        write_dataset(tmp_path / "ds", table, [77, 200]),
+        write_dataset(tmp_path / "ds", table, 77),
     ]
     for path in sources:
         for rows in (1, 5, 64, 131, 1000):
@@ -539,7 +539,7 @@ def big_dataset(tmp_path_factory: pytest.TempPathFactory) -> Path:
     from test_out_of_core import synthetic_metrics, synthetic_table, write_dataset
 
     table = synthetic_table(big_axes(20, 50), synthetic_metrics((5, 20, 50, 7), 4))
-    return write_dataset(tmp_path_factory.mktemp("big") / "ds", table, [9000, 21000])
+    return write_dataset(tmp_path_factory.mktemp("big") / "ds", table, 9000)
 
 
 def test_plot_pareto_streams_a_large_dataset(
