@@ -36,7 +36,7 @@ from typing import Any
 import numpy as np
 import pyarrow as pa
 
-from qcar_fast import store
+from qcar_fast import store, untrusted
 from qcar_fast.metrics import FREQUENCY_METRICS, ISO2631, METRIC_NAMES, METRICS
 from qcar_fast.model import PARAMETERS, ParameterError
 
@@ -1042,6 +1042,8 @@ def stream_sums(
     layout = grid_layout(path, metrics)
     shape = layout.shape
     d = len(shape)
+    per_metric = 16 * sum(layout.rows // n for n in shape) if totals else 8 * sum(shape)
+    untrusted.check_memory(per_metric, "the sums of one metric", path)
     points = _elasticity_points(shape)
     point_rows = {layout.row(p): p for p in points}
     names = store.read_schema(path).names

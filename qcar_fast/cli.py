@@ -25,7 +25,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import typer
 
-from qcar_fast import _entry, analysis, dataset, engine, remote, store, sweep
+from qcar_fast import _entry, analysis, dataset, engine, escape, remote, store, sweep
 from qcar_fast import grid as grid_mod
 from qcar_fast import metrics as metrics_mod
 from qcar_fast import road as road_mod
@@ -77,7 +77,9 @@ app = typer.Typer(
 
 
 def _error(message: str) -> None:
-    typer.echo(f"Error: {message}", err=True)
+    """The one error line; what it quotes from a file or a typed argument is shown with its
+    control characters escaped (``escape.one_line``)."""
+    typer.echo(f"Error: {escape.one_line(message)}", err=True)
 
 
 @contextmanager
@@ -674,7 +676,8 @@ def _format_cell(value: object) -> str:
 
 def _csv_column(column: pa.Array) -> list[str]:
     """A column's CSV cells: floats as Python writes them (shortest exact form), NaN and nulls
-    empty, booleans true/false, text quoted where CSV needs it."""
+    empty, booleans true/false, text quoted where CSV needs it and prefixed with ' where a
+    spreadsheet would run it as a formula (``escape.csv_cell``)."""
     values = column.to_pylist()
     if pa.types.is_floating(column.type):
         return ["" if v is None or v != v else repr(v) for v in values]
@@ -684,6 +687,7 @@ def _csv_column(column: pa.Array) -> list[str]:
 
 
 def _csv_text(text: str) -> str:
+    text = escape.csv_cell(text)
     return '"' + text.replace('"', '""') + '"' if any(c in text for c in ',"\r\n') else text
 
 
@@ -1520,21 +1524,27 @@ def _unit_suffix(name: str) -> str:
     return "" if unit == "1" else f" {unit}"
 
 
+def _say(text: str) -> None:
+    """One line of output that may hold strings from a file: control characters shown as
+    escapes (``escape.terminal``), so no file clears the screen or sets the window title."""
+    typer.echo(escape.one_line(text))
+
+
 def _describe_study(file: Path, study: object) -> None:
     """The study stored in a file (study.py): the settings as TOML, and where they came from."""
     if not isinstance(study, dict) or not isinstance(study.get("toml"), str):
-        typer.echo("study: none stored (the file cannot be repeated with --from-file)")
+        _say("study: none stored (the file cannot be repeated with --from-file)")
         return
     source = [f"--config {study['config_file']}"] if study.get("config_file") else []
     source += [f"--from-file {study['from_file']}"] if study.get("from_file") else []
-    typer.echo(
+    _say(
         f"study ({', '.join(source) or 'options only'}; repeat it with: "
         f"qcar-fast {study.get('command', 'grid')} --from-file {file} -o NEW):"
     )
     for line in study["toml"].splitlines():
-        typer.echo(f"  {line}" if line else "")
+        _say(f"  {line}" if line else "")  # each line on its own: a newline in a value cannot fake one
     if isinstance(study.get("config"), str):
-        typer.echo(f"  # the config file's own text is stored too ({len(study['config'].splitlines())} lines)")
+        _say(f"  # the config file's own text is stored too ({len(study['config'].splitlines())} lines)")
 
 
 @app.command()
@@ -1560,35 +1570,35 @@ def describe(file: FileArg) -> None:
             lifts += int(np.count_nonzero(batch.column(0).to_numpy(zero_copy_only=False)))
     axes = run["axes"]
     kind = f" ({run['kind']})" if isinstance(run.get("kind"), str) else ""  # frequency, histories (simulate)
-    typer.echo(f"{file}: {rows:,} rows{kind}, written by qcar-fast {run.get('version', '?')}")
-    typer.echo(f"command: {run.get('command') or '(library call)'}")
+    _say(f"{file}: {rows:,} rows{kind}, written by qcar-fast {run.get('version', '?')}")
+    _say(f"command: {run.get('command') or '(library call)'}")
     from qcar_fast import summary  # the same words as report's
 
     if (words := summary.solver_words(run, precision=True)) is not None:  # none for a frequency file
-        typer.echo(f"solver: {words}")
+        _say(f"solver: {words}")
     laws = run.get("laws", {"tire": "linear", "damper": "symmetric", "bump_stop": "none"})
-    typer.echo("road: " + summary.road_words(run))
-    typer.echo("laws: " + ", ".join(f"{k} = {v}" for k, v in laws.items()))
+    _say("road: " + summary.road_words(run))
+    _say("laws: " + ", ".join(f"{k} = {v}" for k, v in laws.items()))
     swept = [n for n in store.axis_order(run) if len(axes[n]) > 1]
     fixed = [n for n in store.axis_order(run) if len(axes[n]) == 1]
     for name in swept:
         values = axes[name]
-        typer.echo(
+        _say(
             f"swept  {name} [{store.unit_label(analysis.unit(name))}]: "
             f"{len(values)} levels, {values[0]:g} .. {values[-1]:g}"
             + (f" ({', '.join(f'{v:g}' for v in values)})" if len(values) <= 8 else "")
         )
-    typer.echo("fixed  " + ", ".join(f"{n} = {axes[n][0]:g}{_unit_suffix(n)}" for n in fixed))
+    _say("fixed  " + ", ".join(f"{n} = {axes[n][0]:g}{_unit_suffix(n)}" for n in fixed))
     share = f"{lifts:,} of {rows:,} rows ({100 * lifts / max(rows, 1):.1f} %)"
     gaussian = None if flag else summary.gaussian_lift_off(file)  # a frequency file's lift_off_fraction
-    typer.echo(f"lift-off: {gaussian or share}" + (f" (column {flag})" if lifts else ""))
-    typer.echo("columns:")
+    _say(f"lift-off: {gaussian or share}" + (f" (column {flag})" if lifts else ""))
+    _say("columns:")
     width = max(len(n) for n in schema.names)
     for field in schema:
         meta = field.metadata or {}
-        unit = meta.get(b"unit", b"").decode()
-        text = meta.get(b"description", b"").decode()
-        typer.echo(f"  {field.name.ljust(width)}  [{store.unit_label(unit)}]  {text}")
+        unit = meta.get(b"unit", b"").decode("utf-8", "replace")
+        text = meta.get(b"description", b"").decode("utf-8", "replace")
+        _say(f"  {field.name.ljust(width)}  [{store.unit_label(unit)}]  {text}")
     _describe_study(file, run.get("study"))
 
 

@@ -31,7 +31,7 @@ import pyarrow as pa
 import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
-from qcar_fast import remote, store, sweep
+from qcar_fast import remote, store, sweep, untrusted
 from qcar_fast.engine import SolverConfig
 from qcar_fast.grid import GridSpec
 from qcar_fast.model import ParameterError
@@ -153,7 +153,10 @@ def _folder(out: str | os.PathLike[str] | remote.Folder) -> Path | remote.Folder
 
 def verify_part(path: Path, rows: int, run_json: bytes) -> PartResult | None:
     """The partition file at ``path`` if it is complete and ours: footer readable, ``rows``
-    rows, this run's description in its metadata; None otherwise."""
+    rows, this run's description in its metadata; None otherwise.  Anything but a regular file
+    there (a FIFO would block the open) is refused with one line: it is not this tool's to replace."""
+    if not untrusted.is_regular(path):
+        raise ParameterError(f"{path}: is not a regular file; a dataset's partition must be one (remove it)")
     try:
         return _verified(pq.ParquetFile(path), rows, run_json, lambda: path.stat().st_size)
     except (OSError, pa.ArrowException, KeyError):
@@ -173,7 +176,7 @@ def verify_job_part(job: Job, index: int, run_json: bytes) -> PartResult | None:
     start, stop = job.plan.bounds(index)
     if isinstance(job.folder, Path):
         path = job.part_path(index)
-        return verify_part(path, stop - start, run_json) if path.exists() else None
+        return verify_part(path, stop - start, run_json) if os.path.lexists(path) else None
     name = job.part_name(index)
     try:
         if not job.folder.exists(name):

@@ -18,8 +18,6 @@ levels were kept.
 from __future__ import annotations
 
 import base64
-import html
-import json
 import math
 import os
 from collections.abc import Sequence
@@ -29,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from qcar_fast import analysis, store
+from qcar_fast import analysis, escape, store
 from qcar_fast._version import __version__
 from qcar_fast.metrics import FREQUENCY_METRICS, METRICS
 from qcar_fast.model import PARAMETERS, ParameterError
@@ -297,8 +295,8 @@ def _kept_text(d: dict[str, Any]) -> str:
         how = "all levels" if n == total else f"{n} of {total} levels, evenly spaced in index, ends and middle kept"
         listed = ", ".join(f"{v:g}" for v in a["levels"])
         items.append(
-            f"<li><b>{html.escape(a['name'])}</b>: {how} ({a['first']:g} .. {a['last']:g} "
-            f"{html.escape(a['unit'])}): {listed}</li>"
+            f"<li><b>{escape.html(a['name'])}</b>: {how} ({a['first']:g} .. {a['last']:g} "
+            f"{escape.html(a['unit'])}): {listed}</li>"
         )
     return "\n".join(items)
 
@@ -311,26 +309,26 @@ def render_page(s: Sample, plotly_js: str) -> str:
     cells = math.prod(len(a["levels"]) for a in d["swept"])
     title = f"qcar-fast explorer: {s.source}"
     info = (
-        f"<p>{s.rows:,} rows of <code>{html.escape(s.source)}</code>; this page holds {cells:,} of them "
+        f"<p>{s.rows:,} rows of <code>{escape.html(s.source)}</code>; this page holds {cells:,} of them "
         f"({len(d['metrics'])} metrics as float32, {data_bytes / 1e6:.2f} MB; plotly.js {len(plotly_js) / 1e6:.2f} MB; "
-        f"page budget {SIZE_BUDGET / 1e6:g} MB). Fixed: {html.escape(fixed)}.</p>"
-        f"<p id='kept'>Levels kept: {html.escape(_kept_summary(d))}.</p>"
+        f"page budget {SIZE_BUDGET / 1e6:g} MB). Fixed: {escape.html(fixed)}.</p>"
+        f"<p id='kept'>Levels kept: {escape.html(_kept_summary(d))}.</p>"
         f"<details><summary>The kept levels of each swept parameter</summary><ul>{_kept_text(d)}</ul>"
         "<p>Values are the file's own at the kept levels (no interpolation, no averaging), rounded to float32 "
         "(7 significant digits).</p></details>"
     )
     return (
         "<!DOCTYPE html>\n<html lang='en'>\n<head>\n<meta charset='utf-8'>\n"
-        f"<title>{html.escape(title)}</title>\n<style>{_CSS}</style>\n"
+        f"<title>{escape.html(title)}</title>\n<style>{_CSS}</style>\n"
         f"<script>{_script_text(plotly_js)}</script>\n</head>\n<body>\n"
-        f"<h1>{html.escape(title)}</h1>\n{info}\n"
+        f"<h1>{escape.html(title)}</h1>\n{info}\n"
         "<div id='controls'>"
         "<label>metric <select id='metric'></select></label> "
         "<label>x <select id='xaxis'></select></label> "
         "<label>y <select id='yaxis'></select></label>"
         "<div id='sliders'></div></div>\n"
         "<p id='status'></p>\n<div id='plot'></div>\n"
-        f"<script type='application/json' id='qcar-data'>{_script_text(json.dumps(d, allow_nan=False))}</script>\n"
+        f"<script type='application/json' id='qcar-data'>{escape.script_json(d)}</script>\n"
         f"<script>{_JS}</script>\n</body>\n</html>\n"
     )
 

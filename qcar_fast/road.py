@@ -470,11 +470,10 @@ class ProfileRoad(Road):
     @classmethod
     def from_csv(cls, path: str | Path, speed: float) -> ProfileRoad:
         """Read a profile from a CSV file of two columns x [m], z [m]; one header line is allowed."""
+        from qcar_fast import untrusted
+
         path = Path(path)
-        try:
-            lines = path.read_text().splitlines()
-        except OSError as exc:
-            raise ParameterError(f"profile {path}: cannot be read ({exc.strerror or exc})") from None
+        lines = untrusted.read_text(path, "profile").splitlines()
         rows = [line for line in lines if line.strip() and not line.lstrip().startswith("#")]
         if rows and not _is_number(rows[0].split(",")[0]):
             rows = rows[1:]  # a header

@@ -19,7 +19,7 @@ from typing import Any
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from qcar_fast import untrusted
+from qcar_fast import escape, untrusted
 from qcar_fast.metrics import BASIC, METRICS, Metric
 from qcar_fast.model import PARAMETERS, ParameterError
 
@@ -117,6 +117,12 @@ def schema(
 def check_writable(path: Path, force: bool) -> None:
     """Refuse to overwrite ``path`` without ``force``, or to write into a missing folder.
     Every command that writes a file asks this first."""
+    if path.is_dir():
+        raise ParameterError(f"-o {path}: is a folder; give a file name (e.g. {path / 'out'}{path.suffix})")
+    if path.is_symlink() and not path.exists():
+        raise ParameterError(f"-o {path}: is a symbolic link to a missing file; give another name or remove the link")
+    if path.exists() and not path.is_file():
+        raise ParameterError(f"-o {path}: is not a regular file (a FIFO, device or socket); give another name")
     if path.exists() and not force:
         raise ParameterError(f"{path} exists; pass --force to overwrite it or --out to choose another")
     if not path.parent.is_dir():
@@ -216,7 +222,11 @@ def write_csv(table: pa.Table, path: Path) -> None:
     ``pd.read_csv(path).rename(columns=lambda c: c.split(" [")[0])``."""
     import pyarrow.csv as pacsv
 
-    units = [(f.metadata or {}).get(b"unit", b"").decode() for f in table.schema]
+    for i, f in enumerate(table.schema):  # text cells that a spreadsheet would run as formulas get a '
+        if pa.types.is_string(f.type) or pa.types.is_large_string(f.type):
+            cells = [None if v is None else escape.csv_cell(v) for v in table.column(i).to_pylist()]
+            table = table.set_column(i, f, pa.array(cells, f.type))
+    units = [(f.metadata or {}).get(b"unit", b"").decode("utf-8", "replace") for f in table.schema]
     header = [csv_header(n, u) for n, u in zip(table.column_names, units, strict=True)]
     with open(path, "wb") as handle:  # the header written here: pyarrow would quote every name
         handle.write((",".join(header) + "\n").encode())
@@ -236,6 +246,22 @@ def pid_alive(pid: int) -> bool:
 def _temp_pattern(path: Path) -> re.Pattern[str]:
     """Names of temporary files (or folders) of any run writing ``path``; group 1 is the PID."""
     return re.compile(re.escape(f".{path.name}{TEMP_TAG}") + r"(\d+)(?:-[0-9a-f]+)?" + re.escape(path.suffix) + "$")
+
+
+# The files qcar-fast writes (-o of every command), and the exact temporary name ``temp_path``
+# gives one of them: ``.<name><TEMP_TAG><pid>-<8 hex digits><suffix>``, the name ending in the
+# suffix.  Only names of this form are removed beside another target's output (``remove_stale_temps``).
+OUTPUT_SUFFIXES = (".parquet", ".csv", ".json", ".png", ".svg", ".pdf", ".html", ".md")
+_ANY_TEMP = re.compile(r"^\.(.+)" + re.escape(TEMP_TAG) + r"(\d+)-[0-9a-f]{8}(\.[a-z]+)$")
+
+
+def _stale_temp_of_any_output(name: str) -> int | None:
+    """The PID in ``name`` if it is exactly a temporary file name ``temp_path`` gives an output
+    of qcar-fast (of any target), else None."""
+    match = _ANY_TEMP.match(name)
+    if match is None or match.group(3) not in OUTPUT_SUFFIXES or not match.group(1).endswith(match.group(3)):
+        return None
+    return int(match.group(2))
 
 
 _PART_PATTERN = re.compile(r"part-\d{6}\.parquet")  # PART_NAME's names: part-000012.parquet
@@ -264,8 +290,10 @@ def foreign_names(names: Iterable[str]) -> list[str]:
 
 def remove_stale_temps(path: Path) -> list[Path]:
     """Delete the temporary files and folders that runs writing ``path`` left behind when they
-    were killed (SIGKILL, power loss): those whose PID, in the name, is no longer running.
-    Only names of the exact pattern this module gives are touched.  Returns what was removed."""
+    were killed (SIGKILL, power loss): those whose PID, in the name, is no longer running; and
+    beside it, the temporary files of dead runs that wrote any other qcar-fast output in the same
+    folder (``_stale_temp_of_any_output``: the exact form only, never a user's
+    ``.notes.txt.partial-1-ab.txt``).  Returns what was removed."""
     pattern = _temp_pattern(path)
     removed = []
     try:
@@ -274,7 +302,10 @@ def remove_stale_temps(path: Path) -> list[Path]:
         return removed
     for entry in entries:
         match = pattern.match(entry.name)
-        if match is None or int(match.group(1)) == os.getpid() or pid_alive(int(match.group(1))):
+        pid = int(match.group(1)) if match is not None else _stale_temp_of_any_output(entry.name)
+        if match is None and (pid is None or entry.is_dir()):  # another target's: files of the exact form only
+            continue
+        if pid is None or pid == os.getpid() or pid_alive(pid):
             continue
         try:
             if entry.is_dir() and not entry.is_symlink():
@@ -424,13 +455,14 @@ def stream_tables(
             pending.result()
 
 
-def read_run(path: str | os.PathLike[str], *, partition: bool = False) -> dict[str, Any]:
+def read_run(path: str | os.PathLike[str]) -> dict[str, Any]:
     """The run description of a qcar-fast file, validated against ``untrusted.RUN`` and its
     axes checked; a one-line error naming the path for anything else: a folder, a file that is
     not Parquet, a Parquet file of another program, metadata that is not a run description (not
-    JSON, not an object, a key of the wrong type, no usable ``axes``), or a footer whose row
-    count disagrees with its row groups or with the grid its axes describe (``partition``: a
-    dataset's partition file, which holds a block of that grid: ``dataset_parts`` checks its rows)."""
+    JSON, not an object, a key of the wrong type, no usable ``axes``), a column that is not a
+    number or not named as qcar-fast names columns, or a footer whose row count disagrees with
+    its row groups.  (Whether the rows are the grid the axes describe is ``analysis.grid_layout``'s
+    check: a file of some of a grid's rows is still a file ``query`` reads.)"""
     path = Path(path)
     if path.is_dir():  # a dataset folder: its manifest's run description, once every partition is done
         dataset_parts(path)
@@ -439,18 +471,12 @@ def read_run(path: str | os.PathLike[str], *, partition: bool = False) -> dict[s
         return run
     with _parquet_file(path) as f:
         meta = f.schema_arrow.metadata or {}
-        footer_rows = _footer_rows(path, f)
-    if partition or _is_partition(path):
-        footer_rows = None  # a block of the grid its axes describe
-    return _run_of(path, meta, footer_rows)
+        _footer_rows(path, f)
+        _check_columns_kinds(path, f.schema_arrow)
+    return _run_of(path, meta)
 
 
-def _is_partition(path: Path) -> bool:
-    """Whether ``path`` is named as a dataset's partition, in a folder with a manifest."""
-    return re.fullmatch(r"part-\d{6}\.parquet", path.name) is not None and manifest_path(path.parent).exists()
-
-
-def _run_of(path: Path, meta: Mapping[bytes, bytes], footer_rows: int | None) -> dict[str, Any]:
+def _run_of(path: Path, meta: Mapping[bytes, bytes]) -> dict[str, Any]:
     """The validated run description of a file's metadata ``meta``."""
     if METADATA_KEY not in meta:
         raise ParameterError(f"{path}: not a qcar-fast file (no '{METADATA_KEY.decode()}' metadata)")
@@ -467,16 +493,22 @@ def _run_of(path: Path, meta: Mapping[bytes, bytes], footer_rows: int | None) ->
         raise ParameterError(f"{where} is not a JSON object")
     untrusted.validate(run, untrusted.RUN, where)
     _check_axes(path, run)
-    if footer_rows is not None and run.get("kind", "grid") != "histories":
-        levels = 1
-        for name in axis_order(run):
-            levels *= len(run["axes"][name])
-        if levels != footer_rows:
-            raise ParameterError(
-                f"{path}: damaged qcar-fast file: its footer says {footer_rows:,} rows but its axes make a grid of "
-                f"{levels:,}"
-            )
     return run
+
+
+COLUMN_TYPES = (pa.float64(), pa.bool_(), pa.int64())  # the only column types qcar-fast writes
+
+
+def _check_columns_kinds(path: Path, schema: pa.Schema) -> None:
+    """Every column named as qcar-fast names them (an ASCII identifier: safe in any sink) and of
+    a type qcar-fast writes (no text cells to escape, no nested values)."""
+    for f in schema:
+        if not (0 < len(f.name) <= 128 and f.name.isascii() and f.name.isidentifier()):
+            raise ParameterError(
+                f"{path}: not a qcar-fast file: a column is named {escape.one_line(repr(f.name))[:80]}"
+            )
+        if f.type not in COLUMN_TYPES:
+            raise ParameterError(f"{path}: not a qcar-fast file: column {f.name} is {f.type}, not a number")
 
 
 def _footer_rows(path: Path, f: pq.ParquetFile) -> int:
@@ -490,15 +522,13 @@ def _footer_rows(path: Path, f: pq.ParquetFile) -> int:
     return int(meta.num_rows)
 
 
-def read_table(
-    path: str | os.PathLike[str], columns: Sequence[str] | None = None, *, partition: bool = False
-) -> pa.Table:
+def read_table(path: str | os.PathLike[str], columns: Sequence[str] | None = None) -> pa.Table:
     """Read a qcar-fast file, only the ``columns`` asked for (all by default), whole: for
     bounded memory use ``read_column`` or ``iter_batches``."""
     path = Path(path)
     if path.is_dir():
-        return pa.concat_tables(read_table(part, columns, partition=True) for part in dataset_parts(path))
-    read_run(path, partition=partition)
+        return pa.concat_tables(read_table(part, columns) for part in dataset_parts(path))
+    read_run(path)
     _check_columns(path, columns)
     with _parquet_file(path) as f:
         try:
@@ -511,16 +541,9 @@ def read_schema(path: str | os.PathLike[str]) -> pa.Schema:
     """Column names and types of a qcar-fast file (its footer only)."""
     path = Path(path)
     if path.is_dir():
-        return read_schema_of_part(dataset_parts(path)[0])
+        return read_schema(dataset_parts(path)[0])
     read_run(path)
     with _parquet_file(path) as f:
-        return f.schema_arrow
-
-
-def read_schema_of_part(part: Path) -> pa.Schema:
-    """The schema of a dataset's partition file (``dataset_parts`` checked it)."""
-    read_run(part, partition=True)
-    with _parquet_file(part) as f:
         return f.schema_arrow
 
 
@@ -560,6 +583,7 @@ def read_column(path: str | os.PathLike[str], name: str) -> Any:
     _check_columns(path, [name])
     n_rows = count_rows(path)
     kind = read_schema(path).field(name).type
+    untrusted.check_memory(n_rows * (1 if kind == pa.bool_() else 8), f"column {name} ({n_rows:,} rows)", path)
     out = np.empty(n_rows, dtype=bool if kind == pa.bool_() else np.float64)
     start = 0
     for batch in iter_batches(path, [name]):

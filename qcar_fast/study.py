@@ -61,7 +61,7 @@ SOLVER_KEYS = ("dt", "t_end", "method", "metrics")  # keys of [solver]
 NOT_IN_FILES = {
     "out": "a study file does not choose where results go: give -o/--out on the command line",
     "road_file": "a study file names no file to read: give --road-file on the command line (the study may "
-    "hold road_file_sha256 = \"...\" to check that it is the same profile)",
+    'hold road_file_sha256 = "..." to check that it is the same profile)',
 }
 
 

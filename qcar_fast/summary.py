@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from qcar_fast import analysis, store
+from qcar_fast import analysis, escape, store
 from qcar_fast._version import __version__
 from qcar_fast.model import ParameterError
 
@@ -241,16 +241,17 @@ def _write_all(d: Path, path: Path, sums: analysis.GridSums) -> None:
     solver = solver_words(run)
     laws = run.get("laws", {})
     kind = "dataset" if path.is_dir() else "file"
+    md, code = escape.markdown, escape.markdown_code  # every string from the file goes through one of them
     text = [
-        f"# qcar-fast report: {path.name}",
+        f"# qcar-fast report: {md(path.name)}",
         "",
-        f"{kind.capitalize()} `{path}`: **{layout.rows:,} combinations** (rows), written by qcar-fast "
-        f"{run.get('version', '?')}; this report by qcar-fast {__version__}.",
+        f"{kind.capitalize()} {code(path)}: **{layout.rows:,} combinations** (rows), written by qcar-fast "
+        f"{md(run.get('version', '?'))}; this report by qcar-fast {__version__}.",
         "",
-        f"- command: `{run.get('command') or '(library call)'}`",
-        *([f"- solver: {solver}"] if solver else []),
-        "- road: " + (road_words(run) or "?"),
-        "- laws: " + (", ".join(f"{k} = {v}" for k, v in laws.items()) or "linear tire, symmetric damper, no stop"),
+        f"- command: {code(run.get('command') or '(library call)')}",
+        *([f"- solver: {md(solver)}"] if solver else []),
+        "- road: " + md(road_words(run) or "?"),
+        "- laws: " + (md(", ".join(f"{k} = {v}" for k, v in laws.items())) or "linear tire, symmetric damper, no stop"),
         "",
         "## What was swept",
         "",
@@ -261,7 +262,7 @@ def _write_all(d: Path, path: Path, sums: analysis.GridSums) -> None:
         "",
         "Held fixed: " + (", ".join(_value(p, v) for p, v in layout.fixed.items()) or "nothing"),
         "",
-        *_lift_section(sums, str(laws.get("tire", "linear")), gaussian_lift_off(path)),
+        *_lift_section(sums, md(laws.get("tire", "linear")), gaussian_lift_off(path)),
         "## Best combinations",
         "",
         "The smallest value of each main metric over the grid"

@@ -456,3 +456,29 @@ def read_json_file(path: Path, what: str, spec: Spec, limit: int) -> Any:
     """A JSON file read, parsed and validated against ``spec`` (``what`` names it)."""
     value = load_json(read_bytes(path, what, limit), f"{what} {path}")
     return validate(value, spec, f"{what} {path}")
+
+
+def available_memory() -> int | None:
+    """Memory the system can give without swapping [bytes] (``MemAvailable`` of /proc/meminfo),
+    None where that is not known."""
+    try:
+        with open("/proc/meminfo", "rb") as f:
+            for line in f:
+                if line.startswith(b"MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        return None
+    return None
+
+
+def check_memory(nbytes: int, what: str, where: object) -> None:
+    """Refuse, before allocating, a buffer of ``nbytes`` that a file's counts ask for when the
+    machine cannot hold it: a file's footer or axes are untrusted, so no count sizes memory
+    unchecked.  ``what`` says what the buffer is for; ``where`` names the file."""
+    free = available_memory()
+    if free is not None and nbytes > 0.8 * free:
+        raise ParameterError(
+            f"{where}: {what} would need {nbytes / 2**30:,.1f} GiB of memory, more than the "
+            f"{free / 2**30:,.1f} GiB available; the file's row counts are not what this machine can read "
+            "(a damaged or forged footer?)"
+        )

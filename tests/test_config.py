@@ -263,7 +263,7 @@ def test_describe_shows_the_stored_study(tmp_path: Path) -> None:
 
 def test_a_dataset_stores_the_study_and_resumes_from_options(tmp_path: Path) -> None:
     folder = tmp_path / "ds"
-    config = write(tmp_path / "study.toml", 'n = 2\n[solver]\nt_end = 0.2\n')
+    config = write(tmp_path / "study.toml", "n = 2\n[solver]\nt_end = 0.2\n")
     run("grid", "--config", config, "-q", "-o", f"{folder}/")
     manifest = json.loads((folder / store.MANIFEST_NAME).read_text())
     assert manifest["run"]["study"]["config_file"] == str(config)

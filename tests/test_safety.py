@@ -103,12 +103,21 @@ def test_after_sigkill_the_next_run_leaves_only_its_output(tmp_path: Path) -> No
 
 def test_stale_temporaries_removed_only_when_their_process_is_gone(tmp_path: Path) -> None:
     dead, alive = _dead_pid(), os.getppid()
-    stale = [f".g.parquet.partial-{dead}-0badf00d.parquet", f".g.parquet.partial-{dead}.parquet"]
+    stale = [
+        f".g.parquet.partial-{dead}-0badf00d.parquet",
+        f".g.parquet.partial-{dead}.parquet",
+        f".h.parquet.partial-{dead}-0badf00d.parquet",  # another output's, of the exact form: debris too
+        f".fig.png.partial-{dead}-0badf00d.png",
+    ]
     kept = [
         f".g.parquet.partial-{alive}-12345678.parquet",  # a run still going
-        f".h.parquet.partial-{dead}-0badf00d.parquet",  # another target's
+        f".h.parquet.partial-{alive}-0badf00d.parquet",  # another output's, still being written
         ".g.parquet.partial-notes.parquet",  # not our pattern
         "g.parquet.partial-1.parquet",
+        f".h.parquet.partial-{dead}.parquet",  # another target's without the token: not surely ours
+        f".notes.txt.partial-{dead}-ab.txt",  # a user's files (not our suffixes, not our token)
+        f".thesis.tex.partial-{dead}.tex",
+        f".notes.txt.partial-{dead}-0badf00d.txt",
     ]
     for name in stale + kept:
         (tmp_path / name).write_bytes(b"x")
