@@ -192,7 +192,7 @@ def kind(value: Any) -> str:
     if isinstance(value, (int, float)):
         return "a number"
     if isinstance(value, str):
-        return "a string"
+        return value if value.endswith(" characters") else "a string"
     if isinstance(value, list):
         return "a list"
     if isinstance(value, dict):
@@ -219,8 +219,10 @@ class Str(Spec):
         return "one of " + ", ".join(self.choices) if self.choices else "a string"
 
     def check(self, value: Any, key: str) -> None:
-        if not isinstance(value, str) or len(value) > self.max_len:
+        if not isinstance(value, str):
             raise Invalid(key, self.expected, value)
+        if len(value) > self.max_len:
+            raise Invalid(key, f"a string of at most {self.max_len:,} characters", f"{len(value):,} characters")
         if self.choices is not None and value not in self.choices:
             raise Invalid(key, self.expected, value)
 
@@ -406,7 +408,7 @@ RUN = Obj(
         "columns": MapOf(Obj({"unit": Str(64), "description": TEXT}), _column_name, "column names", 4096),
         "solver": Obj(
             {
-                "method": Str(64),
+                "method": Str(256),
                 "dt_s": Num(0),
                 "t_end_s": Num(0),
                 "n_steps": Num(0, integer=True),
