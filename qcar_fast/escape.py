@@ -29,9 +29,11 @@ from typing import Any
 # and isolates (U+202A-U+202E, U+2066-U+2069; "Trojan Source"), line and paragraph separators
 _CONTROL = re.compile("[\x00-\x08\x0b-\x1f\x7f-\x9f\u202a-\u202e\u2066-\u2069\u2028\u2029]")
 _CONTROL_ALL = re.compile("[\x00-\x1f\x7f-\x9f\u202a-\u202e\u2066-\u2069\u2028\u2029]")
-# Markdown's ASCII punctuation that can start or end markup (CommonMark: any of it may be
-# backslash-escaped), less the characters that are common in our text and harmless mid-word
-MARKDOWN_SPECIAL = re.compile(r"([\\`*_{}\[\]()#+!|~>-])")
+# Markdown's punctuation that can open or close inline markup in running text (CommonMark 6;
+# GFM's | and ~ too): emphasis, code, links, images, tables.  An underscore inside a word
+# (road_class) opens nothing and stays as it is; one at a word's edge is escaped.  Text is
+# always placed inline (never at a line's start), so #, -, + and digits need no escape.
+MARKDOWN_SPECIAL = re.compile(r"([\\`*\[\]|~]|(?<![A-Za-z0-9])_|_(?![A-Za-z0-9]))")
 FORMULA_START = ("=", "+", "-", "@", "\t", "\r")  # spreadsheet formula triggers (OWASP CSV injection)
 
 
