@@ -26,7 +26,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol
 
-import numba
 import pyarrow as pa
 import pyarrow.compute as pc
 import pyarrow.parquet as pq
@@ -476,6 +475,8 @@ def write_dataset(
     local = folder if isinstance(folder, Path) else folder.local_path()
     if local is not None:  # an object store has no free-space figure to check
         _check_disk(local, rows_todo, store.bytes_per_row(spec.names, solver.metrics))
+    import numba
+
     threads_before = numba.get_num_threads()
     threads = sweep.set_threads(threads)
     done_rows = sum(r.rows for r in results.values())

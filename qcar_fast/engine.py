@@ -19,7 +19,6 @@ from pathlib import Path
 import numpy as np
 
 from qcar_fast import metrics, road
-from qcar_fast.kernels import cpu
 from qcar_fast.model import (
     LAW_AXES,
     PAPER_DT,
@@ -37,6 +36,15 @@ from qcar_fast.model import (
 
 F32_MAX_STEPS = 1 << 24  # float32 counts samples exactly up to here
 KERNEL_AXES = (*VEHICLE_AXES, "step_height", *LAW_AXES)  # columns a sweep kernel reads, in its order
+
+
+def _cpu():  # -> the module qcar_fast.kernels.cpu
+    """The numba kernels, imported when a run needs them: the settings, physics and checks of
+    this module load without the compiler, so that commands that only read files never import
+    numba."""
+    from qcar_fast.kernels import cpu
+
+    return cpu
 
 
 @dataclass(frozen=True)
@@ -187,10 +195,11 @@ class Method:
         if not self.general:
             exact = self.name == "exact"
             args = [cols[name] for name in (*VEHICLE_AXES, "step_height")]
-            cpu.sweep_linear(*args, solver.dt, exact, n_steps, SETTLING_BAND, G, out)
+            _cpu().sweep_linear(*args, solver.dt, exact, n_steps, SETTLING_BAND, G, out)
             return
         t = self.dtype
         rw, rv = tables if tables is not None else (np.zeros(1, t), np.zeros(1, t))
+        cpu = _cpu()
         sweep = kernel or cpu.sweep_kernel(*physics.flags, solver.weighted)
         args = [np.ascontiguousarray(cols[name], dtype=t) for name in KERNEL_AXES]
         wk = _wk_coefficients(solver.dt).astype(t) if solver.weighted else np.zeros(cpu.N_WK, t)
@@ -325,7 +334,8 @@ def _padded(params: Mapping[str, np.ndarray], start: int, stop: int, physics: Ph
     """Kernel columns of rows start .. stop - 1, padded to a whole number of blocks with the
     last row; the step height column is the frame's shift (0 for a road given by tables)."""
     n = stop - start
-    n_pad = -(-n // cpu.BLOCK) * cpu.BLOCK
+    block = _cpu().BLOCK
+    n_pad = -(-n // block) * block
     cols = {}
     for name in KERNEL_AXES:
         if name == "step_height" and not physics.step:

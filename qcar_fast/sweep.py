@@ -16,7 +16,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol
 
-import numba
 import numpy as np
 import pyarrow as pa
 import pyarrow.compute as pc
@@ -182,6 +181,8 @@ def warm_up(spec: GridSpec, solver: SolverConfig) -> float:
 
 def set_threads(threads: int | None) -> int:
     """Use ``threads`` numba threads (all available when None); return the number in use."""
+    import numba
+
     available = numba.config.NUMBA_NUM_THREADS
     if threads is None:
         threads = available
@@ -224,6 +225,8 @@ def write_grid(
     path = Path(path)
     check(spec, solver, chunk_rows)
     store.check_output(path, force, spec.size, store.bytes_per_row(spec.names, solver.metrics))
+    import numba
+
     threads_before = numba.get_num_threads()
     threads = set_threads(threads)
     try:
