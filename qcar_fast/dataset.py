@@ -154,7 +154,7 @@ def verify_part(path: Path, rows: int, run_json: bytes) -> PartResult | None:
     """The partition file at ``path`` if it is complete and ours: footer readable, ``rows``
     rows, this run's description in its metadata; None otherwise.  Anything but a regular file
     there (a FIFO would block the open) is refused with one line: it is not this tool's to replace."""
-    if not untrusted.is_regular(path):
+    if not untrusted.is_regular(path, follow=False):
         raise ParameterError(f"{path}: is not a regular file; a dataset's partition must be one (remove it)")
     try:
         return _verified(pq.ParquetFile(path), rows, run_json, lambda: path.stat().st_size)

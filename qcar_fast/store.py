@@ -720,8 +720,8 @@ def dataset_parts(path: Path) -> list[Path]:
     parts = [path / PART_NAME.format(i) for i in range(n)]
     first: pa.Schema | None = None
     for i, part in enumerate(parts):
-        if not untrusted.is_regular(part):
-            what = "missing" if not part.exists() else "not a regular file"
+        if not untrusted.is_regular(part, follow=False):
+            what = "missing" if not os.path.lexists(part) else "not a regular file (a link, a FIFO, a folder)"
             raise ParameterError(f"{path}: damaged qcar-fast dataset: partition {part.name} is {what}")
         with _parquet_file(part) as f:
             schema, footer = f.schema_arrow, _footer_rows(part, f)

@@ -76,10 +76,11 @@ def regular_file(path: str | os.PathLike[str], what: str, limit: int | None = No
     return st.st_size
 
 
-def is_regular(path: str | os.PathLike[str]) -> bool:
-    """Whether ``path`` is a regular file (symbolic links followed); no error, no open."""
+def is_regular(path: str | os.PathLike[str], follow: bool = True) -> bool:
+    """Whether ``path`` is a regular file (symbolic links followed unless not ``follow``: a
+    dataset's own files are never links); no error, no open."""
     try:
-        return stat.S_ISREG(os.stat(path).st_mode)
+        return stat.S_ISREG((os.stat if follow else os.lstat)(path).st_mode)
     except OSError:
         return False
 

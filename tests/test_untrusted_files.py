@@ -425,3 +425,18 @@ def test_an_output_that_cannot_be_written_is_refused_before_the_work(good: Path,
             target.symlink_to(tmp_path / "missing" / name)
         refused([*args, "-o", target, "-f"])
         assert not list(tmp_path.glob(".*partial*"))
+
+
+def test_a_partition_that_is_a_link_elsewhere_is_refused(good_dataset: Path, tmp_path: Path) -> None:
+    """A dataset's files are regular files written by qcar-fast: a link planted in the folder
+    never makes a reader open a file the user did not name."""
+    folder = tmp_path / "ds"
+    shutil.copytree(good_dataset, folder)
+    outside = tmp_path / "elsewhere.parquet"
+    shutil.copy(folder / "part-000001.parquet", outside)
+    (folder / "part-000001.parquet").unlink()
+    (folder / "part-000001.parquet").symlink_to(outside)
+    refused(["query", folder], "part-000001.parquet is not a regular file")
+    with pytest.raises(ParameterError, match="not a regular file"):
+        dataset.write_dataset(SPEC, folder, SHORT, chunk_rows=4, partition_rows=4, resume=True)
+    assert (folder / "part-000001.parquet").is_symlink()
