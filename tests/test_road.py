@@ -260,7 +260,7 @@ def test_profile_validation(tmp_path: Path) -> None:
     bad = tmp_path / "bad.csv"
     bad.write_text("x,z\n0,0\n1,oops\n")
     assert f"profile {bad}: data row 2 is not two numbers" in one_line_error(ProfileRoad.from_csv, bad, 1.0)
-    assert "cannot be read" in one_line_error(ProfileRoad.from_csv, tmp_path / "missing.csv", 1.0)
+    assert "missing.csv: no such file" in one_line_error(ProfileRoad.from_csv, tmp_path / "missing.csv", 1.0)
     short = tmp_path / "short.csv"
     short.write_text("0,0\n1,0.01\n")  # no header
     assert f"profile {short}: covers 1 m" in one_line_error(ProfileRoad.from_csv(short, 2.0).check_horizon, 1.0)
