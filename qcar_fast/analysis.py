@@ -220,6 +220,28 @@ def where_sql(con: Any, text: str, columns: Sequence[str]) -> tuple[str, set[str
     return sql, used
 
 
+def constraint_sql(con: Any, text: str, columns: Sequence[str]) -> tuple[str, str]:
+    """A constraint of ``optimize`` in the grammar of ``--where`` (``where_sql``: the same checks
+    and errors): the condition, and an expression > 0 by how much it is violated, <= 0 where it
+    holds (pymoo's convention).  ``a <= b`` and ``a < b`` give a - b, ``a >= b`` and ``a > b``
+    give b - a, an ``and`` of such the greatest of theirs; any other condition 0 or 1."""
+    sql, _ = where_sql(con, text, columns)
+    condition = _strip_locations(_serialize(con, _WHERE_PREFIX + text)["statements"][0])["node"]["where_clause"]
+    rebuild = _Rebuild({c.lower(): c for c in columns}, set(), columns)
+
+    def violation(node: dict) -> str | None:
+        op = _COMPARISONS.get(node.get("type", ""))
+        if node.get("class") == "COMPARISON" and op in ("<", "<=", ">", ">="):
+            left, right = rebuild.expr(node.get("left")), rebuild.expr(node.get("right"))
+            return f"(CAST({left} AS DOUBLE) - {right})" if op in ("<", "<=") else f"(CAST({right} AS DOUBLE) - {left})"
+        if node.get("class") == "CONJUNCTION" and node.get("type") == "CONJUNCTION_AND":
+            parts = [violation(c) for c in node.get("children") or []]
+            return None if None in parts else "greatest(" + ", ".join(parts) + ")"  # type: ignore[arg-type]
+        return None
+
+    return sql, violation(condition) or f"(CASE WHEN {sql} THEN 0.0 ELSE 1.0 END)"
+
+
 class _Rebuild:
     """SQL text from an allowed parse tree; anything not allowed is a one-line refusal."""
 
@@ -244,9 +266,10 @@ class _Rebuild:
 
     def _column_ref(self, node: dict) -> str:
         parts = node.get("column_names") or []
-        if len(parts) != 1:
+        dotted = self.names.get(".".join(map(str, parts)).lower())  # a load case's CASE.metric column
+        if len(parts) != 1 and dotted is None:
             raise self.refuse(f"the qualified name {'.'.join(map(str, parts))!r}")
-        name = self.names.get(str(parts[0]).lower())
+        name = dotted or self.names.get(str(parts[0]).lower())
         if name is None:
             raise ParameterError(f'--where: column "{parts[0]}" not found; columns are: {", ".join(self.columns)}')
         self.used.add(name)

@@ -940,12 +940,18 @@ def sensitivity(
         ),
     ] = None,
     force: Annotated[bool, typer.Option("-f", "--force", help="Overwrite --out if it exists.")] = False,
+    method: Annotated[
+        str, typer.Option(help="anova (exact, grid files), sobol (SALib, evaluated Saltelli designs) or auto.")
+    ] = "auto",
+    second_order: Annotated[bool, typer.Option(help="--method sobol: second-order indices too.")] = False,
 ) -> None:
     """How much each swept parameter matters, per metric.
 
     First-order and total variance indices from the exact ANOVA decomposition of the
     full-factorial grid (no sampling noise), the main effect at the lowest and highest level,
-    and the elasticity d ln(metric)/d ln(parameter) at the grid centre.
+    and the elasticity d ln(metric)/d ln(parameter) at the grid centre.  On an evaluated Saltelli
+    design (sample --design saltelli, then evaluate; --method auto picks it) SALib's Sobol'
+    first-order and total indices with 95 % bootstrap confidence intervals instead.
 
     Examples:
 
@@ -960,7 +966,9 @@ def sensitivity(
         if out is not None:
             store.check_writable(out, force)
             typer.echo(SENSITIVITY_OUT_NOTE, err=True)
-        table = analysis.main_effect_curves(file, chosen) if curves else analysis.sensitivity(file, chosen)
+        table = cli_design.sensitivity_table(file, chosen, method, second_order, curves)  # sobol; None: anova
+        if table is None:
+            table = analysis.main_effect_curves(file, chosen) if curves else analysis.sensitivity(file, chosen)
         if out is None:
             _emit(table.to_batches(), table.column_names, fmt_out)
             return
@@ -1742,6 +1750,11 @@ def report(
     with user_errors():
         folder = summary.make_report(file, out, force)
     typer.echo(f"wrote {folder / summary.REPORT_NAME}")
+
+
+from qcar_fast import cli_design  # noqa: E402 - evaluate, sample, optimize; they use the options above
+
+cli_design.register(app)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

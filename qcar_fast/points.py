@@ -358,10 +358,18 @@ def run_description(
         "axis_order": list(setting.axes),
         "road": {"kind": setting.physics.road},
         "setting": setting.describe(),
+        "laws": {"tire": setting.physics.tire},
         "columns": store.column_units(setting.file_order, list(setting.metrics), setting.definitions),
         "metrics": list(setting.metrics),
         "command": command,
     }
+    if setting.domain == "time":
+        s = setting.solver
+        m = engine.method(s.method)
+        run["solver"] = {"method": s.method, "dt_s": s.dt, "t_end_s": s.t_end, "n_steps": s.n_steps,
+                         "precision": np.dtype(m.dtype).name, "method_description": m.description}  # fmt: skip
+    else:
+        run["method"] = "closed form, linear model (as qcar-fast frequency)"
     run |= dict(extra or {})
     return run
 
@@ -439,6 +447,34 @@ def _refuse(path: Path, message: str) -> ParameterError:
     return ParameterError(f"{path}: {message}")
 
 
+def check_regular(path: Path, max_bytes: int) -> int:
+    """Refuse anything but a regular file of at most ``max_bytes`` (a folder, a FIFO, a device,
+    a missing file), with one line naming it; return its size."""
+    try:
+        info = os.stat(path)
+    except OSError as err:
+        raise _refuse(path, f"cannot read it: {err.strerror or err}") from None
+    if not stat.S_ISREG(info.st_mode):
+        raise _refuse(path, "not a regular file")
+    if info.st_size > max_bytes:
+        raise _refuse(
+            path, f"{info.st_size / 2**20:,.1f} MiB; files read whole here are at most {max_bytes / 2**20:g} MiB"
+        )
+    return info.st_size
+
+
+def read_text(path: str | os.PathLike[str], max_bytes: int) -> str:
+    """An untrusted text file (a case study's TOML): a regular file, bounded, UTF-8."""
+    path = Path(path)
+    check_regular(path, max_bytes)
+    with open(path, "rb") as handle:
+        data = handle.read(max_bytes + 1)
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as err:
+        raise _refuse(path, f"not UTF-8 text (byte {err.start})") from None
+
+
 def read_points_file(
     path: str | os.PathLike[str], allowed: tuple[str, ...] = tuple(PARAMETERS)
 ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
@@ -458,16 +494,7 @@ def read_points_file(
         The file's qcar-fast metadata (a design's ``design`` record), or {} for a plain file.
     """
     path = Path(path)
-    try:
-        info = os.stat(path)
-    except OSError as err:
-        raise _refuse(path, f"cannot read it: {err.strerror or err}") from None
-    if not stat.S_ISREG(info.st_mode):
-        raise _refuse(path, "not a regular file")
-    if info.st_size > MAX_FILE_BYTES:
-        raise _refuse(
-            path, f"{info.st_size / 2**20:,.0f} MiB; points files are read whole, at most {MAX_FILE_BYTES >> 20} MiB"
-        )
+    check_regular(path, MAX_FILE_BYTES)
     suffix = path.suffix.lower()
     if suffix not in POINT_SUFFIXES:
         raise _refuse(path, f"a points file is {' or '.join(POINT_SUFFIXES)} (by extension)")

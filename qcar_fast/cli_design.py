@@ -1,0 +1,432 @@
+"""The design commands of the ``qcar-fast`` command line: evaluate, sample, optimize, and the
+Sobol' branch of sensitivity.  Parse, call the library (``points``, ``design``, ``cases``,
+``optimize``), print; ``cli.py`` registers them (``register``) and lends its shared options.
+
+Every refusal is one line on stderr and exit code 2 (``cli.user_errors``), a missing optional
+dependency included (``design.require``: "pip install 'qcar-fast[design]'").
+"""
+
+from __future__ import annotations
+
+from enum import Enum
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+
+from qcar_fast import cli, points, store
+from qcar_fast.cli import (
+    B1Opt,
+    B2Opt,
+    BumpHOpt,
+    BumpLOpt,
+    ClassOpt,
+    DelayOpt,
+    FileOpt,
+    GapOpt,
+    Gd0Opt,
+    K1Opt,
+    K2Opt,
+    MsOpt,
+    MuOpt,
+    ReboundOpt,
+    SeedOpt,
+    SineAOpt,
+    SineFOpt,
+    SpeedOpt,
+    StepOpt,
+    StopKOpt,
+    Tire,
+    TireOpt,
+    user_errors,
+)
+from qcar_fast.model import PAPER_DT, PAPER_T_END, ParameterError
+
+Domain = Enum("Domain", {name: name for name in points.DOMAINS}, type=str)
+DesignName = Enum("DesignName", {n: n for n in ("sobol", "halton", "lhs", "random", "saltelli")}, type=str)
+RoadChoice = Enum("RoadChoice", {r.name: r.value for r in cli.Road}, type=str)  # type: ignore[attr-defined]
+
+DomainOpt = Annotated[
+    Domain,  # type: ignore[valid-type]
+    typer.Option(help="time: the RK4 engine (every road and law); frequency: the linear model's closed forms."),
+]
+RoadOpt = Annotated[
+    RoadChoice | None,  # type: ignore[valid-type]
+    typer.Option(help="Road input [default: step in the time domain, iso8608 in the frequency domain]."),
+]
+CasesOpt = Annotated[
+    Path | None,
+    typer.Option(
+        "--cases",
+        metavar="TOML",
+        help="Load cases sharing the design variables (TOML: [axes], [[case]] tables, [objectives], "
+        "[constraints]; docs/design.md): every case for every design, joined as CASE.metric columns.",
+    ),
+]
+DtOpt = Annotated[float, typer.Option(help="Time step [s] (time domain).")]
+TEndOpt = Annotated[float, typer.Option(help="Simulated time [s] (time domain).")]
+MetricsOpt = Annotated[
+    str, typer.Option(metavar="SET", help="Time-domain metric columns: basic, iso2631 or a comma list.")
+]
+ForceOpt = Annotated[bool, typer.Option("-f", "--force", help="Overwrite --out if it exists.")]
+QuietOpt = Annotated[bool, typer.Option("-q", "--quiet", help="No progress output; the summary only.")]
+
+
+def _setting_inputs(
+    ctx: typer.Context,
+    domain: str,
+    road: str | None,
+    tire: str,
+    road_class: str | None,
+    road_seed: int | None,
+    road_file: Path | None,
+    dt: float,
+    t_end: float,
+    method: str,
+    metrics: str,
+) -> tuple[points.Setting, list[Any]]:
+    """The setting and the design variables from the shared options: one value fixes an axis,
+    a range a:b (a:b:log) makes it a design variable (``design.Range``)."""
+    from qcar_fast import metrics as metrics_mod
+    from qcar_fast.design import Range
+    from qcar_fast.engine import SolverConfig
+
+    road = road or ("iso8608" if domain == "frequency" else "step")
+    physics, texts = cli._sweep_inputs(road, tire, cli._axis_options(ctx), road_class, road_seed, road_file)
+    fixed: dict[str, float] = {}
+    ranges = []
+    for name, text in texts.items():
+        if text is None:
+            continue
+        parsed = Range.parse(name, text)
+        if isinstance(parsed, float):
+            fixed[name] = parsed
+        else:
+            ranges.append(parsed)
+    solver = SolverConfig(dt=dt, t_end=t_end, method=method, metrics=metrics_mod.select(metrics))
+    return points.Setting(domain, physics, solver, fixed), ranges
+
+
+def _value(option: Any) -> Any:
+    return option.value if isinstance(option, Enum) else option
+
+
+def register(app: typer.Typer) -> None:
+    """Add evaluate, sample and optimize to ``app``."""
+    app.command()(evaluate)
+    app.command()(sample)
+    app.command()(optimize)
+
+
+def evaluate(
+    ctx: typer.Context,
+    points_file: Annotated[
+        Path,
+        typer.Argument(
+            metavar="POINTS",
+            help="Points to evaluate: .parquet or .csv with parameter columns (k1 or 'k1 [N/m]'); e.g. a design "
+            "from qcar-fast sample.",
+        ),
+    ],
+    domain: DomainOpt = Domain.time,  # type: ignore[attr-defined]
+    cases_file: CasesOpt = None,
+    ms: MsOpt = None,
+    mu: MuOpt = None,
+    k1: K1Opt = None,
+    k2: K2Opt = None,
+    b1: B1Opt = None,
+    b2: B2Opt = None,
+    road: RoadOpt = None,
+    step_height: StepOpt = None,
+    bump_height: BumpHOpt = None,
+    bump_length: BumpLOpt = None,
+    speed: SpeedOpt = None,
+    road_delay: DelayOpt = None,
+    sine_amplitude: SineAOpt = None,
+    sine_freq: SineFOpt = None,
+    gd0: Gd0Opt = None,
+    road_class: ClassOpt = None,
+    road_seed: SeedOpt = None,
+    road_file: FileOpt = None,
+    tire: TireOpt = Tire.linear,  # type: ignore[attr-defined]
+    rebound_ratio: ReboundOpt = None,
+    stop_gap: GapOpt = None,
+    stop_k: StopKOpt = None,
+    t_end: TEndOpt = PAPER_T_END,
+    dt: DtOpt = PAPER_DT,
+    method: Annotated[str, typer.Option(help="Integration method (as grid --method).")] = "rk4",
+    metrics: MetricsOpt = "basic",
+    out: Annotated[Path, typer.Option("-o", "--out", help="Parquet file to write.")] = Path("evaluated.parquet"),
+    force: ForceOpt = False,
+    quiet: QuietOpt = False,
+) -> None:
+    """Evaluate every point of a points file: one row of metrics per point, in the file's order.
+
+    The same kernels as grid (time domain) and frequency (frequency domain): the same
+    parameters give bit for bit the same metrics.  Axes missing from the file take the value
+    an option gives (one value: --ms 320), else their default (the middle of the paper's range).
+    A design from qcar-fast sample keeps its record in the output (sensitivity --method sobol
+    reads it).  With --cases, every load case of the study for every point, joined as
+    CASE.metric columns, worst.metric and feasible (the study's constraints).
+
+    Examples:
+
+
+      qcar-fast evaluate design.parquet -o evaluated.parquet
+      qcar-fast evaluate design.parquet --domain frequency --road-class C --speed 25 -o f.parquet
+      qcar-fast evaluate design.csv --cases study.toml -o cases.parquet
+    """
+    with user_errors():
+        given = {k: v for k, v in cli._axis_options(ctx).items() if v is not None}
+        if cases_file is not None:
+            _evaluate_cases(points_file, cases_file, given, out, force)
+            return
+        setting, ranges = _setting_inputs(ctx, _value(domain), _value(road), _value(tire), road_class, road_seed,
+                                          road_file, dt, t_end, method, metrics)  # fmt: skip
+        if ranges:
+            raise ParameterError(f"--{ranges[0].name.replace('_', '-')}: evaluate takes one value per option (the "
+                                 "points give the rest); ranges are for grid, sample and optimize")  # fmt: skip
+        cols, run = points.read_points_file(points_file, setting.axes)
+        clash = [name for name in cols if name in setting.fixed]
+        if clash:
+            raise ParameterError(f"{clash[0]} is a column of {points_file} and an option: give one")
+        extra = {"design": run["design"], "points_file": str(points_file)} if "design" in run else None
+        n = len(next(iter(cols.values())))
+        with cli._progress_bar(n, not quiet) as advance:
+            summary = points.write_points(setting, cols, out, force=force, command=cli._command_line(), extra=extra,
+                                          progress=advance)  # fmt: skip
+    typer.echo(f"{summary.rows:,} points in {summary.wall_s:.2f} s ({setting.domain} domain)")
+    typer.echo(f"wrote {summary.path} ({summary.file_bytes / 1e6:.1f} MB)")
+
+
+def _evaluate_cases(points_file: Path, cases_file: Path, given: dict, out: Path, force: bool) -> None:
+    import numpy as np
+    import pyarrow.parquet as pq
+
+    from qcar_fast import cases
+    from qcar_fast.design import Range
+
+    if given:
+        raise ParameterError("with --cases the study gives every value: drop --" + next(iter(given)).replace("_", "-"))
+    study = cases.load(cases_file)
+    cols, _ = points.read_points_file(points_file)
+    variables = tuple(Range(n, float(np.min(c)), float(np.max(c))) for n, c in cols.items())
+    cases_only = [c for c in study.cases]
+    problem = cases.Problem(variables, tuple(cases_only), (), study.constraints)
+    store.check_writable(out, force)
+    store.check_suffix(out, (".parquet",), "evaluated cases")
+    values = problem.evaluate(cols)
+    with cases.Constraints(problem.constraints, problem.columns) as constraints:
+        _, feasible = constraints.evaluate(values)
+    run = cases.run_description(problem, values, "cases", cli._command_line())
+    table = cases.table(problem, values, feasible, run)
+    with store.atomic_path(out, force) as tmp:
+        pq.write_table(table, tmp)
+    typer.echo(f"{table.num_rows:,} points x {len(problem.cases)} cases; {int(feasible.sum()):,} feasible")
+    typer.echo(f"wrote {out}")
+
+
+def sample(
+    ctx: typer.Context,
+    design: Annotated[
+        DesignName,  # type: ignore[valid-type]
+        typer.Option("--design", help="sobol, halton, lhs (scipy.stats.qmc, scrambled), random, saltelli (SALib)."),
+    ] = DesignName.sobol,  # type: ignore[attr-defined]
+    n: Annotated[
+        int, typer.Option("-n", "--n", min=1, help="Points (saltelli: base sample N, N*(D + 2) rows).")
+    ] = 1024,
+    seed: Annotated[int, typer.Option(help="Seed of the scrambling / generator.")] = 0,
+    second_order: Annotated[bool, typer.Option(help="saltelli: N*(2D + 2) rows, for second-order indices.")] = False,
+    ms: MsOpt = None,
+    mu: MuOpt = None,
+    k1: K1Opt = None,
+    k2: K2Opt = None,
+    b1: B1Opt = None,
+    b2: B2Opt = None,
+    road: RoadOpt = None,
+    step_height: StepOpt = None,
+    bump_height: BumpHOpt = None,
+    bump_length: BumpLOpt = None,
+    speed: SpeedOpt = None,
+    road_delay: DelayOpt = None,
+    sine_amplitude: SineAOpt = None,
+    sine_freq: SineFOpt = None,
+    gd0: Gd0Opt = None,
+    rebound_ratio: ReboundOpt = None,
+    stop_gap: GapOpt = None,
+    stop_k: StopKOpt = None,
+    out: Annotated[Path, typer.Option("-o", "--out", help="Design to write: .parquet or .csv.")] = Path(
+        "design.parquet"
+    ),
+    force: ForceOpt = False,
+) -> None:
+    """Draw a design over the ranges given: a points file for qcar-fast evaluate.
+
+    Each range option a:b is a design variable, sampled uniformly (a:b:log: log-uniformly);
+    one value is a fixed column.  Axes not given are not columns (evaluate gives them their
+    defaults).  The design and its seed are stored in the file's metadata; saltelli stores
+    SALib's problem definition, which sensitivity --method sobol reads.
+
+    Examples:
+
+
+      qcar-fast sample --design sobol -n 1024 --k1 16000:24000 --b1 1000:1800 -o design.parquet
+      qcar-fast sample --design lhs -n 500 --seed 3 --k1 1e4:1e5:log --mu 35:45 -o design.csv
+      qcar-fast sample --design saltelli -n 4096 --k1 16000:24000 --b1 1000:1800 --mu 35:45 -o s.parquet
+    """
+    from qcar_fast import design as design_mod
+
+    with user_errors():
+        setting, ranges = _setting_inputs(ctx, "time", _value(road), "linear", None, None, None, PAPER_DT, PAPER_T_END,
+                                          "rk4", "basic")  # fmt: skip
+        drawn = design_mod.sample(_value(design), n, ranges, setting.fixed, seed, second_order)
+        for note in drawn.notes:
+            typer.echo(note, err=True)
+        design_mod.write_sample(drawn, out, force, cli._command_line())
+    typer.echo(f"{drawn.record['rows']:,} points of a {_value(design)} design over {', '.join(r.name for r in ranges)}")
+    typer.echo(f"wrote {out}")
+
+
+def optimize(
+    ctx: typer.Context,
+    objective: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--objective",
+            metavar="METRIC",
+            help="A metric to minimise (repeat for several: the Pareto set by NSGA-II); max:METRIC maximises; "
+            "with --cases CASE.metric or worst:metric (the maximum over cases).",
+        ),
+    ] = None,
+    constraint: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--constraint",
+            metavar="CONDITION",
+            help="A condition every design must meet, in the grammar of query --where, e.g. "
+            "'susp_travel_rms <= 0.015' (repeat for several).",
+        ),
+    ] = None,
+    domain: DomainOpt = Domain.time,  # type: ignore[attr-defined]
+    cases_file: CasesOpt = None,
+    evaluations: Annotated[int, typer.Option(min=1, help="Designs the search evaluates.")] = 20_000,
+    seed: Annotated[int, typer.Option(help="Seed of the search (the same seed, the same designs).")] = 0,
+    algorithm: Annotated[
+        str, typer.Option(help="auto (de for one objective, nsga2 for several), de, ga or nsga2.")
+    ] = "auto",
+    pop_size: Annotated[int, typer.Option(min=4, help="Population size.")] = 100,
+    ms: MsOpt = None,
+    mu: MuOpt = None,
+    k1: K1Opt = None,
+    k2: K2Opt = None,
+    b1: B1Opt = None,
+    b2: B2Opt = None,
+    road: RoadOpt = None,
+    step_height: StepOpt = None,
+    bump_height: BumpHOpt = None,
+    bump_length: BumpLOpt = None,
+    speed: SpeedOpt = None,
+    road_delay: DelayOpt = None,
+    sine_amplitude: SineAOpt = None,
+    sine_freq: SineFOpt = None,
+    gd0: Gd0Opt = None,
+    road_class: ClassOpt = None,
+    road_seed: SeedOpt = None,
+    road_file: FileOpt = None,
+    tire: TireOpt = Tire.linear,  # type: ignore[attr-defined]
+    rebound_ratio: ReboundOpt = None,
+    stop_gap: GapOpt = None,
+    stop_k: StopKOpt = None,
+    t_end: TEndOpt = PAPER_T_END,
+    dt: DtOpt = PAPER_DT,
+    method: Annotated[str, typer.Option(help="Integration method (as grid --method).")] = "rk4",
+    metrics: MetricsOpt = "basic",
+    out: Annotated[Path, typer.Option("-o", "--out", help="Parquet file of the designs found.")] = Path(
+        "designs.parquet"
+    ),
+    force: ForceOpt = False,
+    quiet: QuietOpt = False,
+) -> None:
+    """Optimise the design variables (the range options, a:b or a:b:log) for the objectives,
+    subject to the constraints: the best feasible design for one objective (pymoo DE, then an
+    SLSQP polish), the Pareto set for several (pymoo NSGA-II).  Each population is evaluated
+    by the engine in one vectorised call per load case.  Progress on stderr: generation,
+    evaluations, best objective or hypervolume, ETA.  The output has every design found with
+    its variables, every metric, feasible; the metadata records the problem, algorithm,
+    settings, seed and evaluation count.
+
+    Examples:
+
+
+      qcar-fast optimize --domain frequency --road-class C --speed 25 --k1 10000:40000 --b1 500:4000
+        --objective body_acc_wk_rms --constraint "susp_travel_rms <= 0.015" -o best.parquet
+      qcar-fast optimize --domain frequency --road-class C --speed 25 --k1 10000:40000 --b1 500:4000
+        --objective body_acc_wk_rms --objective tire_load_ratio_rms -o front.parquet
+      qcar-fast optimize --cases study.toml -o designs.parquet
+    """
+    from qcar_fast import cases
+    from qcar_fast import optimize as optimize_mod
+
+    with user_errors():
+        store.check_writable(out, force)
+        store.check_suffix(out, (".parquet",), "designs")
+        if cases_file is not None:
+            given = [k for k, v in cli._axis_options(ctx).items() if v is not None]
+            if given:
+                raise ParameterError(
+                    f"with --cases the study gives the variables and values: drop --{given[0].replace('_', '-')}"
+                )
+            study = cases.load(cases_file)
+            texts = tuple(objective) if objective else study.objectives
+            problem = cases.Problem(study.variables, study.cases, texts, (*study.constraints, *(constraint or ())))
+            options = study.options
+        else:
+            setting, ranges = _setting_inputs(ctx, _value(domain), _value(road), _value(tire), road_class, road_seed,
+                                              road_file, dt, t_end, method, metrics)  # fmt: skip
+            if not ranges:
+                raise ParameterError("give at least one design variable as a range, e.g. --k1 10000:40000")
+            problem = cases.Problem(tuple(ranges), (cases.Case(None, setting),), tuple(objective or ()),
+                                    tuple(constraint or ()))  # fmt: skip
+            options = {}
+        source = {
+            name: ctx.get_parameter_source(name).name for name in ("evaluations", "seed", "algorithm", "pop_size")
+        }
+        chosen = {"evaluations": evaluations, "seed": seed, "algorithm": algorithm, "pop_size": pop_size}
+        for key, value in options.items():  # the study's [optimize] unless the option was given
+            if source[key] in ("DEFAULT", "DEFAULT_MAP"):
+                chosen[key] = value
+        emit = None if quiet else (lambda line: typer.echo(line, err=True))
+        result = optimize_mod.run(problem, progress=emit, command=cli._command_line(), **chosen)
+        import pyarrow.parquet as pq
+
+        with store.atomic_path(out, force) as tmp:
+            pq.write_table(result.table, tmp)
+    feasible = result.table.column("feasible").to_pylist()
+    what = "best design" if len(problem.parsed) == 1 else f"{len(feasible)} designs on the front"
+    typer.echo(f"{what} ({sum(feasible)} feasible) after {result.evaluations:,} evaluations in {result.wall_s:.1f} s "
+               f"({result.algorithm})")  # fmt: skip
+    if len(problem.parsed) == 1 and feasible:
+        row = {name: result.table.column(name)[0].as_py() for name in (*problem.names, problem.parsed[0].column)}
+        typer.echo("  " + ", ".join(f"{k} = {v:.6g}" for k, v in row.items()))
+    typer.echo(f"wrote {out}")
+
+
+SensitivityMethod = Enum("SensitivityMethod", {n: n for n in ("auto", "anova", "sobol")}, type=str)
+
+
+def sensitivity_table(file: Path, metrics: list[str] | None, method: Any, second_order: bool, curves: bool) -> Any:
+    """``sensitivity --method``: SALib's Sobol' indices (a table) for an evaluated Saltelli design,
+    None for the exact ANOVA of a grid file (the command's own path).  ``auto`` picks by the file."""
+    from qcar_fast import design
+
+    name = _value(method)
+    if name == "auto":
+        run = store.read_run(file) if not file.is_dir() else {}
+        name = "sobol" if isinstance(run.get("design"), dict) and run["design"].get("design") == "saltelli" else "anova"
+    if name == "anova":
+        if second_order:
+            raise ParameterError("--second-order is for --method sobol (the ANOVA table has first-order and total)")
+        return None
+    if curves:
+        raise ParameterError("--curves needs a grid file (--method anova)")
+    return design.sobol_indices(file, metrics, second_order)
