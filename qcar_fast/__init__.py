@@ -29,13 +29,18 @@ _EXPORTS = {
     "PARAMETERS": "qcar_fast.model",
     "ParameterError": "qcar_fast.model",
     "state_matrix": "qcar_fast.model",
+    "evaluate": "qcar_fast.points",
+    "evaluate_frequency": "qcar_fast.points",
+    "open_grid": "qcar_fast.gridset",
 }
 
 if TYPE_CHECKING:  # pragma: no cover - for type checkers and IDEs
     from qcar_fast.engine import Physics, SolverConfig
     from qcar_fast.grid import Axis, GridSpec
+    from qcar_fast.gridset import open_grid
     from qcar_fast.metrics import METRICS
     from qcar_fast.model import PAPER_AXES, PARAMETERS, ParameterError, state_matrix
+    from qcar_fast.points import evaluate, evaluate_frequency
     from qcar_fast.sweep import grid_table, write_grid
 
 
@@ -62,7 +67,10 @@ __all__ = [
     "Physics",
     "SolverConfig",
     "__version__",
+    "evaluate",
+    "evaluate_frequency",
     "grid_table",
+    "open_grid",
     "state_matrix",
     "write_grid",
 ]

@@ -160,9 +160,10 @@ class Problem:
     def evaluate(self, design: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
         """Every case for every design (rows of ``design``, one column per variable): the
         variables, each case's metrics and the worst over cases."""
-        out = {n: np.asarray(design[n], dtype=np.float64) for n in self.names}
+        variables = {n: np.asarray(design[n], dtype=np.float64) for n in self.names}
+        out = dict(variables)
         for case in self.cases:
-            cols = case.setting.columns(out)
+            cols = case.setting.columns(variables)
             for m, values in case.setting.compute(cols).items():
                 out[case.column(m)] = values
         for m, cols in self._worst().items():

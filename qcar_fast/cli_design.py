@@ -405,7 +405,9 @@ def optimize(
     what = "best design" if len(problem.parsed) == 1 else f"{len(feasible)} designs on the front"
     typer.echo(f"{what} ({sum(feasible)} feasible) after {result.evaluations:,} evaluations in {result.wall_s:.1f} s "
                f"({result.algorithm})")  # fmt: skip
-    if len(problem.parsed) == 1 and feasible:
+    if len(problem.parsed) == 1 and not any(feasible):
+        typer.echo("  no design meets every constraint: the row written is the least infeasible one found")
+    if len(problem.parsed) == 1:
         row = {name: result.table.column(name)[0].as_py() for name in (*problem.names, problem.parsed[0].column)}
         typer.echo("  " + ", ".join(f"{k} = {v:.6g}" for k, v in row.items()))
     typer.echo(f"wrote {out}")
