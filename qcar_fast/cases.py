@@ -207,7 +207,7 @@ class Constraints:
             try:
                 self.sql.append(analysis.constraint_sql(self.con, text, self.columns))
             except ParameterError as err:
-                raise ParameterError(str(err).replace("--where", "--constraint", 1)) from None
+                raise ParameterError(str(err).replace("--where", "--constraint")) from None
         return self
 
     def __exit__(self, *exc: object) -> None:

@@ -147,7 +147,7 @@ class Progress:
         now = time.perf_counter()
         evals = self.evaluator.evaluations
         opt = algorithm.opt
-        feasible = opt[opt.get("feasible")[:, 0]] if opt is not None and len(opt) else []
+        feasible = opt[np.asarray(opt.get("FEAS"), dtype=bool).ravel()] if opt is not None and len(opt) else []
         if self.multi:
             value, label = self._hv(feasible), "hypervolume"
         else:
