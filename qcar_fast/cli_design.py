@@ -171,7 +171,7 @@ def evaluate(
 
     Examples:
 
-
+    
       qcar-fast evaluate design.parquet -o evaluated.parquet
       qcar-fast evaluate design.parquet --domain frequency --road-class C --speed 25 -o f.parquet
       qcar-fast evaluate design.csv --cases study.toml -o cases.parquet
@@ -269,7 +269,7 @@ def sample(
 
     Examples:
 
-
+    
       qcar-fast sample --design sobol -n 1024 --k1 16000:24000 --b1 1000:1800 -o design.parquet
       qcar-fast sample --design lhs -n 500 --seed 3 --k1 1e4:1e5:log --mu 35:45 -o design.csv
       qcar-fast sample --design saltelli -n 4096 --k1 16000:24000 --b1 1000:1800 --mu 35:45 -o s.parquet
@@ -357,11 +357,9 @@ def optimize(
 
     Examples:
 
-
-      qcar-fast optimize --domain frequency --road-class C --speed 25 --k1 10000:40000 --b1 500:4000
-        --objective body_acc_wk_rms --constraint "susp_travel_rms <= 0.015" -o best.parquet
-      qcar-fast optimize --domain frequency --road-class C --speed 25 --k1 10000:40000 --b1 500:4000
-        --objective body_acc_wk_rms --objective tire_load_ratio_rms -o front.parquet
+    
+      qcar-fast optimize --k1 1e4:4e4 --b1 500:4000 --objective body_acc_rms --constraint "susp_travel_peak <= 0.12"
+      qcar-fast optimize --domain frequency --k1 1e4:4e4 --objective body_acc_wk_rms --objective tire_load_ratio_rms
       qcar-fast optimize --cases study.toml -o designs.parquet
     """
     from qcar_fast import cases
