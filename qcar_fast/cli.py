@@ -1159,6 +1159,8 @@ def plot_pareto(
       qcar-fast plot pareto g.parquet --y airborne_time --out pareto.png
     """
     with user_errors():
+        if cli_design.plot_front(file, x, y, out, force):  # an optimize file: its designs' front
+            return
         a, b, wanted, path = _conflict_inputs(file, x, y, lines, at, out or Path(f"pareto_{x}_{y}.png"), force, data)
         plots = _plots()
         n = store.count_rows(file)

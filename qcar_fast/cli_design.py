@@ -430,3 +430,37 @@ def sensitivity_table(file: Path, metrics: list[str] | None, method: Any, second
     if curves:
         raise ParameterError("--curves needs a grid file (--method anova)")
     return design.sobol_indices(file, metrics, second_order)
+
+
+def plot_front(file: Path, x: str, y: str, out: Path | None, force: bool) -> bool:
+    """``plot pareto`` on an optimize file: its designs, the non-dominated ones highlighted, on
+    its first two objectives unless --x/--y name other columns; False for any other file."""
+    import numpy as np
+    import pyarrow.parquet as pq
+
+    from qcar_fast import analysis
+
+    if file.is_dir() or file.suffix.lower() != ".parquet" or not file.is_file():
+        return False
+    run = store.read_run(file)
+    if run.get("kind") != "optimize":
+        return False
+    objectives = [o["column"] for o in run.get("problem", {}).get("objectives", [])]
+    names = store.read_schema(file).names
+    if x == analysis.PARETO_X and y == "tire_defl_rms" and len(objectives) >= 2:  # the defaults: the objectives
+        x, y = objectives[0], objectives[1]
+    for option, name in (("--x", x), ("--y", y)):
+        if name not in names:
+            metrics = [n for n in names if "." in n or n in objectives]
+            raise ParameterError(f"{option} {name!r} is not a column of {file}; its metrics: {', '.join(metrics)}")
+    path = out or Path(f"pareto_{x}_{y}.png".replace("/", "_"))
+    cli._check_figure(path, force)
+    table = pq.read_table(file, columns=[x, y, "feasible"])
+    fx, fy = (table.column(c).to_numpy().astype(float) for c in (x, y))
+    front = analysis.pareto_mask(fx, fy) & table.column("feasible").to_numpy()
+    plots = cli._plots()
+    title = f"{file.name}, {table.num_rows} designs of {run.get('optimize', {}).get('algorithm', 'optimize')}"
+    fig = plots.pareto(fx, fy, front, None, x, y, title)
+    cli._finish_plot(fig, path, force)
+    typer.echo(f"Pareto front: {int(np.sum(front))} of {table.num_rows} designs")
+    return True

@@ -46,6 +46,7 @@ time-domain engine is ``engine.py``) and draws nothing (``plots.py``).
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from collections.abc import Mapping
@@ -88,10 +89,14 @@ def lift_off_fraction(load_ratio_rms: np.ndarray | float) -> np.ndarray:
         return 0.5 * scipy.special.erfc(1.0 / (math.sqrt(2.0) * rms))
 
 
+@functools.lru_cache(maxsize=1)  # fixed numbers; 1.2 ms a call, which an optimiser's 100-row populations felt
 def wk_constants() -> tuple[np.ndarray, np.ndarray]:
-    """Wk's poles mu_j [1/s] and the weights -2*r_j*Wk(-mu_j) [1/s] of the a_w variance formula."""
+    """Wk's poles mu_j [1/s] and the weights -2*r_j*Wk(-mu_j) [1/s] of the a_w variance formula
+    (read-only arrays)."""
     poles, residues = iso2631.wk_poles()
-    return poles, -2.0 * residues * iso2631.wk_laplace(-poles)
+    weights = -2.0 * residues * iso2631.wk_laplace(-poles)
+    poles.flags.writeable = weights.flags.writeable = False
+    return poles, weights
 
 
 def check(spec: GridSpec) -> None:

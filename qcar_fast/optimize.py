@@ -268,11 +268,10 @@ def run(
     with cases.Constraints(problem.constraints, problem.columns) as constraints:
         evaluator = Evaluator(problem, constraints)
         evaluator(np.full((1, len(problem.variables)), 0.5))  # checks every case (and compiles) before the search
-        evaluator.evaluations = 0
         callback = Progress(evaluator, evaluations, progress, algo.multi)
         res = minimize(engine_problem(evaluator), algo.make(pop_size, seed), ("n_eval", evaluations), seed=seed,
                        callback=callback, verbose=False)  # fmt: skip
-        search_evaluations = evaluator.evaluations
+        search_evaluations = evaluator.evaluations - 1
         opt = res.opt if res.opt is not None else res.pop
         x = np.atleast_2d(opt.get("X"))
         polish_info = None
@@ -294,7 +293,7 @@ def run(
             "pop_size": pop_size,
             "evaluations_budget": evaluations,
             "evaluations_search": search_evaluations,
-            "evaluations_total": evaluator.evaluations,
+            "evaluations_total": evaluator.evaluations,  # the check, the search, the polish, the final rows
             "seed": seed,
             "generations": int(res.algorithm.n_gen),
             "polish": polish_info,

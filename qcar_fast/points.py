@@ -22,6 +22,7 @@ import os
 import stat
 import time
 from collections.abc import Callable, Iterator, Mapping
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -44,6 +45,8 @@ from qcar_fast.model import (
     validate_values,
 )
 
+SMALL_FREQUENCY_CALL = 256  # rows up to which the frequency kernel runs on one thread (its SWEEP_BLOCK: one task)
+SMALL_TIME_CALL = 32  # rows up to which the RK4 kernel runs on one thread (one kernel BLOCK)
 CHUNK_ROWS = 1 << 16  # points per engine call and Parquet row group (as sweep.CHUNK_ROWS)
 MAX_POINTS = 20_000_000  # rows a points file may have (all are held in memory: 8 bytes per value)
 MAX_FILE_BYTES = 1 << 30  # [bytes] largest points file read
@@ -160,6 +163,23 @@ def _with_flags(physics: Physics, cols: Mapping[str, np.ndarray]) -> Physics:
     return replace(physics, asym=asym, stop=stop)
 
 
+@contextmanager
+def _threads_for(n: int, small: int) -> Iterator[None]:
+    """One numba thread for a call of at most ``small`` rows (an optimiser's population): waking
+    the pool costs more than the work there, on a busy machine most of all; all threads otherwise."""
+    if n > small:
+        yield
+        return
+    import numba
+
+    before = numba.get_num_threads()
+    numba.set_num_threads(1)
+    try:
+        yield
+    finally:
+        numba.set_num_threads(before)
+
+
 def _road_groups(cols: Mapping[str, np.ndarray], road_axes: tuple[str, ...]) -> np.ndarray:
     """A stable order of the rows that puts equal roads next to each other (the engine groups
     consecutive rows sharing one road into one kernel call)."""
@@ -194,7 +214,8 @@ class TimeDomain:
             return [physics.make_road(dict(zip(road_axes, row, strict=True))) for row in keys]
 
         engine.check(setting.solver, physics, lo, hi, roads)
-        out = engine.compute_metrics(params, setting.solver, physics)
+        with _threads_for(n, SMALL_TIME_CALL):
+            out = engine.compute_metrics(params, setting.solver, physics)
         inverse = np.empty_like(order)
         inverse[order] = np.arange(n)
         return {name: col[inverse] for name, col in out.items()}
@@ -228,7 +249,8 @@ class FrequencyDomain:
             raise ParameterError(
                 "b1 = 0 and b2 = 0 N*s/m at some point: an undamped quarter car has no stationary response"
             )
-        return frequency.columns(cols, physics.road == "iso8608")
+        with _threads_for(_length(cols), SMALL_FREQUENCY_CALL):
+            return frequency.columns(cols, physics.road == "iso8608")
 
 
 # Evaluation domains: name -> the object owning their metrics and checks.

@@ -266,9 +266,9 @@ def test_two_objective_front_hypervolume_matches_a_dense_grid_with_a_tenth_of_th
     ref = front.max(axis=0) + 0.1 * (front.max(axis=0) - front.min(axis=0))
     hv_grid = HV(ref_point=ref)(front)
     problem = cases.Problem(BOX, (cases.Case(None, _comfort_setting()),), ("body_acc_wk_rms", "tire_load_ratio_rms"))
-    budget = 9000  # <= 90000 / 10
+    budget = 8800  # the search; with the check and the final re-evaluation <= 90000 / 10
     result = optimize.run(problem, evaluations=budget, seed=0)
-    assert result.evaluations <= budget + 200  # the search, the check and the final re-evaluation
+    assert result.evaluations <= 9000  # the check, the search and the final re-evaluation: <= 1/10
     f_opt = np.column_stack([result.table.column(c).to_numpy() for c in ("body_acc_wk_rms", "tire_load_ratio_rms")])
     hv_opt = HV(ref_point=ref)(f_opt)
     assert abs(hv_opt - hv_grid) <= 0.01 * hv_grid, (hv_opt, hv_grid)
@@ -425,3 +425,35 @@ def test_a_missing_extra_is_one_line(monkeypatch: pytest.MonkeyPatch) -> None:
         monkeypatch.delitem(sys.modules, key)
     with pytest.raises(ParameterError, match=r"pip install 'qcar-fast\[design\]'"):
         design.require("SALib.sample.sobol")
+
+
+@requires_design
+def test_plot_pareto_draws_an_optimize_front(tmp_path: Path) -> None:
+    out, fig = tmp_path / "f.parquet", tmp_path / "f.png"
+    args = ["optimize", "--domain", "frequency", "--road-class", "C", "--speed", "25", "--k1", "10000:40000"]
+    args += ["--b1", "500:4000", "--objective", "body_acc_wk_rms", "--objective", "tire_load_ratio_rms"]
+    result = runner.invoke(app, [*args, "--evaluations", "400", "--pop-size", "20", "-q", "-o", str(out)])
+    assert result.exit_code == 0, result.output
+    drawn = runner.invoke(app, ["plot", "pareto", str(out), "-o", str(fig)])
+    assert drawn.exit_code == 0, drawn.output
+    assert fig.stat().st_size > 10_000 and "Pareto front: 20 of 20 designs" in drawn.output
+    evaluated = tmp_path / "e.parquet"
+    again = runner.invoke(
+        app,
+        [
+            "evaluate",
+            str(out),
+            "--domain",
+            "frequency",
+            "--road-class",
+            "C",
+            "--speed",
+            "25",
+            "-q",
+            "-o",
+            str(evaluated),
+        ],
+    )
+    assert (
+        again.exit_code == 2 and "column 'body_freq' is not a parameter" in again.output
+    )  # a points file has parameters only
