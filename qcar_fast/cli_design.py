@@ -304,7 +304,8 @@ def optimize(
             "--constraint",
             metavar="CONDITION",
             help="A condition every design must meet, in the grammar of query --where, e.g. "
-            "'susp_travel_rms <= 0.015' (repeat for several).",
+            "'susp_travel_rms <= 0.015' (repeat for several); with --cases they replace the study's, as "
+            "--objective does.",
         ),
     ] = None,
     domain: DomainOpt = Domain.time,  # type: ignore[attr-defined]
@@ -375,8 +376,9 @@ def optimize(
                     f"with --cases the study gives the variables and values: drop --{given[0].replace('_', '-')}"
                 )
             study = cases.load(cases_file)
-            texts = tuple(objective) if objective else study.objectives
-            problem = cases.Problem(study.variables, study.cases, texts, (*study.constraints, *(constraint or ())))
+            texts = tuple(objective) if objective else study.objectives  # options given replace the study's
+            limits = tuple(constraint) if constraint else study.constraints
+            problem = cases.Problem(study.variables, study.cases, texts, limits)
             options = study.options
         else:
             setting, ranges = _setting_inputs(ctx, _value(domain), _value(road), _value(tire), road_class, road_seed,
@@ -455,12 +457,15 @@ def plot_front(file: Path, x: str, y: str, out: Path | None, force: bool) -> boo
             raise ParameterError(f"{option} {name!r} is not a column of {file}; its metrics: {', '.join(metrics)}")
     path = out or Path(f"pareto_{x}_{y}.png".replace("/", "_"))
     cli._check_figure(path, force)
-    table = pq.read_table(file, columns=[x, y, "feasible"])
+    table = pq.read_table(file).select([x, y, "feasible"])  # not columns=: pyarrow reads a dot as a nested field
     fx, fy = (table.column(c).to_numpy().astype(float) for c in (x, y))
     front = analysis.pareto_mask(fx, fy) & table.column("feasible").to_numpy()
     plots = cli._plots()
     title = f"{file.name}, {table.num_rows} designs of {run.get('optimize', {}).get('algorithm', 'optimize')}"
-    fig = plots.pareto(fx, fy, front, None, x, y, title)
+    bare = [name.split(".", 1)[-1] for name in (x, y)]  # CASE.metric: the metric's label and unit
+    if bare != [x, y]:
+        title += f"; x = {x}, y = {y}"
+    fig = plots.pareto(fx, fy, front, None, bare[0], bare[1], title)
     cli._finish_plot(fig, path, force)
     typer.echo(f"Pareto front: {int(np.sum(front))} of {table.num_rows} designs")
     return True

@@ -299,7 +299,28 @@ def design_record(run: Mapping[str, Any], path: Path) -> dict[str, Any]:
             f"{path}: --method sobol needs an evaluated Saltelli design (qcar-fast sample --design saltelli, then "
             "qcar-fast evaluate); this file has no Saltelli design in its metadata"
         )
+    problem = record["salib_problem"]  # metadata is untrusted: check what SALib will be given
+    names = problem.get("names") if isinstance(problem, dict) else None
+    bounds = problem.get("bounds") if isinstance(problem, dict) else None
+    ok = (
+        isinstance(names, list)
+        and 0 < len(names) <= len(PARAMETERS)
+        and all(isinstance(n, str) and n in PARAMETERS for n in names)
+        and problem.get("num_vars") == len(names)
+        and isinstance(bounds, list)
+        and len(bounds) == len(names)
+        and all(isinstance(b, list) and len(b) == 2 and all(_finite(v) for v in b) for b in bounds)
+        and isinstance(record.get("calc_second_order"), bool)
+        and isinstance(record.get("rows_expected"), int)
+        and not isinstance(record.get("rows_expected"), bool)
+    )
+    if not ok:
+        raise ParameterError(f"{path}: damaged Saltelli design record in its metadata")
     return record
+
+
+def _finite(value: object) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
 
 
 def sobol_indices(
@@ -326,7 +347,7 @@ def sobol_indices(
     path = Path(path)
     run = store.read_run(path)
     record = design_record(run, path)
-    problem = dict(record["salib_problem"])
+    problem = {k: record["salib_problem"][k] for k in ("num_vars", "names", "bounds")}
     if second_order and not record.get("calc_second_order"):
         raise ParameterError(f"{path}: second-order indices need a design drawn with them (sample --second-order)")
     rows = store.count_rows(path)

@@ -583,6 +583,7 @@ def _read_csv(path: Path) -> pa.Table:
     import pyarrow.csv as pcsv
 
     data = path.read_bytes()
+    data = data.removeprefix(b"\xef\xbb\xbf")  # a byte-order mark (spreadsheets write one)
     try:
         data.decode("utf-8")
     except UnicodeDecodeError as err:
