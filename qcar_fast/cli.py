@@ -1754,9 +1754,10 @@ def report(
     typer.echo(f"wrote {folder / summary.REPORT_NAME}")
 
 
-from qcar_fast import cli_design  # noqa: E402 - evaluate, sample, optimize; they use the options above
+if __name__ != "__main__":  # python -m qcar_fast.cli: registered on the imported module, run below
+    from qcar_fast import cli_design  # evaluate, sample, optimize: they use the options above
 
-cli_design.register(app)
+    cli_design.register(app)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -1797,4 +1798,6 @@ def run() -> None:
 
 
 if __name__ == "__main__":  # pragma: no cover
-    run()
+    from qcar_fast import cli as _imported  # cli_design imports qcar_fast.cli: run that module, commands and all
+
+    _imported.run()
