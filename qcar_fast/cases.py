@@ -58,6 +58,7 @@ CASE_KEYS = ("name", "domain", "road", "tire", "road_class", "road_seed", "dt", 
 TOP_TABLES = ("axes", "case", "objectives", "constraints", "optimize")
 OPTIMIZE_KEYS = ("evaluations", "seed", "algorithm", "pop_size")
 VIOLATED = 1e30  # the violation given to a constraint whose value is NaN or NULL (never feasible)
+_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*(?:[.:][A-Za-z_][A-Za-z0-9_]*)*")  # names in objectives/constraints
 _WORST_PREFIX = re.compile(r"\bworst:(?=[A-Za-z_])")  # worst:metric, the issue's spelling, in a condition
 
 
@@ -91,7 +92,11 @@ class Objective:
             name = WORST + "." + name[len(WORST) + 1 :].strip()
         if name not in columns:
             metrics = [c for c in columns if c not in PARAMETERS and c != "feasible"]
-            raise ParameterError(f"objective {text!r}: no such metric; metrics: {', '.join(metrics)}")
+            bare = name.rpartition(".")[2]
+            hint = ""
+            if bare in FREQUENCY_METRICS and bare not in METRICS:
+                hint = f" ({bare} is a frequency-domain metric: --domain frequency)"
+            raise ParameterError(f"objective {text!r}: no such metric{hint}; metrics: {', '.join(metrics)}")
         return cls(text, name, sign)
 
 
@@ -121,8 +126,35 @@ class Problem:
                     )
                 if v.name in case.setting.fixed:
                     raise ParameterError(f"{v.name} is a design variable and case {case.name}'s fixed value: give one")
+        self.cases = self._with_named_metrics()
         self.columns = self._columns()
         self.parsed = tuple(Objective.parse(t, self.columns) for t in self.objectives)
+
+    def _with_named_metrics(self) -> tuple[Case, ...]:
+        """The cases, each time-domain case also computing the ISO 2631-1 metrics the objectives
+        and constraints name for it (CASE.metric, worst.metric, or the bare name of the one
+        unnamed case): ``--objective body_acc_wk_rms`` needs no ``--metrics iso2631``.  A scan
+        for names only; the conditions themselves are checked by ``analysis.constraint_sql``."""
+        from dataclasses import replace
+
+        from qcar_fast import metrics as metrics_mod
+
+        names = _NAME.findall(" ".join((*self.objectives, *self.constraints)))
+        out = []
+        for case in self.cases:
+            solver = case.setting.solver
+            wanted = set()
+            for name in names:
+                owner, _, metric = name.replace(":", ".").rpartition(".")
+                owner = owner.removeprefix("max.").removeprefix("min.")
+                mine = owner in (case.name, WORST) if owner else case.name is None
+                if mine and metric in metrics_mod.ISO2631 and metric not in solver.metrics:
+                    wanted.add(metric)
+            if case.setting.domain == "time" and wanted:
+                metrics = metrics_mod.select(",".join((*solver.metrics, *sorted(wanted))))
+                case = Case(case.name, replace(case.setting, solver=replace(solver, metrics=metrics)))
+            out.append(case)
+        return tuple(out)
 
     @property
     def names(self) -> tuple[str, ...]:

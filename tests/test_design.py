@@ -457,3 +457,54 @@ def test_plot_pareto_draws_an_optimize_front(tmp_path: Path) -> None:
     assert (
         again.exit_code == 2 and "column 'body_freq' is not a parameter" in again.output
     )  # a points file has parameters only
+
+
+@requires_design
+def test_second_order_indices_and_a_tampered_design_record(tmp_path: Path) -> None:
+    axes = [design.Range("k1", 16000.0, 24000.0), design.Range("b1", 1000.0, 1800.0)]
+    s = design.sample("saltelli", 256, axes, seed=0, second_order=True)
+    assert len(s.columns["k1"]) == 256 * 6 == s.record["rows_expected"]
+    evaluated = tmp_path / "e.parquet"
+    points.write_points(_comfort_setting(), s.columns, evaluated, extra={"design": s.record})
+    table = design.sobol_indices(evaluated, ["body_acc_wk_rms"], second_order=True)
+    pair = table.to_pylist()[-1]
+    assert pair["parameter"] == "k1,b1" and abs(pair["second_order"]) < 0.1 and math.isnan(pair["total"])
+    bad = pq.read_table(evaluated)
+    run = json.loads(bad.schema.metadata[b"qcar_fast"])
+    run["design"]["salib_problem"]["names"] = ["k1", "__import__"]
+    tampered = tmp_path / "t.parquet"
+    pq.write_table(bad.replace_schema_metadata({b"qcar_fast": json.dumps(run)}), tampered)
+    result = runner.invoke(app, ["sensitivity", str(tampered), "--method", "sobol"])
+    assert result.exit_code == 2 and "damaged Saltelli design record" in result.output
+
+
+@requires_design
+def test_maximise_ga_and_the_metrics_an_objective_names(tmp_path: Path) -> None:
+    body = cases.Problem((design.Range("k1", 10000.0, 40000.0),), (cases.Case(None, _comfort_setting()),),
+                         ("max:body_freq",))  # fmt: skip
+    result = optimize.run(body, evaluations=400, pop_size=20, algorithm="ga", seed=2)
+    assert result.algorithm == "ga" and result.table.column("k1")[0].as_py() > 0.99 * 40000  # stiffest: fastest
+    setting = points.make_setting("time", "step", solver=SolverConfig(t_end=0.5))
+    problem = cases.Problem(BOX, (cases.Case(None, setting),), ("body_acc_wk_rms",), ("susp_travel_rms <= 0.05",))
+    assert {"body_acc_wk_rms", "susp_travel_rms"} <= set(problem.cases[0].setting.metrics)  # iso2631 names, added
+    with pytest.raises(ParameterError, match="frequency-domain metric"):
+        cases.Problem(BOX, (cases.Case(None, setting),), ("wheel_freq",))
+    with pytest.raises(ParameterError, match="is for several objectives"):
+        optimize.choose("nsga2", 1)
+
+
+@requires_design
+def test_cli_evaluate_cases_joins_every_case(tmp_path: Path) -> None:
+    study = tmp_path / "study.toml"
+    study.write_text(STUDY)
+    pts = tmp_path / "p.csv"
+    pts.write_text("k1,b1\n12000,900\n30000,3000\n")
+    out = tmp_path / "c.parquet"
+    result = runner.invoke(app, ["evaluate", str(pts), "--cases", str(study), "-o", str(out)])
+    assert result.exit_code == 0, result.output
+    table = pq.read_table(out)
+    assert table.num_rows == 2 and table.column("k1").to_pylist() == [12000.0, 30000.0]
+    assert {"comfort.body_acc_wk_rms", "pothole.airborne_time", "feasible"} <= set(table.column_names)
+    assert json.loads(table.schema.metadata[b"qcar_fast"])["kind"] == "cases"
+    refused = runner.invoke(app, ["evaluate", str(pts), "--cases", str(study), "--ms", "300", "-o", str(out)])
+    assert refused.exit_code == 2 and "drop --ms" in refused.output
