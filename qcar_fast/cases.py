@@ -90,6 +90,8 @@ class Objective:
             name = name[4:].strip()
         if name.startswith(WORST + ":"):
             name = WORST + "." + name[len(WORST) + 1 :].strip()
+        if name.startswith(WORST + ".") and name not in columns and name[len(WORST) + 1 :] in columns:
+            name = name[len(WORST) + 1 :]  # one case: its own column is the worst
         if name not in columns:
             metrics = [c for c in columns if c not in PARAMETERS and c != "feasible"]
             bare = name.rpartition(".")[2]
@@ -161,14 +163,14 @@ class Problem:
         return tuple(v.name for v in self.variables)
 
     def _worst(self) -> dict[str, list[str]]:
-        """metric -> its columns, for metrics of two or more cases."""
+        """metric -> its columns in the cases that have it (with two or more cases)."""
         if len(self.cases) < 2:
             return {}
         having: dict[str, list[str]] = {}
         for case in self.cases:
             for m in case.setting.metrics:
                 having.setdefault(m, []).append(case.column(m))
-        return {m: cols for m, cols in having.items() if len(cols) > 1}
+        return having
 
     def _columns(self) -> tuple[str, ...]:
         out = [*self.names]
@@ -188,6 +190,16 @@ class Problem:
             d = METRICS.get(m) or FREQUENCY_METRICS[m]
             out[f"{WORST}.{m}"] = (d.unit, f"maximum over the load cases of {m}")
         return out
+
+    def check(self) -> None:
+        """Refuse, before any search, a box some case cannot run anywhere in: the solver and
+        physics against the box's corners (``points.check_box``), one line naming the corner."""
+        corners = {v.name: np.array([v.lo, v.hi]) for v in self.variables}
+        for case in self.cases:
+            try:
+                points.check_box(case.setting, case.setting.columns(corners))
+            except ParameterError as err:
+                raise ParameterError(f"case {case.name}: {err}" if case.name else str(err)) from None
 
     def evaluate(self, design: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
         """Every case for every design (rows of ``design``, one column per variable): the

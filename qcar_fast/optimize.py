@@ -265,6 +265,7 @@ def run(
         raise ParameterError(f"--evaluations {evaluations}: at least two populations of {pop_size}")
     algo = choose(algorithm, len(problem.parsed))
     t0 = time.perf_counter()
+    problem.check()  # the whole box, before the first generation
     with cases.Constraints(problem.constraints, problem.columns) as constraints:
         evaluator = Evaluator(problem, constraints)
         evaluator(np.full((1, len(problem.variables)), 0.5))  # checks every case (and compiles) before the search

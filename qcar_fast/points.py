@@ -417,6 +417,18 @@ def iter_tables(
         yield store.table({**part, **setting.compute(part)}, table_schema)
 
 
+def check_box(setting: Setting, cols: Mapping[str, np.ndarray]) -> None:
+    """Refuse every point within the columns' [min, max] box if some point of it cannot run:
+    the time domain's solver and physics checks over the box (``engine.check``), and the
+    frequency domain's on the lowest and highest corner (its refusals are per value)."""
+    if setting.domain == "time":
+        _check_all(setting, cols)
+        return
+    lo = {name: np.array([np.min(c)]) for name, c in cols.items()}
+    hi = {name: np.array([np.max(c)]) for name, c in cols.items()}
+    setting.compute({name: np.concatenate([lo[name], hi[name]]) for name in cols})
+
+
 def _check_all(setting: Setting, cols: Mapping[str, np.ndarray]) -> None:
     """Refuse the whole point set before any work (a chunk's check sees only its rows)."""
     if setting.domain != "time":
