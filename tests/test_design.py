@@ -508,3 +508,16 @@ def test_cli_evaluate_cases_joins_every_case(tmp_path: Path) -> None:
     assert json.loads(table.schema.metadata[b"qcar_fast"])["kind"] == "cases"
     refused = runner.invoke(app, ["evaluate", str(pts), "--cases", str(study), "--ms", "300", "-o", str(out)])
     assert refused.exit_code == 2 and "drop --ms" in refused.output
+
+
+@requires_design
+def test_a_box_some_corner_of_which_cannot_run_is_refused_before_the_search() -> None:
+    setting = points.make_setting("time", "step", solver=SolverConfig(t_end=0.5))
+    stiff = (design.Range("k1", 1e4, 1e7), design.Range("b1", 500.0, 4000.0))
+    problem = cases.Problem(stiff, (cases.Case(None, setting),), ("body_acc_rms",))
+    with pytest.raises(ParameterError, match=r"dt = 0.001 s is too large.*k1=1e\+07"):
+        optimize.run(problem, evaluations=400, pop_size=20, progress=lambda line: pytest.fail(line))
+    linear = points.make_setting("frequency", "iso8608", road_class="C")
+    no_damping = cases.Problem((design.Range("b1", 0.0, 100.0),), (cases.Case("c", linear),), ("c.body_acc_wk_rms",))
+    with pytest.raises(ParameterError, match="case c: b1 = 0 and b2 = 0"):
+        no_damping.check()
