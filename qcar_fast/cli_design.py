@@ -211,8 +211,7 @@ def _evaluate_cases(points_file: Path, cases_file: Path, given: dict, out: Path,
     study = cases.load(cases_file)
     cols, _ = points.read_points_file(points_file)
     variables = tuple(Range(n, float(np.min(c)), float(np.max(c))) for n, c in cols.items())
-    cases_only = [c for c in study.cases]
-    problem = cases.Problem(variables, tuple(cases_only), (), study.constraints)
+    problem = cases.Problem(variables, study.cases, (), study.constraints)
     store.check_writable(out, force)
     store.check_suffix(out, (".parquet",), "evaluated cases")
     values = problem.evaluate(cols)
