@@ -128,9 +128,24 @@ class Problem:
                     )
                 if v.name in case.setting.fixed:
                     raise ParameterError(f"{v.name} is a design variable and case {case.name}'s fixed value: give one")
-        self.cases = self._with_named_metrics()
+        self.cases = self._with_box_flags(self._with_named_metrics())
         self.columns = self._columns()
         self.parsed = tuple(Objective.parse(t, self.columns) for t in self.objectives)
+
+    def _with_box_flags(self, cases: tuple[Case, ...]) -> tuple[Case, ...]:
+        """Each time-domain case with the kernel variant its whole box needs (an asymmetric
+        damper if rebound_ratio can differ from 1, the stop if stop_k can be > 0), so that every
+        population of a search runs the same kernel (``points._with_flags``)."""
+        from dataclasses import replace
+
+        out = []
+        for case in cases:
+            if case.setting.domain == "time":
+                corners = case.setting.columns({v.name: np.array([v.lo, v.hi]) for v in self.variables})
+                physics = points._with_flags(case.setting.physics, corners)
+                case = Case(case.name, replace(case.setting, physics=physics))
+            out.append(case)
+        return tuple(out)
 
     def _with_named_metrics(self) -> tuple[Case, ...]:
         """The cases, each time-domain case also computing the ISO 2631-1 metrics the objectives

@@ -120,6 +120,9 @@ class Setting:
             where = f"the {self.physics.road} road" if unknown[0] in PARAMETERS else "qcar-fast"
             raise ParameterError(f"{unknown[0]} is not an axis of {where}; its axes: {', '.join(names)}")
         n = _length(points)
+        gap = "stop_gap" in points or "stop_gap" in self.fixed
+        if gap and "stop_k" not in points and "stop_k" not in self.fixed:  # (a stop_k of 0 on some row: no stop there)
+            raise ParameterError("stop_gap is given but stop_k is not: give the bump stop's stiffness [N/m] too")
         out = {}
         for name in names:
             if name in points:
@@ -153,13 +156,14 @@ def _length(points: Mapping[str, np.ndarray]) -> int:
 
 
 def _with_flags(physics: Physics, cols: Mapping[str, np.ndarray]) -> Physics:
-    """The physics with the kernel flags the values need (as ``grid.GridSpec`` sets them)."""
+    """The physics with the kernel flags the values need (as ``grid.GridSpec`` sets them), or
+    that it has already: the asymmetric damper's or the stop's kernel variant gives the same
+    metric to rounding, not bit for bit, at rebound_ratio 1 or stop_k 0, so a grid that swept
+    them ran every row in those variants (``Physics(asym=True, stop=True)`` to match it)."""
     from dataclasses import replace
 
-    asym = bool(np.any(cols["rebound_ratio"] != 1.0))
-    stop = bool(np.max(cols["stop_k"], initial=0.0) > 0)
-    if bool(np.max(cols["stop_gap"], initial=0.0) > 0) and not stop:
-        raise ParameterError("stop_gap is set but stop_k = 0 N/m: give the bump stop's stiffness with --stop-k")
+    asym = physics.asym or bool(np.any(cols["rebound_ratio"] != 1.0))
+    stop = physics.stop or bool(np.max(cols["stop_k"], initial=0.0) > 0)
     return replace(physics, asym=asym, stop=stop)
 
 

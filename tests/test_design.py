@@ -521,3 +521,20 @@ def test_a_box_some_corner_of_which_cannot_run_is_refused_before_the_search() ->
     no_damping = cases.Problem((design.Range("b1", 0.0, 100.0),), (cases.Case("c", linear),), ("c.body_acc_wk_rms",))
     with pytest.raises(ParameterError, match="case c: b1 = 0 and b2 = 0"):
         no_damping.check()
+
+
+def test_evaluate_matches_a_grid_that_swept_the_laws_given_its_kernel_variant() -> None:
+    """A grid with rebound_ratio != 1 or stop_k > 0 somewhere runs every row in the asymmetric /
+    stop kernel; its r = 1, stop_k = 0 rows equal evaluate's bit for bit with the same variant
+    (Physics(asym=True, stop=True)), and to rounding (<= 4 ulp here) with the plain one."""
+    texts = {"k1": "16000:24000:3", "rebound_ratio": "1,2.5", "stop_gap": "0,0.05", "stop_k": "0,2e5"}
+    spec = GridSpec.from_strings(texts, 3, Physics())
+    solver = SolverConfig(t_end=0.3)
+    reference = sweep.grid_table(spec, solver)
+    plain_rows = (reference.column("rebound_ratio").to_numpy() == 1) & (reference.column("stop_k").to_numpy() == 0)
+    rows = np.flatnonzero(plain_rows)
+    pts = {n: reference.column(n).to_numpy()[rows] for n in spec.names}
+    _assert_same(qcar_fast.evaluate(pts, road=Physics(asym=True, stop=True), solver=solver), reference, rows)
+    plain = qcar_fast.evaluate(pts, solver=solver)
+    for name in ("body_acc_rms", "susp_travel_peak", "body_overshoot"):
+        np.testing.assert_allclose(plain.column(name).to_numpy(), reference.column(name).to_numpy()[rows], rtol=1e-15)
