@@ -279,6 +279,8 @@ def sample(
         setting, ranges = _setting_inputs(ctx, "time", _value(road), "linear", None, None, None, PAPER_DT, PAPER_T_END,
                                           "rk4", "basic")  # fmt: skip
         drawn = design_mod.sample(_value(design), n, ranges, setting.fixed, seed, second_order)
+        if _value(design) == "saltelli" and out.suffix.lower() == ".csv":
+            drawn.notes.append("note: a CSV has no metadata: sensitivity --method sobol needs the Parquet design")
         for note in drawn.notes:
             typer.echo(note, err=True)
         design_mod.write_sample(drawn, out, force, cli._command_line())
