@@ -423,6 +423,8 @@ def sensitivity_table(file: Path, metrics: list[str] | None, method: Any, second
     from qcar_fast import design
 
     name = _value(method)
+    if name not in SensitivityMethod.__members__:
+        raise ParameterError(f"--method {name!r}: choose one of {', '.join(SensitivityMethod.__members__)}")
     if name == "auto":
         run = store.read_run(file) if not file.is_dir() else {}
         name = "sobol" if isinstance(run.get("design"), dict) and run["design"].get("design") == "saltelli" else "anova"

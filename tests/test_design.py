@@ -209,6 +209,8 @@ def test_saltelli_total_indices_match_exact_anova_of_dense_grid(tmp_path: Path) 
     )
     refused = runner.invoke(app, ["sensitivity", str(grid_file), "--method", "sobol"])
     assert refused.exit_code == 2 and "Saltelli" in refused.output
+    unknown = runner.invoke(app, ["sensitivity", str(grid_file), "--method", "morris"])
+    assert unknown.exit_code == 2 and "choose one of auto, anova, sobol" in unknown.output
 
 
 # --- 4. optimisation ---------------------------------------------------------------------------------
