@@ -944,12 +944,18 @@ def sensitivity(
         ),
     ] = None,
     force: Annotated[bool, typer.Option("-f", "--force", help="Overwrite --out if it exists.")] = False,
+    method: Annotated[
+        str, typer.Option(help="anova (exact, grid files), sobol (SALib, evaluated Saltelli designs) or auto.")
+    ] = "auto",
+    second_order: Annotated[bool, typer.Option(help="--method sobol: second-order indices too.")] = False,
 ) -> None:
     """How much each swept parameter matters, per metric.
 
     First-order and total variance indices from the exact ANOVA decomposition of the
     full-factorial grid (no sampling noise), the main effect at the lowest and highest level,
-    and the elasticity d ln(metric)/d ln(parameter) at the grid centre.
+    and the elasticity d ln(metric)/d ln(parameter) at the grid centre.  On an evaluated Saltelli
+    design (sample --design saltelli, then evaluate; --method auto picks it) SALib's Sobol'
+    first-order and total indices with 95 % bootstrap confidence intervals instead.
 
     Examples:
 
@@ -964,7 +970,9 @@ def sensitivity(
         if out is not None:
             store.check_writable(out, force)
             typer.echo(SENSITIVITY_OUT_NOTE, err=True)
-        table = analysis.main_effect_curves(file, chosen) if curves else analysis.sensitivity(file, chosen)
+        table = cli_design.sensitivity_table(file, chosen, method, second_order, curves)  # sobol; None: anova
+        if table is None:
+            table = analysis.main_effect_curves(file, chosen) if curves else analysis.sensitivity(file, chosen)
         if out is None:
             _emit(table.to_batches(), table.column_names, fmt_out)
             return
@@ -1155,6 +1163,8 @@ def plot_pareto(
       qcar-fast plot pareto g.parquet --y airborne_time --out pareto.png
     """
     with user_errors():
+        if cli_design.plot_front(file, x, y, out, force):  # an optimize file: its designs' front
+            return
         a, b, wanted, path = _conflict_inputs(file, x, y, lines, at, out or Path(f"pareto_{x}_{y}.png"), force, data)
         plots = _plots()
         n = store.count_rows(file)
@@ -1754,6 +1764,12 @@ def report(
     typer.echo(f"wrote {folder / summary.REPORT_NAME}")
 
 
+if __name__ != "__main__":  # python -m qcar_fast.cli: registered on the imported module, run below
+    from qcar_fast import cli_design  # evaluate, sample, optimize: they use the options above
+
+    cli_design.register(app)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run one command: click's usage errors shortened to one line as well; Ctrl-C, SIGTERM and
     SIGHUP end it with one line and exit code 128 + the signal (``_entry``), after every
@@ -1792,4 +1808,6 @@ def run() -> None:
 
 
 if __name__ == "__main__":  # pragma: no cover
-    run()
+    from qcar_fast import cli as _imported  # cli_design imports qcar_fast.cli: run that module, commands and all
+
+    _imported.run()
