@@ -16,10 +16,8 @@ sampler or optimiser (``design``, ``optimize``).
 
 from __future__ import annotations
 
-import json
 import math
 import os
-import stat
 import time
 from collections.abc import Callable, Iterator, Mapping
 from contextlib import contextmanager
@@ -30,7 +28,7 @@ from typing import Any
 import numpy as np
 import pyarrow as pa
 
-from qcar_fast import engine, store
+from qcar_fast import engine, store, untrusted
 from qcar_fast._version import __version__
 from qcar_fast.engine import Physics, SolverConfig
 from qcar_fast.metrics import FREQUENCY_METRICS, METRICS, MODE_METRICS, Metric
@@ -488,29 +486,12 @@ def _refuse(path: Path, message: str) -> ParameterError:
 def check_regular(path: Path, max_bytes: int) -> int:
     """Refuse anything but a regular file of at most ``max_bytes`` (a folder, a FIFO, a device,
     a missing file), with one line naming it; return its size."""
-    try:
-        info = os.stat(path)
-    except OSError as err:
-        raise _refuse(path, f"cannot read it: {err.strerror or err}") from None
-    if not stat.S_ISREG(info.st_mode):
-        raise _refuse(path, "not a regular file")
-    if info.st_size > max_bytes:
-        raise _refuse(
-            path, f"{info.st_size / 2**20:,.1f} MiB; files read whole here are at most {max_bytes / 2**20:g} MiB"
-        )
-    return info.st_size
+    return untrusted.regular_file(path, "points file", max_bytes)  # the one reader's rules
 
 
 def read_text(path: str | os.PathLike[str], max_bytes: int) -> str:
     """An untrusted text file (a case study's TOML): a regular file, bounded, UTF-8."""
-    path = Path(path)
-    check_regular(path, max_bytes)
-    with open(path, "rb") as handle:
-        data = handle.read(max_bytes + 1)
-    try:
-        return data.decode("utf-8")
-    except UnicodeDecodeError as err:
-        raise _refuse(path, f"not UTF-8 text (byte {err.start})") from None
+    return untrusted.read_text(Path(path), "study", max_bytes)
 
 
 def read_points_file(
@@ -554,10 +535,7 @@ def read_points_file(
             raise _refuse(path, f"not a readable Parquet file ({_first_line(err)})") from None
         meta = (table.schema.metadata or {}).get(store.METADATA_KEY)
         if meta is not None:
-            try:
-                run = json.loads(meta)
-            except (ValueError, RecursionError):
-                raise _refuse(path, "its qcar_fast metadata is not JSON") from None
+            run = untrusted.load_json(meta, f"{path}: its qcar_fast metadata")
             run = run if isinstance(run, dict) else {}
     if table.num_rows > MAX_POINTS:
         raise _refuse(path, f"{table.num_rows:,} rows; at most {MAX_POINTS:,}")

@@ -503,7 +503,7 @@ def _check_columns_kinds(path: Path, schema: pa.Schema) -> None:
     """Every column named as qcar-fast names them (an ASCII identifier: safe in any sink) and of
     a type qcar-fast writes (no text cells to escape, no nested values)."""
     for f in schema:
-        if not (0 < len(f.name) <= 128 and f.name.isascii() and f.name.isidentifier()):
+        if not untrusted.column_name(f.name):
             raise ParameterError(
                 f"{path}: not a qcar-fast file: a column is named {escape.one_line(repr(f.name))[:80]}"
             )

@@ -368,8 +368,11 @@ def _parameter(name: str) -> bool:
     return name in PARAMETERS
 
 
-def _column_name(name: str) -> bool:
-    return 0 < len(name) <= 128 and name.isidentifier() and name.isascii()
+def column_name(name: str) -> bool:
+    """A column name as qcar-fast writes them: an ASCII identifier, or ``CASE.metric`` (two
+    identifiers and a dot: a load case's column).  Safe in every sink as it is."""
+    parts = name.split(".")
+    return 0 < len(name) <= 128 and name.isascii() and len(parts) <= 2 and all(p.isidentifier() for p in parts)
 
 
 def _partition_index(name: str) -> bool:
@@ -396,7 +399,7 @@ RUN = Obj(
         "format_version": Num(1, 1e6, integer=True),
         "package": TEXT,
         "version": Str(64),
-        "kind": Str(32, ("grid", "frequency", "histories")),
+        "kind": Str(32, ("grid", "frequency", "histories", "points", "cases", "optimize", "design")),
         "command": optional(TEXT),
         "model": TEXT,
         "method": TEXT,
@@ -406,7 +409,7 @@ RUN = Obj(
         "axes": MapOf(LEVELS, _parameter, "parameter names", 256),
         "axis_order": ListOf(Str(64), max_len=256),
         "metrics": ListOf(Str(128), max_len=4096),
-        "columns": MapOf(Obj({"unit": Str(64), "description": TEXT}), _column_name, "column names", 4096),
+        "columns": MapOf(Obj({"unit": Str(64), "description": TEXT}), column_name, "column names", 4096),
         "solver": Obj(
             {
                 "method": Str(256),
@@ -418,9 +421,9 @@ RUN = Obj(
                 "samples": TEXT,
             }
         ),
-        "road": MapOf(SCALAR, _column_name, "road settings", 256),
-        "laws": MapOf(Str(256), _column_name, "law names", 64),
-        "random_road": MapOf(Either((SCALAR, ListOf(Str(256), max_len=256))), _column_name, "settings", 64),
+        "road": MapOf(SCALAR, column_name, "road settings", 256),
+        "laws": MapOf(Str(256), column_name, "law names", 64),
+        "random_road": MapOf(Either((SCALAR, ListOf(Str(256), max_len=256))), column_name, "settings", 64),
         "study": STUDY,
         "runs": Num(0, integer=True),
     },

@@ -119,7 +119,7 @@ def test_cli_evaluate_writes_the_grid_values_and_refuses_bad_points(tmp_path: Pa
     assert run["kind"] == "points" and run["rows"] == 4
     assert runner.invoke(app, ["evaluate", str(pts), "-q", "-o", str(out)]).exit_code == 2  # exists, no -f
     bad = {
-        "dir": (tmp_path, "not a regular file"),
+        "dir": (tmp_path, "is a folder, not a file"),
         "latin1.csv": ("k1\n2\xe9\n".encode("latin-1"), "not UTF-8"),
         "unknown.csv": (b"k1,foo\n2e4,1\n", "column 'foo' is not a parameter"),
         "nan.csv": (b"k1\nnan\n", "column 'k1'"),
