@@ -117,6 +117,15 @@ def middle_level(levels: Sequence[float] | np.ndarray) -> float:
     return float(values[(values.size - 1) // 2])
 
 
+def log_spaced(levels: Sequence[float] | np.ndarray) -> bool:
+    """True for an axis of >= 3 positive levels spaced evenly in log, not in linear scale (a
+    ``a:b:n:log`` range): figures and the explorer draw it on a log axis."""
+    v = np.sort(np.asarray(levels, dtype=np.float64))
+    if len(v) < 3 or v[0] <= 0:
+        return False
+    return bool(np.allclose(np.diff(np.log(v)), np.log(v[1] / v[0])) and not np.allclose(np.diff(v), v[1] - v[0]))
+
+
 def require_metric(name: str, what: str = "metric", path: str | Path | None = None) -> None:
     """Refuse a name that is not one of the continuous metrics, or with ``path`` not one of
     that file's (``file_metrics``); the error lists the valid names (the file's own)."""

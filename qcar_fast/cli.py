@@ -655,6 +655,11 @@ class Format(str, Enum):
     json = "json"
 
 
+class PlotlyMode(str, Enum):  # explore --plotly (explore.PLOTLY_MODES)
+    inline = "inline"
+    cdn = "cdn"
+
+
 def _split(text: str | None) -> list[str] | None:
     return [c.strip() for c in text.split(",") if c.strip()] if text else None
 
@@ -1700,12 +1705,22 @@ def explore(
             "page would exceed its 10 MB budget.",
         ),
     ] = 25,
+    plotly: Annotated[
+        PlotlyMode,
+        typer.Option(
+            case_sensitive=False,
+            help="inline: plotly.js inside the page (self-contained, about 4.7 MB); cdn: a link to plotly's CDN "
+            "(a small page that needs the network when opened).",
+        ),
+    ] = PlotlyMode.inline,
 ) -> None:
-    """An interactive explorer of a grid file in one self-contained HTML page.
+    """An interactive explorer of a grid file in one HTML page (self-contained by default).
 
     Pick a metric and the two swept parameters on the axes, move a slider for each other swept
-    parameter, and see the heat map with contours and the lift-off boundary (tire_load_ratio_peak
-    = 1, or the lifts_off flag); hover for values with units. The page holds plotly.js and the
+    parameter, and see the heat map with contours, the side where the wheel lifts off shaded
+    red behind its boundary (tire_load_ratio_peak = 1, or the lifts_off flag); hover for values
+    with units. The plot fills the window; its axes span exactly the swept range, log-spaced
+    levels on log axes. The page holds plotly.js (or, with --plotly cdn, links to it) and the
     file's values at the kept levels (float32), which it lists; it stays within 10 MB.
 
     Examples:
@@ -1714,13 +1729,15 @@ def explore(
       qcar-fast explore qcar_grid_n100.parquet -o explore.html
       qcar-fast explore big/ -o big.html --max-points 15
       qcar-fast explore g.parquet -o explore.html --force
+      qcar-fast explore g.parquet -o small.html --plotly cdn
     """
     from qcar_fast import explore as explore_mod
 
     with user_errors():
-        summary = explore_mod.write_explorer(file, out, max_points, force)
+        summary = explore_mod.write_explorer(file, out, max_points, force, plotly.value)
     kept = ", ".join(f"{p} {k} of {n}" for p, (k, n) in summary.kept.items())
-    typer.echo(f"wrote {summary.path} ({summary.page_bytes / 1e6:.1f} MB; levels kept: {kept})")
+    size = f"{summary.page_bytes / 1e6:.1f} MB" if summary.page_bytes >= 1e6 else f"{summary.page_bytes / 1e3:.0f} kB"
+    typer.echo(f"wrote {summary.path} ({size}; levels kept: {kept})")
 
 
 @app.command()

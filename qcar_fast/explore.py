@@ -1,18 +1,21 @@
-"""The interactive explorer: one self-contained HTML page over a grid file or dataset folder.
+"""The interactive explorer: one HTML page over a grid file or dataset folder.
 
 ``write_explorer`` reads the file's metric columns once, in batches (memory bounded by the
 kept cells plus one batch, whatever the grid's size), keeps a subsample of every swept axis
 (``kept_levels``: at most ``max_points`` levels, evenly spaced in index, both ends and the
-middle level kept, where the sliders start, as ``plot surface`` holds them; fewer
-when the whole page would exceed ``SIZE_BUDGET``), and writes a page holding plotly.js, the kept
-values as base64 float32 arrays and a small script: the user picks a metric and the two
-parameters on the axes, moves one slider per other swept parameter (at its kept grid levels),
-and sees the heat map with contours and the lift-off boundary, hovering for values with units.
-The page needs no server and no network.
+middle level kept, where the sliders start, as ``plot surface`` holds them; fewer when the
+whole page would exceed ``SIZE_BUDGET``), and writes a page holding plotly.js (or, with
+``plotly="cdn"``, a link to it), the kept values as base64 float32 arrays and a small script:
+the user picks a metric and the two parameters on the axes, moves one slider per other swept
+parameter (at its kept grid levels), and sees the heat map with contours, the side where the
+wheel lifts off shaded behind its boundary, hovering for values with units.  The plot fills
+the window's width and the height left below the controls; its axes span exactly the swept
+range (log axes for log-spaced levels).  The self-contained page (the default) needs no
+server and no network; the CDN one needs the network when it is opened.
 
-It is not a plotting library (static figures are ``plots``), it never integrates, and it shows
-only the kept levels: a value between them is not interpolated, and the page says which
-levels were kept.
+It is not a plotting library (static figures are ``plots``), it never integrates, and it holds
+only the kept levels: hovering shows the file's values there; between them the map's colour
+is interpolated for drawing only, and the page says which levels were kept.
 """
 
 from __future__ import annotations
@@ -41,6 +44,8 @@ FLAG_BOUNDARY = "lifts_off"  # the boundary drawn from this flag where the ratio
 DEFAULT_AXES = ("k1", "b1")  # the axes shown first when both are swept (as `plot surface`)
 DEFAULT_METRIC = "body_acc_rms"  # the metric shown first when the file has it
 EXPLORE_BATCH_ROWS = 1 << 16  # rows read per batch
+PLOTLY_MODES = ("inline", "cdn")  # plotly.js embedded in the page (self-contained), or loaded from its CDN
+PLOTLY_CDN = "https://cdn.plot.ly/plotly-{version}.min.js"  # plotly's own CDN, the version plotly.py bundles
 
 
 @dataclass(frozen=True)
@@ -235,6 +240,7 @@ def page_data(s: Sample) -> dict[str, Any]:
             "total": len(s.levels[p]),
             "first": float(s.levels[p][0]),
             "last": float(s.levels[p][-1]),
+            "log": analysis.log_spaced(s.levels[p]),  # drawn on a log axis
         }
         for p in s.swept
     ]
@@ -301,26 +307,33 @@ def _kept_text(d: dict[str, Any]) -> str:
     return "\n".join(items)
 
 
-def render_page(s: Sample, plotly_js: str) -> str:
-    """The explorer page: plotly.js, the data and the script, in one HTML document."""
+def render_page(s: Sample, plotly_js: str, plotly_src: str | None = None) -> str:
+    """The explorer page: plotly.js, the data and the script, in one HTML document; with
+    ``plotly_src`` (a URL) the page loads plotly.js from there instead of holding ``plotly_js``."""
     d = page_data(s)
     data_bytes = sum(len(m["data"]) for m in d["metrics"]) + len((d["boundary"] or {}).get("data", ""))
     fixed = ", ".join(f"{f['name']} = {f['value']:g}{_unit_suffix(f['unit'])}" for f in d["fixed"]) or "none"
     cells = math.prod(len(a["levels"]) for a in d["swept"])
     title = f"qcar-fast explorer: {s.source}"
+    if plotly_src is None:
+        plotly_text = f"plotly.js {len(plotly_js) / 1e6:.2f} MB"
+        plotly_tag = f"<script>{_script_text(plotly_js)}</script>"
+    else:
+        plotly_text = f"plotly.js from {escape.html(plotly_src)}, loaded over the network"
+        plotly_tag = f"<script src='{escape.html(plotly_src)}' charset='utf-8'></script>"
     info = (
         f"<p>{s.rows:,} rows of <code>{escape.html(s.source)}</code>; this page holds {cells:,} of them "
-        f"({len(d['metrics'])} metrics as float32, {data_bytes / 1e6:.2f} MB; plotly.js {len(plotly_js) / 1e6:.2f} MB; "
+        f"({len(d['metrics'])} metrics as float32, {data_bytes / 1e6:.2f} MB; {plotly_text}; "
         f"page budget {SIZE_BUDGET / 1e6:g} MB). Fixed: {escape.html(fixed)}.</p>"
         f"<p id='kept'>Levels kept: {escape.html(_kept_summary(d))}.</p>"
         f"<details><summary>The kept levels of each swept parameter</summary><ul>{_kept_text(d)}</ul>"
         "<p>Values are the file's own at the kept levels (no interpolation, no averaging), rounded to float32 "
-        "(7 significant digits).</p></details>"
+        "(7 significant digits); between the levels the map's colour is interpolated for drawing only.</p></details>"
     )
     return (
         "<!DOCTYPE html>\n<html lang='en'>\n<head>\n<meta charset='utf-8'>\n"
         f"<title>{escape.html(title)}</title>\n<style>{_CSS}</style>\n"
-        f"<script>{_script_text(plotly_js)}</script>\n</head>\n<body>\n"
+        f"{plotly_tag}\n</head>\n<body>\n"
         f"<h1>{escape.html(title)}</h1>\n{info}\n"
         "<div id='controls'>"
         "<label>metric <select id='metric'></select></label> "
@@ -338,6 +351,7 @@ def write_explorer(
     out: str | os.PathLike[str],
     max_points: int = DEFAULT_MAX_POINTS,
     force: bool = False,
+    plotly: str = "inline",
 ) -> ExploreSummary:
     """Write the explorer page of the grid file or dataset folder ``path`` to ``out`` (.html).
 
@@ -347,15 +361,24 @@ def write_explorer(
         Most levels kept per swept axis (fewer if the page would exceed ``SIZE_BUDGET``).
     force : bool
         Replace ``out`` if it exists.
+    plotly : {"inline", "cdn"}
+        Embed plotly.js (about 4.7 MB: the page is self-contained, the default) or link to it on
+        plotly's CDN (``PLOTLY_CDN``: a page of a small grid is then a few kB, and needs the
+        network when opened).
     """
+    if plotly not in PLOTLY_MODES:
+        raise ParameterError(f"--plotly {plotly!r}: one of {', '.join(PLOTLY_MODES)}")
     out = Path(out)
     store.check_suffix(out, (".html",), "explorer pages")
     store.check_writable(out, force)
-    from plotly.offline import get_plotlyjs  # only this command pays for plotly
+    from plotly.offline import get_plotlyjs, get_plotlyjs_version  # only this command pays for plotly
 
-    plotly_js = get_plotlyjs()
+    if plotly == "inline":
+        plotly_js, src = get_plotlyjs(), None
+    else:
+        plotly_js, src = "", PLOTLY_CDN.format(version=get_plotlyjs_version())
     s = sample(path, max_points, len(plotly_js.encode()))
-    text = render_page(s, plotly_js)
+    text = render_page(s, plotly_js, src)
     data = text.encode()
     with store.atomic_path(out, force) as tmp:
         tmp.write_bytes(data)
@@ -368,14 +391,17 @@ def write_explorer(
 
 
 _CSS = """
-body { font-family: sans-serif; margin: 1em 2em; color: #222; }
-h1 { font-size: 1.2em; }
-#controls label { margin-right: 1.5em; }
-#sliders { margin-top: 0.6em; }
-.slider { display: inline-block; margin: 0.3em 2em 0.3em 0; }
+body { font-family: sans-serif; margin: 0.6em 1em; color: #222; }
+h1 { font-size: 1.1em; margin: 0.2em 0; overflow-wrap: anywhere; }
+p { margin: 0.3em 0; overflow-wrap: anywhere; }
+#controls label { margin-right: 1.5em; white-space: nowrap; }
+#controls select { max-width: 18em; }
+#sliders { margin-top: 0.4em; }
+.slider { display: inline-block; margin: 0.2em 2em 0.2em 0; }
 .slider.onaxis { opacity: 0.4; }
-.slider input { vertical-align: middle; width: 14em; }
-#plot { width: 900px; height: 640px; }
+.slider input { vertical-align: middle; width: 12em; max-width: 40vw; }
+#plot { width: 100%; height: 480px; }
+#status { min-height: 1.2em; }
 details { font-size: 0.9em; }
 """
 
@@ -500,13 +526,13 @@ _JS = r"""
           " (level " + (state.at[a.name] + 1) + " of " + a.levels.length + " kept)";
     });
     const z = slice(values(state.metric));
-    let lift = null, liftLevel = null, liftName = "";
+    let lift = null, liftLevel = null, liftTest = "", liftName = "";
     if (D.boundary) {
       if (D.boundary.kind === "ratio") {
         lift = slice(values(D.boundary.metric)); liftLevel = D.boundary.level;
-        liftName = "lift-off boundary (" + D.boundary.metric + " = 1)";
+        liftTest = D.boundary.metric + " >= 1"; liftName = D.boundary.metric + " = 1";
       } else {
-        lift = slice(flag); liftLevel = 0.5; liftName = "lift-off boundary (lifts_off flag)";
+        lift = slice(flag); liftLevel = 0.5; liftTest = "lifts_off"; liftName = "lifts_off flag";
       }
     }
     // the ratio reaches 1 where the tire force reaches 0 (lifts off); the flag is 0 or 1
@@ -517,8 +543,10 @@ _JS = r"""
     const hover = state.x + " = %{x:.5g}" + unitText(ax.unit) + "<br>" + state.y + " = %{y:.5g}" +
       unitText(ay.unit) + "<br>" + state.metric + " = %{z:.5g}" + unitText(m.unit) + "<br>%{customdata}<extra></extra>";
     const traces = [{
+      // colour interpolated between the grid's points, so that the map ends at the swept range's
+      // ends (cells would reach half a step beyond them)
       type: "heatmap", x: ax.levels, y: ay.levels, z: z, customdata: off, colorscale: "Viridis",
-      zmin: m.min, zmax: m.max, hovertemplate: hover,
+      zsmooth: "best", zmin: m.min, zmax: m.max, hovertemplate: hover,
       colorbar: { title: { text: state.metric + " [" + unitLabel(m.unit) + "]", side: "right" } },
     }];
     const steps = levels(m);
@@ -532,30 +560,67 @@ _JS = r"""
     let cellsOff = 0, cells = 0;
     if (lift) {
       off.forEach(row => row.forEach(t => { if (t) { cells++; if (t === "wheel lifts off") cellsOff++; } }));
+      // the side where the wheel lifts off, its cells shaded red, and the boundary (a red line) where
+      // the slice crosses it; each in the legend only when this slice draws it
+      const crossing = cellsOff > 0 && cellsOff < cells;
+      const shade = "rgba(232, 17, 45, 0.28)";
       traces.push({
         type: "contour", x: ax.levels, y: ay.levels, z: lift, autocontour: false, showscale: false,
         hoverinfo: "skip", contours: { start: liftLevel, end: liftLevel, size: 1, coloring: "none" },
-        line: { color: "#e8112d", width: 3 }, name: liftName, showlegend: true,
+        line: { color: "#e8112d", width: 3 }, name: "lift-off boundary (" + liftName + ")",
+        showlegend: crossing, visible: crossing,
+      });
+      traces.push({  // filled above the boundary level only: transparent below it
+        type: "contour", x: ax.levels, y: ay.levels, z: lift, autocontour: false, showscale: false,
+        hoverinfo: "skip", contours: { start: liftLevel, end: liftLevel, size: 1, coloring: "fill", showlines: false },
+        colorscale: [[0, "rgba(0, 0, 0, 0)"], [0.5, "rgba(0, 0, 0, 0)"], [0.5, shade], [1, shade]],
+        zmin: liftLevel - 1, zmax: liftLevel + 1, zauto: false, line: { width: 0 }, name: "lift-off side",
+        showlegend: false, visible: cellsOff > 0,
+      });
+      traces.push({  // the legend entry of the shaded cells (a heat map has none)
+        type: "scatter", x: [null], y: [null], mode: "markers", hoverinfo: "skip",
+        marker: { symbol: "square", size: 14, color: shade }, showlegend: cellsOff > 0, visible: cellsOff > 0,
+        name: crossing ? "wheel lifts off (shaded side, " + liftTest + ")"
+                       : "wheel lifts off everywhere in this slice (all shaded, " + liftTest + ")",
       });
     }
     const status = document.getElementById("status");
     status.textContent = lift
       ? "Lift-off in this slice: " + cellsOff + " of " + cells + " cells" +
-        (cellsOff === 0 || cellsOff === cells ? " (no boundary to draw: all on one side)" : " (red line: boundary)")
+        (cellsOff === 0 ? " (the wheel stays on the ground everywhere: nothing shaded)"
+          : cellsOff === cells ? " (everywhere: all shaded, no boundary)"
+          : " (shaded red; red line: boundary)")
       : "No lift-off boundary: the file has neither tire_load_ratio_peak nor lifts_off.";
+    // the swept range exactly (log10 of it on a log axis), no padding beyond the first and last level
+    const span = a => (a.log ? [Math.log10(a.first), Math.log10(a.last)] : [a.first, a.last]);
     const layout = {
-      title: { text: state.metric + " over " + state.x + " and " + state.y, font: { size: 15 } },
-      xaxis: { title: { text: state.x + " [" + unitLabel(ax.unit) + "]" } },
-      yaxis: { title: { text: state.y + " [" + unitLabel(ay.unit) + "]" } },
-      legend: { orientation: "h", y: -0.15 }, margin: { t: 50 },
+      title: { text: state.metric + " over " + state.x + " and " + state.y, font: { size: 15 },
+               x: 0, xref: "paper", xanchor: "left", y: 0.985, yref: "container", yanchor: "top" },
+      xaxis: { title: { text: state.x + " [" + unitLabel(ax.unit) + "]" }, type: ax.log ? "log" : "linear",
+               range: span(ax), autorange: false },
+      yaxis: { title: { text: state.y + " [" + unitLabel(ay.unit) + "]" }, type: ay.log ? "log" : "linear",
+               range: span(ay), autorange: false },
+      legend: { orientation: "h", x: 0, y: 1.01, yanchor: "bottom" }, margin: { t: 70, b: 60, l: 80, r: 30 },
       uirevision: state.x + "/" + state.y,
     };
     Plotly.react(plot, traces, layout, { displaylogo: false, responsive: true }).then(() => {
       renders++;
       plot.setAttribute("data-renders", String(renders));
+      fit();  // the controls' text above may have changed height
     });
   }
-  window.qcarExplorer = { state: state, draw: draw, values: values };
+  // the plot fills the window's width and the height left below the controls (at least MIN_HEIGHT)
+  const MIN_HEIGHT = 360;
+  function fit() {
+    const top = plot.getBoundingClientRect().top + window.scrollY;
+    const height = Math.max(MIN_HEIGHT, Math.floor(window.innerHeight - top - 8)) + "px";
+    if (plot.style.height === height) return;
+    plot.style.height = height;
+    if (renders > 0) Plotly.Plots.resize(plot);
+  }
+  window.addEventListener("resize", fit);
+  window.qcarExplorer = { state: state, draw: draw, values: values, fit: fit };
+  fit();
   draw();
 })();
 """

@@ -27,7 +27,7 @@ from matplotlib.patches import Patch  # noqa: E402
 from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter  # noqa: E402
 
 from qcar_fast import store  # noqa: E402
-from qcar_fast.analysis import DensityBins, GridArrays, main_effects, middle_level, unit  # noqa: E402
+from qcar_fast.analysis import DensityBins, GridArrays, log_spaced, main_effects, middle_level, unit  # noqa: E402
 from qcar_fast.model import PARAMETERS, ParameterError  # noqa: E402
 
 SURFACE_CMAP = "viridis"  # perceptually uniform, monotonic lightness
@@ -146,14 +146,6 @@ def _held_words(p: str, value: float, levels: np.ndarray | None) -> str:
     return text
 
 
-def _log_spaced(v: np.ndarray) -> bool:
-    """True for an axis of >= 3 positive levels spaced evenly in log, not in linear scale."""
-    v = np.sort(v)
-    if len(v) < 3 or v[0] <= 0:
-        return False
-    return bool(np.allclose(np.diff(np.log(v)), np.log(v[1] / v[0])) and not np.allclose(np.diff(v), v[1] - v[0]))
-
-
 def _slice(grid: GridArrays, column: str, x: str, y: str, at: Mapping[str, float]) -> np.ndarray:
     """``column`` over the levels of x (columns) and y (rows), the other swept parameters at ``at``."""
     index: list[int | slice] = []
@@ -208,7 +200,7 @@ def surface(grid: GridArrays, x: str, y: str, z: str, at: Mapping[str, float] | 
     values = _slice(grid, z, x, y, at)
     fig, ax = plt.subplots(figsize=(6.8, 5.6), layout="constrained")
     xs, ys = (np.sort(np.asarray(grid.levels[p], dtype=np.float64)) for p in (x, y))
-    logs = _log_spaced(xs), _log_spaced(ys)
+    logs = log_spaced(xs), log_spaced(ys)
     mesh = ax.pcolormesh(_edges(xs, logs[0]), _edges(ys, logs[1]), values, shading="flat", cmap=SURFACE_CMAP)
     if min(len(xs), len(ys)) >= 3 and np.isfinite(values).all() and np.ptp(values) > 0:
         lines = ax.contour(xs, ys, values, levels=8, colors="white", linewidths=0.7)

@@ -108,6 +108,34 @@ def test_page_is_self_contained(grid_file: Path, tmp_path: Path) -> None:
     assert not re.search(r"url\(\s*['\"]?https?://", page[page.index("<style>") : page.index("</style>")])
 
 
+@pytest.mark.parametrize("spelling", ["cdn", "CDN"])
+def test_plotly_cdn_page_is_small_and_links_plotly(grid_file: Path, tmp_path: Path, spelling: str) -> None:
+    """--plotly cdn: the same page without plotly.js inside (a 27-row grid: a few kB, not 4.8 MB),
+    loading the plotly.js version plotly.py bundles from plotly's CDN."""
+    from plotly.offline import get_plotlyjs_version
+
+    out = tmp_path / "c.html"
+    result = runner.invoke(app, ["explore", str(grid_file), "-o", str(out), "--plotly", spelling])
+    assert result.exit_code == 0, result.output
+    page = out.read_text()
+    assert out.stat().st_size < 100_000, out.stat().st_size
+    assert "kB;" in result.output  # the size said in kB, not '0.0 MB'
+    srcs = re.findall(r"<script[^>]*\ssrc\s*=\s*'([^']+)'", page)
+    assert srcs == [f"https://cdn.plot.ly/plotly-{get_plotlyjs_version()}.min.js"]
+    assert "plotly.js v" not in page and "Plotly.react" in page  # only our script is inline
+    assert "loaded over the network" in page
+    inline = tmp_path / "i.html"
+    assert runner.invoke(app, ["explore", str(grid_file), "-o", str(inline)]).exit_code == 0
+    assert inline.stat().st_size > 40 * out.stat().st_size  # the default stays self-contained
+
+
+def test_plotly_mode_refused_with_one_line(grid_file: Path, tmp_path: Path) -> None:
+    result = runner.invoke(app, ["explore", str(grid_file), "-o", str(tmp_path / "x.html"), "--plotly", "web"])
+    assert result.exit_code == 2
+    assert "inline" in result.output and "cdn" in result.output
+    assert not (tmp_path / "x.html").exists()
+
+
 def test_embedded_values_are_the_files_at_the_kept_levels(grid_file: Path, tmp_path: Path) -> None:
     out = tmp_path / "e.html"
     explore.write_explorer(grid_file, out, max_points=3)

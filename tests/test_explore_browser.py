@@ -99,6 +99,21 @@ def plotted(d) -> dict:
     )
 
 
+def legend(d) -> list[str]:
+    """The names the legend shows (traces drawn with a legend entry)."""
+    return d.execute_script(
+        "return document.getElementById('plot')._fullData.filter(t => t.visible === true && t.showlegend)"
+        ".map(t => t.name)"
+    )
+
+
+def axis_layout(d, axis: str) -> dict:
+    return d.execute_script(
+        f"const a = document.getElementById('plot')._fullLayout.{axis};"
+        "return {type: a.type, range: a.range, autorange: a.autorange}"
+    )
+
+
 def state(d) -> dict:
     return d.execute_script("return window.qcarExplorer.state")
 
@@ -134,7 +149,11 @@ def test_loads_without_console_errors_and_renders(driver) -> None:
     assert len(colours) > 200, len(colours)  # a heat map, contour lines, labels: a blank plot has a handful
     assert white < 0.7, white
     traces = plotted(driver)
-    assert [t["name"] for t in traces][1:] == ["body_acc_rms contours", "lift-off boundary (tire_load_ratio_peak = 1)"]
+    assert [t["name"] for t in traces][1:4] == [
+        "body_acc_rms contours",
+        "lift-off boundary (tire_load_ratio_peak = 1)",
+        "lift-off side",
+    ]
 
 
 def test_slider_plots_the_files_values_at_that_level(driver, lookup) -> None:
@@ -203,3 +222,80 @@ def test_hover_shows_values_with_units(driver) -> None:
     assert "k1 = " in text and "N/m" in text and "N*s/m" in text and "body_acc_rms = " in text and "m/s^2" in text
     assert "wheel" in text  # lifts off / stays on the ground
     assert [e for e in driver.get_log("browser") if e["level"] == "SEVERE"] == []
+
+
+def test_axes_span_exactly_the_swept_range(driver) -> None:
+    """The heat map ends at the first and last level of each axis: no half cell beyond them."""
+    for axis, name in (("xaxis", "k1"), ("yaxis", "b1")):
+        got = axis_layout(driver, axis)
+        lv = levels(driver)[name]
+        assert got["type"] == "linear" and got["autorange"] is False
+        np.testing.assert_allclose(got["range"], [lv[0], lv[-1]], rtol=1e-12)
+    assert lv[0] == 1000 and lv[-1] == 1800  # the swept range's ends are kept levels
+
+
+def test_legend_names_what_is_drawn_and_which_side_lifts_off(driver, lookup) -> None:
+    """A slice that crosses the boundary: the red line and the shaded side in the legend; a slice
+    in which nothing lifts off: no lift-off entry at all, and the status line says so."""
+    assert (state(driver)["x"], state(driver)["y"]) == ("k1", "b1")  # as the hover test left it
+    n = renders(driver)
+    Select(driver.find_element(By.ID, "yaxis")).select_by_value("step_height")
+    wait_renders(driver, n + 1)
+    names = legend(driver)
+    assert "lift-off boundary (tire_load_ratio_peak = 1)" in names
+    assert "wheel lifts off (shaded side, tire_load_ratio_peak >= 1)" in names
+    side = [t for t in plotted(driver) if t["name"] == "lift-off side"][0]
+    ratio = np.array(side["z"], dtype=float)
+    assert ratio.min() < 1 < ratio.max()
+    # nothing lifts off at the lowest step: k1 and b1 on the axes, step_height at 0.02 m
+    n = renders(driver)
+    Select(driver.find_element(By.ID, "yaxis")).select_by_value("b1")
+    wait_renders(driver, n + 1)
+    n = renders(driver)
+    driver.execute_script(
+        "const s = document.getElementById('slider-step_height'); s.value = 0; s.dispatchEvent(new Event('input'));"
+    )
+    wait_renders(driver, n + 1)
+    assert expected(driver, lookup, "tire_load_ratio_peak").max() < 1
+    assert [t for t in legend(driver) if "lift" in t] == []
+    assert "nothing shaded" in driver.find_element(By.ID, "status").text
+
+
+@pytest.fixture(scope="module")
+def log_page(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    path = tmp_path_factory.mktemp("log") / "log.parquet"
+    spec = GridSpec.from_strings({"k1": "10000:100000:5:log", "b1": "1000:1800:3"}, 3)
+    write_grid(spec, path, SolverConfig(t_end=0.5))
+    out = path.with_suffix(".html")
+    explore.write_explorer(path, out)
+    return out
+
+
+def test_log_spaced_levels_on_a_log_axis(driver, log_page: Path) -> None:
+    driver.get(log_page.as_uri())
+    wait_renders(driver, 1)
+    x, y = axis_layout(driver, "xaxis"), axis_layout(driver, "yaxis")
+    assert x["type"] == "log" and y["type"] == "linear"
+    np.testing.assert_allclose(x["range"], [4.0, 5.0], rtol=1e-12)  # log10 of 10000 and 100000
+    np.testing.assert_allclose(y["range"], [1000.0, 1800.0], rtol=1e-12)
+
+
+@pytest.mark.parametrize("size", [(800, 900), (1280, 1000)])
+def test_page_fits_the_window(driver, page: Path, size: tuple[int, int]) -> None:
+    """No sideways scrolling at 800 px; the whole plot, x-axis title included, above the fold."""
+    driver.set_window_size(*size)
+    try:
+        driver.get(page.as_uri())
+        wait_renders(driver, 1)
+        time.sleep(0.3)  # a resize after the first render
+        box = driver.execute_script(
+            "const t = document.querySelector('#plot .xtitle').getBoundingClientRect();"
+            "const p = document.getElementById('plot').getBoundingClientRect();"
+            "return {inner: [window.innerWidth, window.innerHeight], scroll: document.documentElement.scrollWidth,"
+            " title: t.bottom, plot: [p.right, p.bottom]}"
+        )
+        width, height = box["inner"]
+        assert box["scroll"] <= width, box
+        assert box["plot"][0] <= width and box["title"] <= height and box["plot"][1] <= height, box
+    finally:
+        driver.set_window_size(1200, 1100)
