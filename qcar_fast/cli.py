@@ -1071,7 +1071,7 @@ def plot_surface(
         number = plots.number
         moved = [f"{p}={number(wanted[p])} -> {number(chosen[p])}" for p in wanted if wanted[p] != chosen[p]]
         note = ("nearest grid level used: " + ", ".join(moved)) if moved else ""
-        fig = plots.surface(analysis.load_slice(file, x, y, [z, *lift], chosen), x, y, z, chosen, note)
+        fig = plots.surface(analysis.load_slice(file, x, y, [z, *lift], chosen), x, y, z, chosen, requested=wanted)
         _finish_plot(fig, path, force)
         if note:
             typer.echo(note)

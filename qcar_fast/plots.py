@@ -28,7 +28,8 @@ from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter  # noqa: 
 
 from qcar_fast import store  # noqa: E402
 from qcar_fast.analysis import DensityBins, GridArrays, log_spaced, main_effects, middle_level, unit  # noqa: E402
-from qcar_fast.model import PARAMETERS, ParameterError  # noqa: E402
+from qcar_fast.model import PARAMETERS, ROAD_AXES, ParameterError  # noqa: E402
+from qcar_fast.road import iso8608_class  # noqa: E402
 
 SURFACE_CMAP = "viridis"  # perceptually uniform, monotonic lightness
 FIG_DPI = 150  # PNG resolution
@@ -45,6 +46,17 @@ PRETTY = {
     "b1": "suspension damping b1",
     "b2": "tire damping b2",
     "step_height": "step height h",
+    # the road's other operating conditions and the laws' parameters (model.PARAMETERS)
+    "speed": "driving speed V",
+    "sine_freq": "sine road frequency f",
+    "sine_amplitude": "sine road amplitude A",
+    "bump_height": "bump height H",
+    "bump_length": "bump length L",
+    "road_delay": "bump arrival time t0",
+    "gd0": "road roughness Gd(n0)",
+    "rebound_ratio": "damper rebound ratio r",
+    "stop_gap": "bump-stop gap",
+    "stop_k": "bump-stop stiffness",
     "body_acc_peak": "peak body acceleration",
     "body_acc_rms": "RMS body acceleration",
     "susp_travel_peak": "peak suspension travel",
@@ -88,6 +100,11 @@ def number(value: float, digits: int = 6) -> str:
     return np.format_float_positional(value, precision=digits, unique=False, fractional=False, trim="-")
 
 
+def _unit_suffix(column: str) -> str:
+    """' kg' after a value of ``column``; nothing after a dimensionless one."""
+    return f" {unit(column)}" if unit(column) != "1" else ""
+
+
 def fixed_text(fixed: Mapping[str, float], digits: int = 6) -> str:
     """'mu = 40 kg, k2 = 170000 N/m, rebound_ratio = 1': names, values (``number`` with
     ``digits`` significant digits) and units, no unit after a dimensionless value."""
@@ -95,6 +112,27 @@ def fixed_text(fixed: Mapping[str, float], digits: int = 6) -> str:
 
 
 HELD_DIGITS = 4  # significant digits of a held level in a title (39.95 kg, not 39.9495 kg)
+OPERATING = frozenset(p for axes in ROAD_AXES.values() for p in axes)  # the road and speed: not design parameters
+
+
+def conditions_text(fixed: Mapping[str, float]) -> str:
+    """What a figure's reader needs of the fixed parameters: the operating conditions (the road,
+    'ISO 8608 class C road, speed = 20 m/s', 'step_height = 0.1 m') and the vehicle and law
+    parameters that differ from the paper's (``model.PARAMETERS`` defaults: ms = 255 kg, k2 =
+    170000 N/m, b2 = 0, symmetric damper, no bump stop are not listed)."""
+    parts = []
+    for p, v in fixed.items():
+        if p == "gd0" and iso8608_class(v):
+            parts.insert(0, f"ISO 8608 class {iso8608_class(v)} road")
+        elif p in OPERATING:
+            parts.append(fixed_text({p: v}, HELD_DIGITS))
+    design = [p for p, v in fixed.items() if p not in OPERATING and PARAMETERS[p].default != (float(v),)]
+    return ", ".join(parts + [fixed_text({p: fixed[p]}, HELD_DIGITS) for p in design])
+
+
+def operating_swept(swept: Sequence[str]) -> list[str]:
+    """The swept parameters that are operating conditions (road, speed), not design parameters."""
+    return [p for p in swept if p in OPERATING]
 
 
 def held_text(held: Mapping[str, float], levels: Mapping[str, np.ndarray] | None = None) -> str:
@@ -137,10 +175,13 @@ def centre_levels(levels: Mapping[str, np.ndarray]) -> dict[str, float]:
     return {p: middle_level(v) for p, v in levels.items()}
 
 
-def _held_words(p: str, value: float, levels: np.ndarray | None) -> str:
-    """'mu = 40 kg (middle of 3 levels)' when ``value`` is the middle level of ``levels``."""
+def _held_words(p: str, value: float, levels: np.ndarray | None, requested: float | None = None) -> str:
+    """'mu = 40 kg (middle of 3 levels)' when ``value`` is the middle level of ``levels``; 'mu =
+    39.74 kg (nearest level to 40 kg)' when it was snapped from ``requested``."""
     text = fixed_text({p: value}, HELD_DIGITS)
-    if levels is not None and len(levels) > 1 and value == centre_levels({p: levels})[p]:
+    if requested is not None and requested != value:
+        text += f" (nearest level to {number(requested, HELD_DIGITS)}{_unit_suffix(p)})"
+    elif levels is not None and len(levels) > 1 and value == centre_levels({p: levels})[p]:
         n = len(levels)
         text += f" (middle of {n} levels)" if n % 2 else f" (lower middle of {n} levels)"
     return text
@@ -162,14 +203,53 @@ def _slice(grid: GridArrays, column: str, x: str, y: str, at: Mapping[str, float
     return values[np.argsort(grid.levels[y], kind="stable")][:, np.argsort(grid.levels[x], kind="stable")]
 
 
-def _edges(v: np.ndarray, log: bool) -> np.ndarray:
-    """Cell edges around sorted levels ``v``: midway between neighbours (geometrically on a log
-    axis), the outer edges at the first and last level, so the cells cover exactly the swept range."""
-    mids = np.sqrt(v[1:] * v[:-1]) if log else 0.5 * (v[1:] + v[:-1])
-    return np.concatenate([[v[0]], mids, [v[-1]]])
+CONTOUR_LABEL_SIZE = 7  # [points] contour labels
+CONTOUR_LABEL_MIN_LENGTH = 0.12  # [axes fraction] a shorter piece of contour is not labelled (no room)
 
 
-def surface(grid: GridArrays, x: str, y: str, z: str, at: Mapping[str, float] | None = None, note: str = "") -> Figure:
+def _contour_labels(ax: plt.Axes, lines: object) -> list:
+    """One label per piece of contour line, placed at its point farthest inside the frame
+    (in axes fractions, so log axes too) and away from the labels placed before it; a label whose
+    box would still cross the frame or another label is removed.  Returns the labels kept."""
+    to_axes = ax.transData + ax.transAxes.inverted()
+    chosen: list[np.ndarray] = []
+    positions = []
+    segments = [seg for path in lines.get_paths() for seg in path.to_polygons(closed_only=False) if len(seg) > 1]
+    for data in segments:  # each piece of each level: a level may cross the slice more than once
+        frac = to_axes.transform(data)
+        if np.sum(np.hypot(*np.diff(frac, axis=0).T)) < CONTOUR_LABEL_MIN_LENGTH:
+            continue
+        inside = np.min(np.column_stack([frac, 1 - frac]), axis=1)  # distance to the nearest edge of the frame
+        apart = np.min([np.hypot(*(frac - c).T) for c in chosen], axis=0) if chosen else np.ones(len(frac))
+        k = int(np.argmax(np.minimum(inside, 0.5 * apart)))
+        chosen.append(frac[k])
+        positions.append(tuple(data[k]))
+    if not positions:
+        return []
+    texts = ax.clabel(lines, fontsize=CONTOUR_LABEL_SIZE, fmt=lambda v: number(v, 3), manual=positions, inline=True)
+    ax.figure.canvas.draw()
+    renderer = ax.figure.canvas.get_renderer()
+    frame = ax.get_window_extent(renderer)
+    kept = []
+    for t in list(texts):
+        box = t.get_window_extent(renderer).padded(2.0)  # [px] clear of the frame, not touching it
+        inside = frame.x0 <= box.x0 and box.x1 <= frame.x1 and frame.y0 <= box.y0 and box.y1 <= frame.y1
+        if inside and not any(box.overlaps(k.get_window_extent(renderer)) for k in kept):
+            kept.append(t)
+        else:
+            t.remove()
+    return kept
+
+
+def surface(
+    grid: GridArrays,
+    x: str,
+    y: str,
+    z: str,
+    at: Mapping[str, float] | None = None,
+    note: str = "",
+    requested: Mapping[str, float] | None = None,
+) -> Figure:
     """Heat map with contour lines of metric z over parameters x and y, the other swept
     parameters held at grid levels.
 
@@ -188,7 +268,15 @@ def surface(grid: GridArrays, x: str, y: str, z: str, at: Mapping[str, float] | 
         Level of each other swept parameter (already a grid level, e.g. ``analysis.nearest_levels``);
         a parameter not given is held at its middle level (``centre_levels``).
     note : str
-        A line added to the subtitle (e.g. which requested values were snapped to grid levels).
+        A line added to the subtitle.
+    requested : mapping, optional
+        The values asked for before they were snapped to the levels in ``at``: the subtitle says
+        'mu = 39.74 kg (nearest level to 40 kg)', once.
+
+    The colour is the metric at the grid's points, interpolated between them (Gouraud shading),
+    so that the map covers exactly the swept range with no half cells at its edges; every
+    contour level carries one label inside the frame (``_contour_labels``).  The subtitle names
+    the held levels, the operating conditions and what differs from the paper (``conditions_text``).
     """
     for name in (x, y):
         if name not in grid.swept:
@@ -201,10 +289,10 @@ def surface(grid: GridArrays, x: str, y: str, z: str, at: Mapping[str, float] | 
     fig, ax = plt.subplots(figsize=(6.8, 5.6), layout="constrained")
     xs, ys = (np.sort(np.asarray(grid.levels[p], dtype=np.float64)) for p in (x, y))
     logs = log_spaced(xs), log_spaced(ys)
-    mesh = ax.pcolormesh(_edges(xs, logs[0]), _edges(ys, logs[1]), values, shading="flat", cmap=SURFACE_CMAP)
+    mesh = ax.pcolormesh(xs, ys, values, shading="gouraud", cmap=SURFACE_CMAP)  # values at the grid points
+    lines = None
     if min(len(xs), len(ys)) >= 3 and np.isfinite(values).all() and np.ptp(values) > 0:
         lines = ax.contour(xs, ys, values, levels=8, colors="white", linewidths=0.7)
-        ax.clabel(lines, fontsize=7, fmt=lambda v: number(v, 3))
     notes = [note] if note else []
     handles = []
     if LIFT_METRIC in grid.metrics:
@@ -244,49 +332,56 @@ def surface(grid: GridArrays, x: str, y: str, z: str, at: Mapping[str, float] | 
             axis.set_major_formatter(FuncFormatter(lambda v, _: number(v, 3)))
             axis.set_minor_formatter(NullFormatter())
         set_lim(float(levels[0]), float(levels[-1]))  # the swept range: no padding beyond the data
-    held = [_held_words(p, at[p], held_levels[p]) for p in held_levels]
-    held += [fixed_text({p: v}) for p, v in grid.fixed.items()]
-    subtitle = _wrap(", ".join(held), SUBTITLE_WIDTH) if held else ""
+    requested = requested or {}
+    held = [_held_words(p, at[p], held_levels[p], requested.get(p)) for p in held_levels]
+    conditions = conditions_text(grid.fixed)
+    said = [*held, conditions] if conditions else held
+    subtitle = _wrap(", ".join(said), SUBTITLE_WIDTH) if said else ""
     lines_ = [subtitle, *(_wrap(n, SUBTITLE_WIDTH) for n in notes)]
     fig.suptitle(f"{PRETTY.get(z, z)} over {x} and {y}", fontsize=10)
     ax.set_title("\n".join(t for t in lines_ if t), fontsize=7.5)
     if handles:
         fig.legend(handles=handles, loc="outside lower center", ncol=len(handles), fontsize=7.5, frameon=False)
+    if lines is not None:  # labels last: in the final layout
+        _contour_labels(ax, lines)
     return fig
+
+
+EFFECT_MARKER_LEVELS = 12  # a curve of at most this many levels marks them; a finer one is a plain line
 
 
 def effects(grid: GridArrays, metrics: Sequence[str]) -> Figure:
     """Main-effect curves: one panel per metric, one curve per swept parameter, against the
-    parameter relative to its grid centre (dimensionless, so the curves share an axis)."""
+    parameter relative to its default level (``analysis.middle_level``, the lower middle for an
+    even count, as every other figure holds it), so that the curves share a dimensionless axis.
+    Levels are marked on coarse grids only; one legend for the figure, under the panels; the
+    title lists the operating conditions and what differs from the paper (``conditions_text``)."""
     n = len(metrics)
     cols = 2 if n == 4 else min(n, 3)
     rows = -(-n // cols)
-    fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.3 * rows), squeeze=False)
+    fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.1 * rows + 0.9), squeeze=False, layout="constrained")
     for ax, m in zip(axes.flat, metrics, strict=False):
         curves = main_effects(grid.metrics[m])
         for i, (p, curve) in enumerate(zip(grid.swept, curves, strict=True)):
-            levels = grid.levels[p]
-            centre = levels[len(levels) // 2]
-            ax.plot(
-                levels / centre,
-                curve,
-                LINESTYLES[i % len(LINESTYLES)],
-                marker="o",
-                markersize=3,
-                label=f"{p} (centre {centre:g} {unit(p)})",
-            )
-        ax.set_xlabel("parameter / its grid centre [-]")
+            levels = np.asarray(grid.levels[p], dtype=np.float64)
+            centre = middle_level(levels)
+            marker = "o" if len(levels) <= EFFECT_MARKER_LEVELS else None
+            ax.plot(levels / centre, curve, LINESTYLES[i % len(LINESTYLES)], marker=marker, markersize=3.5,
+                    color=f"C{i}", label=f"{p} / {number(centre, HELD_DIGITS)}{_unit_suffix(p)}")  # fmt: skip
+        ax.set_xlabel("parameter / its default level [-]")
         ax.set_ylabel(label(m))
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=7)
     for ax in list(axes.flat)[n:]:
         ax.set_visible(False)
+    handles, names = axes.flat[0].get_legend_handles_labels()
+    fig.legend(handles, names, loc="outside lower center", ncols=min(len(names), 4), fontsize=8, frameon=False,
+               title="each parameter divided by its default level (the middle one; the lower middle for an even count)",
+               title_fontsize=7.5)  # fmt: skip
+    held = conditions_text(grid.fixed)
     fig.suptitle(
-        "Main effects: mean of each metric at each level of one parameter"
-        + (f"\n(fixed: {fixed_text(grid.fixed)})" if grid.fixed else ""),
+        "Main effects: mean of each metric at each level of one parameter" + (f"\n({held})" if held else ""),
         fontsize=10,
     )
-    fig.tight_layout()
     return fig
 
 

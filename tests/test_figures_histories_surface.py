@@ -156,6 +156,45 @@ def test_surface_axes_span_exactly_the_swept_range(crossing: Path) -> None:
     plt.close(fig)
 
 
+def test_surface_cells_cover_the_swept_range_and_every_contour_is_labelled_inside(crossing: Path) -> None:
+    """The colour is given at the grid's points (Gouraud shading: no half-width cells at the edges);
+    each contour piece long enough for a label carries one, every label inside the frame and apart."""
+    grid = analysis.load_grid(crossing)
+    fig = plots.surface(grid, "k1", "b1", "body_acc_rms", {"mu": 35.0})
+    ax = fig.axes[0]
+    mesh = ax.collections[0]
+    assert mesh._shading == "gouraud"  # values at the points, interpolated between them
+    coords = mesh.get_coordinates()
+    np.testing.assert_array_equal(coords[0, :, 0], np.sort(grid.levels["k1"]))
+    np.testing.assert_array_equal(coords[:, 0, 1], np.sort(grid.levels["b1"]))
+    fig.canvas.draw()
+    r = fig.canvas.get_renderer()
+    frame = ax.get_window_extent(r)
+    labels = [t for t in ax.texts if t.get_visible()]
+    assert len(labels) >= 3
+    boxes = [t.get_window_extent(r) for t in labels]
+    for box in boxes:
+        assert frame.x0 <= box.x0 and box.x1 <= frame.x1 and frame.y0 <= box.y0 and box.y1 <= frame.y1
+    assert not any(a.overlaps(b) for i, a in enumerate(boxes) for b in boxes[i + 1 :])
+    (lines,) = [c for c in ax.collections if hasattr(c, "levels") and c.get_gid() is None]
+    values = {t.get_text() for t in labels}
+    long_levels = {plots.number(v, 3) for v, p in zip(lines.levels, lines.get_paths(), strict=True)
+                   if len(p.vertices) > 1 and np.ptp(p.vertices[:, 0]) > 0.3 * 8000}  # fmt: skip
+    assert long_levels <= values, (long_levels, values)
+    plt.close(fig)
+
+
+def test_surface_axis_labels_name_road_parameters(tmp_path: Path) -> None:
+    path = tmp_path / "sine.parquet"
+    spec = GridSpec.from_strings({"sine_freq": "0.5:5:4", "k1": "16000:24000:3"}, 3, Physics(road="sine"))
+    write_grid(spec, path, SolverConfig(t_end=0.5))
+    fig = plots.surface(analysis.load_grid(path), "sine_freq", "k1", "body_acc_rms")
+    assert fig.axes[0].get_xlabel() == "sine road frequency f [Hz]"
+    assert "sine_amplitude = 0.01 m" in fig.axes[0].get_title()  # the operating condition, always said
+    assert "k2 = " not in fig.axes[0].get_title()
+    plt.close(fig)
+
+
 def test_lift_off_contour_where_the_load_ratio_crosses_one(crossing: Path) -> None:
     grid = analysis.load_grid(crossing)
     mu = float(grid.levels["mu"][2])
@@ -247,7 +286,8 @@ def test_plot_surface_command_reads_the_ratio_and_defaults_to_a_level(
     assert result.exit_code == 0 and "mu=39 -> 38.3333" in result.output
     (t0, n0), (t1, n1) = seen
     assert "mu = 38.33 kg (lower middle of 4 levels)" in t0 and n0 == 1
-    assert "nearest grid level used: mu=39 -> 38.3333" in t1 and n1 == 1
+    assert "mu = 38.33 kg (nearest level to 39 kg)" in t1 and n1 == 1
+    assert "38.3333" not in t1 and t1.count("38.33") == 1  # the snapped level said once, in 4 digits
 
 
 # ---------------------------------------------------------------- report.md

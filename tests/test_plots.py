@@ -33,7 +33,8 @@ def test_surface_labels_units_and_fixed_levels(grid: analysis.GridArrays, tmp_pa
     assert ax.get_xlabel() == "suspension stiffness k1 [N/m]"
     assert ax.get_ylabel() == "suspension damping b1 [N*s/m]"
     assert fig.axes[1].get_ylabel() == "RMS body acceleration [m/s^2]"
-    assert "mu = 40 kg" in ax.get_title() and "ms = 255 kg" in ax.get_title()
+    assert "mu = 40 kg" in ax.get_title() and "step_height = 0.1 m" in ax.get_title()
+    assert "ms = " not in ax.get_title() and "stop_k" not in ax.get_title()  # the paper's values are not listed
     # the colour mesh holds the slice at mu = 40: rows follow b1, columns k1
     mesh = ax.collections[0].get_array().reshape(5, 4)
     np.testing.assert_array_equal(mesh, grid.metrics["body_acc_rms"][1].T)
@@ -67,6 +68,46 @@ def test_effects_one_panel_per_metric(grid: analysis.GridArrays) -> None:
         "settling time (2 %) [s]",
     ]
     assert all(len(ax.lines) == 3 for ax in visible)  # one curve per swept parameter
+    plt.close(fig)
+
+
+def _boxes_apart(fig, texts) -> None:
+    """Each text's bounding box inside the figure and clear of every other."""
+    fig.canvas.draw()
+    r = fig.canvas.get_renderer()
+    boxes = [(t.get_text(), t.get_window_extent(r)) for t in texts if t.get_visible() and t.get_text()]
+    for name, box in boxes:
+        assert box.x0 >= 0 and box.y0 >= 0 and box.x1 <= fig.bbox.width and box.y1 <= fig.bbox.height, name
+    for i, (a, box_a) in enumerate(boxes):
+        for b, box_b in boxes[i + 1 :]:
+            assert not box_a.overlaps(box_b), (a, b)
+
+
+def test_effects_one_legend_the_default_level_and_labels_clear_of_the_title(grid: analysis.GridArrays) -> None:
+    """Curves are divided by the level every figure holds (analysis.middle_level: k1 has 4 levels,
+    the lower middle 18666.67 N/m); one legend for the figure; y labels clear of the title."""
+    fig = plots.effects(grid, ["body_acc_rms", "tire_defl_rms", "susp_travel_peak", "tire_load_ratio_peak",
+                               "body_acc_peak", "tire_rebound_peak"])  # fmt: skip
+    assert len(fig.legends) == 1 and not any(ax.get_legend() for ax in fig.axes)
+    names = [t.get_text() for t in fig.legends[0].get_texts()]
+    assert names == ["mu / 40 kg", "k1 / 18670 N/m", "b1 / 1400 N*s/m"]
+    k1 = fig.axes[0].lines[1]
+    np.testing.assert_allclose(k1.get_xdata(), np.sort(grid.levels["k1"]) / np.sort(grid.levels["k1"])[1])
+    assert k1.get_marker() == "o"  # 4 levels: marked
+    assert "stop_k" not in fig._suptitle.get_text()  # paper defaults are not listed
+    _boxes_apart(fig, [fig._suptitle, *(ax.yaxis.label for ax in fig.axes), *(ax.xaxis.label for ax in fig.axes)])
+    plt.close(fig)
+
+
+def test_effects_of_a_fine_grid_are_lines_without_markers() -> None:
+    levels = {"k1": np.linspace(16000, 24000, 100), "b1": np.linspace(1000, 1800, 3)}
+    z = np.add.outer(levels["k1"] / 1e4, levels["b1"] / 1e3)
+    fine = analysis.GridArrays(("k1", "b1"), levels, {"speed": 20.0, "gd0": 256e-6}, {"body_acc_rms": z})
+    fig = plots.effects(fine, ["body_acc_rms"])
+    k1, b1 = fig.axes[0].lines
+    assert k1.get_marker() in ("None", None, "") and b1.get_marker() == "o"
+    assert k1.get_xdata()[49] == 1.0  # divided by the lower middle of 100 levels
+    assert "ISO 8608 class C road, speed = 20 m/s" in fig._suptitle.get_text()
     plt.close(fig)
 
 
