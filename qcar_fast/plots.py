@@ -749,11 +749,16 @@ HISTORY_PANELS = (
     ("tire_defl", "tire deflection x2 - w (< 0: compressed)", "m"),
     ("susp_travel", "suspension travel x1 - x2", "m"),
     ("x1", "body displacement x1", "m"),
+    ("x2", "wheel displacement x2", "m"),
 )
+ROAD_PANELS = ("x1", "x2")  # the panels that show the road w under the displacement
 HISTORY_ZOOM = 0.5  # [s] of the zoomed row after the road's last change (a step: the first 0.5 s)
 HISTORY_ZOOM_MAX = 0.6  # zoom only if the zoomed window is at most this fraction of the run
+HISTORY_ZOOM_ROUND = 0.05  # [s] the zoomed window's ends are rounded to this (0 to 0.55 s, not 0 to 0.563 s)
 HISTORY_CMAP = "viridis"  # runs of one parameter swept in order: dark (lowest) to light (highest)
-HISTORY_CMAP_TOP = 0.85  # top of the map used, so the highest value is not pale yellow on white
+HISTORY_CMAP_TOP = 0.58  # top of the map used: every line at least 3:1 contrast on white (WCAG), none pale
+HISTORY_LINE_WIDTH = 1.3  # [points]
+HISTORY_LABEL_SIZE = 9  # [points] panel y labels
 HISTORY_COLOURBAR_RUNS = 7  # from this many ordered runs a colour bar replaces their legend entries
 HISTORY_CYCLE = ("C0", "C1", "C2", "C4", "C5", "C6", "C7", "C8", "C9")  # the default cycle without red (lift-off)
 LIFT_LABELS = {
@@ -778,8 +783,11 @@ def _zoom_window(t: np.ndarray, runs: Sequence[Mapping[str, np.ndarray]]) -> tup
     changes = [c for c in changes if c.size]
     first = min(int(c[0]) for c in changes) if changes else 0
     last = max(int(c[-1]) + 1 for c in changes) if changes else 0
-    lo = max(float(t[0]), float(t[first]) - 0.1 * HISTORY_ZOOM)
-    hi = float(t[last]) + HISTORY_ZOOM
+    step = HISTORY_ZOOM_ROUND
+    lo = max(float(t[0]), np.floor((float(t[first]) - 0.1 * HISTORY_ZOOM) / step) * step)
+    hi = max(np.round((float(t[last]) + HISTORY_ZOOM) / step) * step, float(t[last]) + 0.5 * HISTORY_ZOOM)
+    hi = float(np.round(hi, 9))  # 0.55, not 0.5500000000000000444
+    lo = float(np.round(lo, 9))
     span = float(t[-1] - t[0])
     return (lo, hi) if span > 0 and hi - lo <= HISTORY_ZOOM_MAX * span else None
 
@@ -820,13 +828,17 @@ def histories(
     Returns
     -------
     Figure
-        For a road that changes once (a step, a bump) two rows: the window where the runs differ
-        (``_zoom_window``) on top, the whole run below; otherwise one row of four panels' 2x2.
+        One panel per ``HISTORY_PANELS`` entry (body acceleration, tire deflection, suspension
+        travel, body and wheel displacement with the road under them).  For a road that changes
+        once (a step, a bump) two rows: the window where the runs differ (``_zoom_window``, its ends
+        rounded to ``HISTORY_ZOOM_ROUND``) on top, the whole run below; otherwise the five panels in
+        a 2x3 grid.
         Intervals where a wheel is off the ground (F <= 0; with the linear tire, where the
         model says it would be) are shaded in every panel with one legend entry; the body panel
         shows the road w; one legend for the figure.  Runs of one parameter swept in order are
-        drawn in value order on a sequential colour map (a colour bar from
-        ``HISTORY_COLOURBAR_RUNS`` runs on), others in the default colour cycle.
+        drawn in value order on the dark part of a sequential colour map (each line at least 3:1
+        contrast on white; a colour bar from ``HISTORY_COLOURBAR_RUNS`` runs on), others in the
+        default colour cycle.
     """
     param = _swept_in_order(runs) if len(runs) > 1 else None
     order = sorted(range(len(runs)), key=lambda i: float(runs[i][param])) if param else list(range(len(runs)))
@@ -838,24 +850,27 @@ def histories(
         colours = [HISTORY_CYCLE[i % len(HISTORY_CYCLE)] for i in range(len(runs))]
     with_bar = param is not None and len(runs) >= HISTORY_COLOURBAR_RUNS
     zoom = _zoom_window(t, runs)
+    n_panels = len(HISTORY_PANELS)
     if zoom:
         fig, grid_axes = plt.subplots(
-            2, 4, figsize=(15, 7.2), height_ratios=(2.2, 1.0), sharex="row", layout="constrained"
+            2, n_panels, figsize=(3.6 * n_panels, 7.4), height_ratios=(2.2, 1.0), sharex="row", layout="constrained"
         )
-        rows = [grid_axes[0], grid_axes[1]]
+        rows = [list(grid_axes[0]), list(grid_axes[1])]
     else:
-        fig, grid_axes = plt.subplots(2, 2, figsize=(10, 7.0), sharex=True, layout="constrained")
-        rows = [list(grid_axes.flat)]
+        fig, grid_axes = plt.subplots(2, 3, figsize=(13, 7.0), sharex=True, layout="constrained")
+        for ax in grid_axes.flat[n_panels:]:
+            fig.delaxes(ax)
+        rows = [list(grid_axes.flat)[:n_panels]]
     for r, row in enumerate(rows):
         for ax, (key, name, u) in zip(row, HISTORY_PANELS, strict=True):
             for j, i in enumerate(order):
-                ax.plot(t, runs[i][key], "-" if with_bar else LINESTYLES[j % len(LINESTYLES)], color=colours[j], lw=1.0,
-                        label=None if with_bar else labels[i])  # fmt: skip
-            ax.set_ylabel(f"{name} [{u}]" if r == 0 else f"[{u}]", fontsize=8 if r == 0 else 7)
+                ax.plot(t, runs[i][key], "-" if with_bar else LINESTYLES[j % len(LINESTYLES)], color=colours[j],
+                        lw=HISTORY_LINE_WIDTH, label=None if with_bar else labels[i])  # fmt: skip
+            ax.set_ylabel(f"{name} [{u}]" if r == 0 else f"[{u}]", fontsize=HISTORY_LABEL_SIZE)
             ax.grid(alpha=0.3)
             if r == 1:
-                ax.set_title(f"{name.split(' (')[0]}: whole run", fontsize=7.5)
-            if key == "x1":
+                ax.set_title(f"{name.split(' (')[0]}: whole run", fontsize=8.5)
+            if key in ROAD_PANELS:
                 ws = [np.asarray(runs[i]["w"]) for i in order if "w" in runs[i]]
                 distinct = [w for k, w in enumerate(ws) if not any(np.array_equal(w, v) for v in ws[:k])]
                 for k, w in enumerate(distinct):  # the road under the body, once per distinct road
@@ -866,8 +881,9 @@ def histories(
                 _fit_y(ax, t, zoom)
         else:
             row[0].set_xlim(float(t[0]), float(t[-1]))  # the whole run, no margin beyond it
-        for ax in row[-2:] if not zoom else row:
-            ax.set_xlabel(f"time t [s], zoom: {zoom[0]:.3g} to {zoom[1]:.3g} s" if zoom and not r else "time t [s]")
+        for ax in row:
+            window = f"time t [s], zoom: {number(zoom[0], 3)} to {number(zoom[1], 3)} s" if zoom and not r else ""
+            ax.set_xlabel(window or "time t [s]")
     flags = [
         np.asarray(run["airborne"], dtype=bool) if "airborne" in run else np.asarray(run["tire_force"]) <= 0
         for run in runs

@@ -69,12 +69,14 @@ def test_histories_one_figure_legend_and_one_shading_entry(step_runs) -> None:
 def test_histories_zoom_on_the_step_and_the_whole_run_below(step_runs) -> None:
     t, runs = step_runs
     fig = plots.histories(t, runs, ["a", "b", "c"], "title")
-    top, bottom = fig.axes[:4], fig.axes[4:8]
+    n = len(plots.HISTORY_PANELS)
+    top, bottom = fig.axes[:n], fig.axes[n : 2 * n]
     assert all(ax.get_xlim() == (0.0, plots.HISTORY_ZOOM) for ax in top)
     assert all(ax.get_xlim() == (0.0, 1.5) for ax in bottom)
     inside = t <= plots.HISTORY_ZOOM
     for ax, (key, _, _) in zip(top, plots.HISTORY_PANELS, strict=True):
-        data = np.concatenate([r[key][inside] for r in runs] + ([r["w"][inside] for r in runs] if key == "x1" else []))
+        road = [r["w"][inside] for r in runs] if key in plots.ROAD_PANELS else []
+        data = np.concatenate([r[key][inside] for r in runs] + road)
         lo, hi = ax.get_ylim()
         span = data.max() - data.min()
         assert lo <= data.min() and hi >= data.max()  # the zoomed data fit ...
@@ -93,6 +95,42 @@ def test_histories_one_swept_parameter_on_a_sequential_map(step_runs) -> None:
         want = cmap(plots.HISTORY_CMAP_TOP * frac)
         np.testing.assert_allclose(plt.matplotlib.colors.to_rgba(line.get_color()), want, atol=0.01)
     np.testing.assert_array_equal(lines[0].get_ydata(), runs[1]["body_acc"])  # 16000 is the second run
+    plt.close(fig)
+
+
+def _contrast_on_white(colour) -> float:
+    """WCAG 2 contrast ratio of a colour against white."""
+    c = np.asarray(plt.matplotlib.colors.to_rgb(colour))
+    c = np.where(c <= 0.03928, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
+    return 1.05 / (0.2126 * c[0] + 0.7152 * c[1] + 0.0722 * c[2] + 0.05)
+
+
+def test_histories_every_run_visible_labels_readable_and_the_wheel_plotted(step_runs) -> None:
+    """Three runs of one parameter: each line at least 3:1 on white (the third was pale green);
+    y labels at 9 pt inside the figure and apart; the wheel displacement x2 has its panel in both
+    rows, with the road under it; the zoom window's ends are round numbers."""
+    t, runs = step_runs
+    fig = plots.histories(t, runs, [f"k1 = {r['k1']:g}" for r in runs], "title")
+    n = len(plots.HISTORY_PANELS)
+    assert all(_contrast_on_white(line.get_color()) >= 3.0 for line in fig.axes[0].lines)
+    wheel = [ax for ax in fig.axes if "wheel displacement x2" in ax.get_ylabel() + ax.get_title()]
+    assert len(wheel) == 2
+    np.testing.assert_array_equal(wheel[0].lines[0].get_ydata(), runs[1]["x2"])  # k1 = 16000 first
+    assert "road w" in [line.get_label() for line in wheel[0].lines]
+    fig.canvas.draw()
+    r = fig.canvas.get_renderer()
+    labels = [ax.yaxis.label for ax in fig.axes[: 2 * n]]
+    assert all(label.get_fontsize() >= 9 for label in labels)
+    boxes = [label.get_window_extent(r) for label in labels]
+    assert all(b.x0 >= 0 and b.y0 >= 0 and b.x1 <= fig.bbox.width and b.y1 <= fig.bbox.height for b in boxes)
+    assert not any(a.overlaps(b) for i, a in enumerate(boxes) for b in boxes[i + 1 :])
+    assert fig.axes[0].get_xlabel() == "time t [s], zoom: 0 to 0.5 s"
+    plt.close(fig)
+    spec = GridSpec.from_strings({"k1": "20000", "b1": "1400", "mu": "40"}, 3, Physics(road="bump"))
+    t, runs = simulate(spec, SolverConfig(t_end=2.0))  # a 0.5 m bump at 10 m/s: the road changes until 0.05 s
+    fig = plots.histories(t, runs, ["run"], "title")
+    lo, hi = fig.axes[0].get_xlim()
+    assert (lo, hi) == (0.0, 0.55) and fig.axes[0].get_xlabel() == "time t [s], zoom: 0 to 0.55 s"
     plt.close(fig)
 
 
@@ -120,7 +158,7 @@ def test_histories_no_zoom_on_a_road_that_keeps_changing() -> None:
     spec = GridSpec.from_strings({"k1": "20000", "b1": "1400", "mu": "40"}, 3, Physics(road="sine"))
     t, runs = simulate(spec, SolverConfig(t_end=2.0))
     fig = plots.histories(t, runs, ["run"], "title")
-    assert len(fig.axes) == 4 and all(ax.get_xlim() == (0.0, 2.0) for ax in fig.axes)
+    assert len(fig.axes) == 5 and all(ax.get_xlim() == (0.0, 2.0) for ax in fig.axes)
     plt.close(fig)
 
 
@@ -399,5 +437,5 @@ def test_simulate_plot_command_names_the_tire(tmp_path: Path, monkeypatch: pytes
     result = CliRunner().invoke(app, [*args, "--plot", str(tmp_path / "b.png")])
     assert result.exit_code == 0, result.output
     ((names, n_legends, n_axes),) = seen
-    assert n_legends == 1 and n_axes == 8  # a bump changes the road once: zoomed row and whole run
+    assert n_legends == 1 and n_axes == 2 * len(plots.HISTORY_PANELS)  # a bump changes the road once: zoom, whole run
     assert plots.LIFT_LABELS["contact"] in names and "road w" in names
