@@ -946,8 +946,9 @@ def transmissibility(
     title: str,
 ) -> Figure:
     """Bode magnitudes per road displacement of several combinations overlaid (linear model),
-    one panel per quantity, log frequency; the ISO 2631-1 Wk weighting |Wk(f)| on a second
-    axis of the body-acceleration panel.
+    one panel per quantity, log frequency and log magnitude; the ISO 2631-1 Wk weighting
+    |Wk(f)| in its own panel below, on a linear scale (a second, linear axis in the log
+    body-acceleration panel left a wide empty band), so each axis has one scale.
 
     Parameters
     ----------
@@ -959,22 +960,24 @@ def transmissibility(
     wk : ndarray, shape (n,)
         |Wk(f)| [-] (``iso2631.wk_magnitude``).
     """
-    fig, axes = plt.subplots(3, 1, figsize=(7.5, 8.4), sharex=True)
-    for ax, (key, name, u) in zip(axes, TRANSMISSIBILITY_PANELS, strict=True):
+    n = len(TRANSMISSIBILITY_PANELS)
+    fig, axes = plt.subplots(n + 1, 1, figsize=(7.5, 9.4), sharex=True, height_ratios=(*([1.0] * n), 0.55),
+                             layout="constrained")  # fmt: skip
+    for ax, (key, name, u) in zip(axes, TRANSMISSIBILITY_PANELS, strict=False):
         for i, (curve, lab) in enumerate(zip(curves, labels, strict=True)):
             ax.loglog(f, np.abs(curve[key]), LINESTYLES[i % len(LINESTYLES)], linewidth=1.2, label=lab)
         ax.set_ylabel(f"{name} [{u}]", fontsize=8)
         ax.grid(alpha=0.3, which="both")
-    weight_ax = axes[0].twinx()
-    weight_ax.semilogx(f, wk, color="0.45", linewidth=1.0, linestyle=(0, (1, 1)), label="ISO 2631-1 Wk (right axis)")
+    weight_ax = axes[-1]
+    weight_ax.semilogx(f, wk, color="0.3", linewidth=1.2, label="ISO 2631-1 Wk (bottom panel)")
     weight_ax.set_ylabel("weighting |Wk(f)| [-]", fontsize=8)
     weight_ax.set_ylim(0.0, 1.2)
-    axes[-1].set_xlabel("frequency f [Hz]")
+    weight_ax.set_xlim(float(f[0]), float(f[-1]))
+    weight_ax.grid(alpha=0.3, which="both")
+    weight_ax.set_xlabel("frequency f [Hz]")
     handles, names = axes[0].get_legend_handles_labels()
-    h2, n2 = weight_ax.get_legend_handles_labels()
-    fig.legend(handles + h2, names + n2, loc="lower center", ncol=2, fontsize=7, frameon=False)
+    fig.legend(handles, names, loc="outside lower center", ncol=2, fontsize=7, frameon=False)
     fig.suptitle(title, fontsize=10)
-    fig.tight_layout(rect=(0, 0.08, 1, 1))
     return fig
 
 

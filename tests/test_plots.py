@@ -186,3 +186,20 @@ def test_carpet_draws_lines_of_constant_a_and_b() -> None:
     assert {t.get_text() for t in ax.texts} == {"k1 = 1", "2", "3", "b1 = 10", "20"}  # the first names it
     assert ax.get_xlabel().endswith("[m/s^2]")
     plt.close(fig)
+
+
+def test_transmissibility_wk_in_its_own_linear_panel() -> None:
+    """One scale per axis: the three log-log transmissibility panels and, below them, |Wk| on a
+    linear axis of its own (no twin axis in the log body-acceleration panel)."""
+    f = np.logspace(-1, 2, 50)
+    curves = [{key: f * (i + 1) for key, _, _ in plots.TRANSMISSIBILITY_PANELS} for i in range(2)]
+    fig = plots.transmissibility(f, curves, ["a", "b"], np.linspace(0.1, 1.0, 50), "title")
+    axes = fig.axes
+    assert len(axes) == len(plots.TRANSMISSIBILITY_PANELS) + 1
+    positions = [tuple(np.round(ax.get_position().bounds, 6)) for ax in axes]
+    assert len(set(positions)) == len(axes)  # no two axes drawn in the same panel
+    assert [ax.get_yscale() for ax in axes] == ["log", "log", "log", "linear"]
+    assert all(ax.get_xscale() == "log" for ax in axes)
+    assert axes[-1].get_ylabel() == "weighting |Wk(f)| [-]" and axes[-1].get_ylim() == (0.0, 1.2)
+    assert len(fig.legends) == 1 and [t.get_text() for t in fig.legends[0].get_texts()] == ["a", "b"]
+    plt.close(fig)
