@@ -27,9 +27,9 @@ import shutil
 import tempfile
 import threading
 import time
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -38,7 +38,7 @@ import pyarrow as pa
 
 from qcar_fast import store, untrusted
 from qcar_fast.metrics import FREQUENCY_METRICS, ISO2631, METRIC_NAMES, METRICS
-from qcar_fast.model import PARAMETERS, ParameterError
+from qcar_fast.model import PARAMETERS, ROAD_AXES, ParameterError
 
 # Metrics that sensitivity analysis covers: continuous ones (lifts_off is a flag).
 # continuous metrics of grid files and of frequency files (the flag lifts_off is not one)
@@ -1401,6 +1401,60 @@ def conflict_points(path: str | Path, x: str, y: str) -> ConflictPoints:
         front=pareto_mask(xs, ys),
         lifts_off=store.read_column(path, "lifts_off") if has_lifts else None,
     )
+
+
+OPERATING = frozenset(p for axes in ROAD_AXES.values() for p in axes)  # road and speed: conditions, not design
+MAX_OPERATING_FRONTS = 6  # plot pareto draws one front per operating level up to this many levels
+
+
+def operating_swept(names: Iterable[str]) -> list[str]:
+    """The swept parameters among ``names`` that are operating conditions (the road's axes,
+    ``model.ROAD_AXES``: step or bump height, speed, sine frequency, road roughness), not design
+    parameters: a Pareto front is a choice over design parameters at one operating level."""
+    return [p for p in names if p in OPERATING]
+
+
+def at_operating_level(points: ConflictPoints, at: Mapping[str, float]) -> ConflictPoints:
+    """The rows of ``points`` at the operating levels in ``at`` (snapped to the nearest level,
+    ``nearest_levels``), their Pareto front recomputed; ``at``'s other entries are ignored."""
+    chosen = nearest_levels(points.levels, {p: v for p, v in at.items() if p in OPERATING})
+    if not chosen:
+        return points
+    keep = np.logical_and.reduce([points.params[p] == v for p, v in chosen.items()])
+    x, y = points.x[keep], points.y[keep]
+    return replace(
+        points,
+        x=x,
+        y=y,
+        params={p: v[keep] for p, v in points.params.items()},
+        front=pareto_mask(x, y),
+        lifts_off=None if points.lifts_off is None else points.lifts_off[keep],
+    )
+
+
+def operating_fronts(points: ConflictPoints) -> list[tuple[dict[str, float], np.ndarray]]:
+    """One Pareto front per combination of the operating levels the rows hold (a front across
+    operating conditions only picks the mildest excitation): per combination its levels and the
+    mask over all rows, true where a row is on its own level's front.  Empty when no operating
+    condition varies among the rows.  Refuses more than ``MAX_OPERATING_FRONTS`` combinations."""
+    ops = [p for p in operating_swept(points.params) if len(np.unique(points.params[p])) > 1]
+    if not ops:
+        return []
+    keys = np.column_stack([points.params[p] for p in ops])
+    combos, inverse = np.unique(keys, axis=0, return_inverse=True)
+    if len(combos) > MAX_OPERATING_FRONTS:
+        raise ParameterError(
+            f"{', '.join(ops)} swept: operating conditions, and a Pareto front is over design parameters at one "
+            f"operating level; {len(combos)} levels are more than the {MAX_OPERATING_FRONTS} fronts one figure "
+            f"shows: pick one with --at, e.g. --at {ops[0]}={np.unique(points.params[ops[0]])[0]:g}"
+        )
+    out = []
+    for k, combo in enumerate(combos):
+        rows = np.flatnonzero(inverse.ravel() == k)
+        mask = np.zeros(len(points.x), dtype=bool)
+        mask[rows] = pareto_mask(points.x[rows], points.y[rows])
+        out.append(({p: float(v) for p, v in zip(ops, combo, strict=True)}, mask))
+    return out
 
 
 def swept_levels(path: str | Path) -> dict[str, np.ndarray]:

@@ -6,6 +6,7 @@ and exit code 2; no command prints a traceback for a mistake a user can make.
 
 from __future__ import annotations
 
+import dataclasses
 import io
 import json
 import math
@@ -1119,6 +1120,14 @@ def _conflict_inputs(
     return a, b, wanted, path
 
 
+def _conflict_context(file: Path) -> tuple[str, str]:
+    """The file's tire law (the words of lift-off) and the title line of its operating conditions
+    and of what differs from the paper (``plots.conditions_text``), from its metadata."""
+    laws = store.read_run(file).get("laws", {})
+    tire = laws.get("tire", "linear") if isinstance(laws, dict) else "linear"
+    return tire, _plots().conditions_text(analysis.grid_layout(file).fixed)
+
+
 @plot_app.command("pareto")
 def plot_pareto(
     file: FileArg,
@@ -1151,6 +1160,10 @@ def plot_pareto(
     title says so.  --data writes the points (parameters, x, y, on_front, lifts_off): every
     combination up to 20000; above that the front and the carpet's points only.  A large file
     or dataset is streamed in batches (memory: the front, the bins and the carpet's slice).
+    A front is over design parameters: a file that sweeps operating conditions (step or bump
+    height, speed, sine frequency, road roughness) gets one front per operating level (at most
+    6; --at speed=20 keeps one level); above 20000 rows it is refused (plot carpet --at speed=20
+    draws one level's slice and front).
 
     Examples:
 
@@ -1164,10 +1177,21 @@ def plot_pareto(
         plots = _plots()
         n = store.count_rows(file)
         title = f"{file.name}, {n:,} combinations"
+        tire, conditions = _conflict_context(file)
+        operating = analysis.operating_swept(analysis.swept_levels(file))
+        design = [p for p in wanted if p not in analysis.OPERATING]  # --at for the carpet, not an operating level
+        fronts = None
         if n <= plots.SCATTER_MAX_POINTS:  # every point is drawn: read whole (20000 rows at most)
-            points = analysis.conflict_points(file, x, y)
+            points = analysis.at_operating_level(analysis.conflict_points(file, x, y), wanted)
+            if len(points.x) < n:
+                title = f"{file.name}, {len(points.x):,} of {n:,} combinations"
+            found = analysis.operating_fronts(points)  # one front per operating level, if more than one
+            if found:
+                union = np.logical_or.reduce([mask for _, mask in found])
+                points = dataclasses.replace(points, front=union)
+                fronts = [("at " + plots.fixed_text(levels, plots.HELD_DIGITS), mask) for levels, mask in found]
             carpet = None
-            if lines is not None or wanted or (a in points.levels and b in points.levels):
+            if lines is not None or design or (a in points.levels and b in points.levels):
                 carpet = analysis.carpet_slice(points, a, b, wanted)
             labels, key = None, ""
             if n <= plots.LABEL_MAX_POINTS:  # the carpet's parameters first: k1/b1/mu
@@ -1175,19 +1199,28 @@ def plot_pareto(
                 order = {p: points.params[p] for p in [*first, *(q for q in points.params if q not in first)]}
                 labels, key = plots.point_labels(order)
             fig = plots.pareto(points.x, points.y, points.front, points.lifts_off, x, y, title,
-                               carpet=carpet, labels=labels, labels_key=key, held_levels=points.levels)  # fmt: skip
+                               carpet=carpet, labels=labels, labels_key=key, held_levels=points.levels,
+                               fronts=fronts, tire=tire, conditions=conditions)  # fmt: skip
             table = analysis.conflict_table(points) if data is not None else None
             on_front = int(points.front.sum())
         else:  # streamed: the front, the bins of the density view, and the carpet's slice read alone
+            if operating:  # the streamed front is the whole file's: across operating levels it means nothing
+                first = f"{operating[0]}={analysis.swept_levels(file)[operating[0]][0]:g}"
+                raise ParameterError(
+                    f"{', '.join(operating)} swept: operating conditions, and a Pareto front is over design "
+                    f"parameters at one operating level; above {plots.SCATTER_MAX_POINTS:,} rows use plot carpet "
+                    f"{file.name} --at {first} (one level's slice and its front)"
+                )
             part = carpet = None
             levels = analysis.swept_levels(file)
-            if lines is not None or wanted or (a in levels and b in levels):  # before the pass: refusals first
+            if lines is not None or design or (a in levels and b in levels):  # before the pass: refusals first
                 part, held = analysis.slice_points(file, x, y, a, b, wanted)
                 carpet = analysis.carpet_slice(part, a, b, held)
             found = analysis.stream_front(file, x, y, gridsize=plots.HEXBIN_GRIDSIZE)
             front = found.points
             fig = plots.pareto(front.x, front.y, front.front, front.lifts_off, x, y, title, carpet=carpet,
-                               density=found.density, held_levels=levels)  # fmt: skip
+                               density=found.density, held_levels=levels, tire=tire,
+                               conditions=conditions)  # fmt: skip
             table = None
             if data is not None:
                 table = analysis.conflict_table(front) if part is None else analysis.front_and_slice_table(front, part)
@@ -1250,10 +1283,11 @@ def plot_carpet(
         plots = _plots()
         note = ("other swept parameters held at " + plots.held_text(carpet.held, points.levels)) if carpet.held else ""
         total = store.count_rows(file)
+        tire, conditions = _conflict_context(file)
         fig = plots.carpet(carpet.x, carpet.y, carpet.a_levels, carpet.b_levels, (x, y, a, b),
                            f"Comfort vs road holding: {file.name}, {len(rows):,} of {total:,} combinations",
-                           front=front,
-                           lifts_off=lifts, note=note)  # fmt: skip
+                           front=front, lifts_off=lifts, note=note, tire=tire,
+                           conditions=conditions)  # fmt: skip
         _finish_plot(fig, path, force)
         if data is not None:
             _write_data(analysis.conflict_table(points, rows, front[present]), data, force)

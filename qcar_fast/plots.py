@@ -27,8 +27,16 @@ from matplotlib.patches import Patch  # noqa: E402
 from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter  # noqa: E402
 
 from qcar_fast import store  # noqa: E402
-from qcar_fast.analysis import DensityBins, GridArrays, log_spaced, main_effects, middle_level, unit  # noqa: E402
-from qcar_fast.model import PARAMETERS, ROAD_AXES, ParameterError  # noqa: E402
+from qcar_fast.analysis import (  # noqa: E402
+    OPERATING,
+    DensityBins,
+    GridArrays,
+    log_spaced,
+    main_effects,
+    middle_level,
+    unit,
+)
+from qcar_fast.model import PARAMETERS, ParameterError  # noqa: E402
 from qcar_fast.road import iso8608_class  # noqa: E402
 
 SURFACE_CMAP = "viridis"  # perceptually uniform, monotonic lightness
@@ -112,7 +120,6 @@ def fixed_text(fixed: Mapping[str, float], digits: int = 6) -> str:
 
 
 HELD_DIGITS = 4  # significant digits of a held level in a title (39.95 kg, not 39.9495 kg)
-OPERATING = frozenset(p for axes in ROAD_AXES.values() for p in axes)  # the road and speed: not design parameters
 
 
 def conditions_text(fixed: Mapping[str, float]) -> str:
@@ -128,11 +135,6 @@ def conditions_text(fixed: Mapping[str, float]) -> str:
             parts.append(fixed_text({p: v}, HELD_DIGITS))
     design = [p for p, v in fixed.items() if p not in OPERATING and PARAMETERS[p].default != (float(v),)]
     return ", ".join(parts + [fixed_text({p: fixed[p]}, HELD_DIGITS) for p in design])
-
-
-def operating_swept(swept: Sequence[str]) -> list[str]:
-    """The swept parameters that are operating conditions (road, speed), not design parameters."""
-    return [p for p in swept if p in OPERATING]
 
 
 def held_text(held: Mapping[str, float], levels: Mapping[str, np.ndarray] | None = None) -> str:
@@ -403,20 +405,30 @@ def _thin(n: int, most: int) -> np.ndarray:
     return np.unique(np.round(np.linspace(0, n - 1, most)).astype(int))
 
 
-def _lift_off_note(lifts_off: np.ndarray | None) -> tuple[bool, str]:
+LIFT_OFF_WORDS = {  # tire law -> (a lift-off marker's legend text, the reason said when every combination lifts off)
+    "linear": ("linear model predicts lift-off", "glued linear tire: its force would turn negative; lifts_off"),
+    "contact": ("wheel leaves the ground", "contact tire: the wheel is off the ground for a while; lifts_off"),
+}
+
+
+def _lift_words(tire: str) -> tuple[str, str]:
+    return LIFT_OFF_WORDS.get(tire, LIFT_OFF_WORDS["linear"])
+
+
+def _lift_off_note(lifts_off: np.ndarray | None, tire: str = "linear") -> tuple[bool, str]:
     """Whether lift-off is worth a colour (some but not all combinations), and the sentence for
-    the title when it is not (all, or none, lift off)."""
+    the title when it is not (all, or none, lift off), in the words of the file's tire law."""
     if lifts_off is None or len(lifts_off) == 0:
         return False, ""
-    return _lift_off_counts(len(lifts_off), int(np.count_nonzero(lifts_off)))
+    return _lift_off_counts(len(lifts_off), int(np.count_nonzero(lifts_off)), tire)
 
 
-def _lift_off_counts(n: int, n_lift: int) -> tuple[bool, str]:
+def _lift_off_counts(n: int, n_lift: int, tire: str = "linear") -> tuple[bool, str]:
     """``_lift_off_note`` from the counts: n combinations, n_lift of which lift off."""
     if n == 0:
         return False, ""
     if n_lift == n:
-        return False, f"every one of the {n_lift:,} combinations lifts the wheel off (linear model: lifts_off)"
+        return False, f"every one of the {n_lift:,} combinations lifts the wheel off ({_lift_words(tire)[1]})"
     if n_lift == 0:
         return False, "no combination lifts the wheel off"
     return True, ""
@@ -508,37 +520,69 @@ def _end_label(ax: plt.Axes, xs: np.ndarray, ys: np.ndarray, text: str, colour: 
 LABEL_NUDGE = 6.0  # [points] offset of a label moved off its line's end (above, below, beside the point)
 
 
-def _hide_overlaps(ax: plt.Axes, texts: Sequence[object]) -> None:
-    """Place labels ends first (the first label of a family names its parameter): each keeps its
-    place at the end of its line if it fits inside the axes frame without touching a label
-    already placed, else takes the first of above, below, right of or left of its point that
-    does, else its first place free of other labels even across the frame; a label with no such
-    place is hidden, so that no label overprints another or the frame when room exists."""
+LINE_SAMPLE_PX = 2.0  # [px] spacing of the points at which a label's box is tested against the lines
+
+
+def _line_points(ax: plt.Axes) -> np.ndarray:
+    """Points every ``LINE_SAMPLE_PX`` along every drawn line of ``ax`` (the carpet, the front),
+    and its markers, in display pixels, shape (n, 2)."""
+    out = [np.empty((0, 2))]
+    for line in ax.lines:
+        xy = np.column_stack([line.get_xdata(), line.get_ydata()]).astype(np.float64)
+        xy = xy[np.all(np.isfinite(xy), axis=1)]
+        if not len(xy):
+            continue
+        px = ax.transData.transform(xy)
+        out.append(px)
+        if line.get_linestyle() in ("None", "", " ") or len(px) < 2:
+            continue
+        for a, b in zip(px[:-1], px[1:], strict=True):
+            k = int(np.hypot(*(b - a)) // LINE_SAMPLE_PX)
+            if k > 1:
+                out.append(a + (b - a) * np.linspace(0.0, 1.0, k + 1)[1:-1, None])
+    return np.concatenate(out)
+
+
+def _hide_overlaps(ax: plt.Axes, texts: Sequence[object], optional: Sequence[object] = ()) -> None:
+    """Place labels ends first (the first label of a family names its parameter): each takes the
+    first of its places (at the end of its line, pushed outwards; above, below, right or left of
+    its point, near and then twice as far) that lies inside the axes frame clear of the labels
+    already placed and of every drawn line and point (a k1 label no longer sits on the b1 = 1000
+    line); failing that, the first inside the frame clear of labels; failing that, the first
+    clear of labels even across the frame; a label with no such place is hidden, so that no
+    label overprints another, a line or the frame when room exists.  The ``optional`` labels
+    (a family's middle levels, tried after ``texts``) are shown only where they are clear of
+    everything: a crowded carpet drops some middle labels rather than print them on a line."""
     ax.figure.canvas.draw()
     renderer = ax.figure.canvas.get_renderer()
     frame = ax.get_window_extent(renderer)
+    lines = _line_points(ax)
     kept: list = []
-    n = LABEL_NUDGE
-    for text in texts:
-        places = [
-            (text.xyann, text.get_ha(), text.get_va()),  # at the line's end, pushed outwards
-            ((0.0, n), "center", "bottom"),
-            ((0.0, -n), "center", "top"),
-            ((n, 0.0), "left", "center"),
-            ((-n, 0.0), "right", "center"),
-        ]
-        free = []  # the places that touch no placed label; the first inside the frame wins
-        for place in places:
+    must = len(texts)
+    for k, text in enumerate([*texts, *optional]):
+        places = [(text.xyann, text.get_ha(), text.get_va())]  # at the line's end, pushed outwards
+        for n in (LABEL_NUDGE, 2 * LABEL_NUDGE, 3 * LABEL_NUDGE):
+            places += [((0.0, n), "center", "bottom"), ((0.0, -n), "center", "top"),
+                       ((n, 0.0), "left", "center"), ((-n, 0.0), "right", "center"),
+                       ((n, n), "left", "bottom"), ((-n, n), "right", "bottom"),
+                       ((n, -n), "left", "top"), ((-n, -n), "right", "top")]  # fmt: skip
+        ranked = []  # (rank, order, place, box): 0 clear of all, 1 inside the frame, 2 clear of labels only
+        for order, place in enumerate(places):
             box = _place_label(text, place, renderer)
-            if not any(box.overlaps(other) for other in kept):
-                free.append((place, box))
-                if frame.contains(box.x0, box.y0) and frame.contains(box.x1, box.y1):
-                    free.insert(0, free.pop())
-                    break
-        if not free:
+            if any(box.overlaps(other) for other in kept):
+                continue
+            inside = frame.x0 <= box.x0 and box.x1 <= frame.x1 and frame.y0 <= box.y0 and box.y1 <= frame.y1
+            hits = bool(np.any((lines[:, 0] > box.x0) & (lines[:, 0] < box.x1)
+                               & (lines[:, 1] > box.y0) & (lines[:, 1] < box.y1)))  # fmt: skip
+            ranked.append((0 if inside and not hits else (1 if inside else 2), order, place, box))
+            if ranked[-1][0] == 0:
+                break
+        if k >= must:
+            ranked = [r for r in ranked if r[0] == 0]
+        if not ranked:
             text.set_visible(False)
             continue
-        place, box = free[0]
+        _, _, place, box = min(ranked, key=lambda r: (r[0], r[1]))
         _place_label(text, place, renderer)
         kept.append(box)
 
@@ -554,12 +598,13 @@ def _place_label(text: object, place: tuple, renderer: object) -> object:
 
 def _draw_carpet(
     ax: plt.Axes, x: np.ndarray, y: np.ndarray, a: np.ndarray, b: np.ndarray, names: Sequence[str]
-) -> tuple[list, list]:
+) -> tuple[list, list, list]:
     """Lines of constant a (through x[i, :]) and of constant b (through x[:, j]), at most
     ``CARPET_MAX_LINES`` of each, each labelled with its level at one end (constant-a lines at
     their lowest b, constant-b lines at their highest a; the lowest level of each family says
     the parameter's name, ``k1 = 16000``).  Returns the two legend handles and the labels, in
-    the order ``_hide_overlaps`` should try them once the figure's layout is final."""
+    the order ``_hide_overlaps`` should try them once the figure's layout is final: the first
+    and last of each family, then (optional: shown where clear of everything) the others."""
     ax.margins(0.06)
     ax.autoscale_view()
     families = (
@@ -581,32 +626,41 @@ def _draw_carpet(
         every = "" if len(chosen) == len(levels) else f", {len(chosen)} of {len(levels)} levels"
         (handle,) = ax.plot([], [], style, color=colour, label=f"constant {name} [{unit(name)}]{every}")
         handles.append(handle)
-    return handles, ends + middles  # the first and last label of each family have precedence
+    return handles, ends, middles  # the first and last label of each family have precedence
 
 
-def _draw_front(ax: plt.Axes, x: np.ndarray, y: np.ndarray, front: np.ndarray) -> plt.Line2D:
-    import matplotlib.patheffects as pe
+FRONT_MARKERS = ("o", "s", "^", "D", "v", "P")  # one per front when there is one per operating level
+FRONT_COLOURS = ("black", "tab:purple", "tab:brown", "tab:olive", "tab:cyan", "tab:pink")  # never red (lift-off)
 
+
+def _draw_front(
+    ax: plt.Axes, x: np.ndarray, y: np.ndarray, front: np.ndarray, name: str = "", k: int = 0
+) -> plt.Line2D:
+    """The front's points as markers, not joined: on a grid the non-dominated points of
+    neighbouring lines alternate, and a line through them in x order is a saw-tooth the design
+    space does not have.  ``name`` qualifies the legend text, ``k`` picks the marker and colour."""
     order = np.argsort(x[front], kind="stable")
+    n = int(front.sum())
     (line,) = ax.plot(
         x[front][order],
         y[front][order],
-        "-",
-        color=FRONT_COLOUR,
-        linewidth=1.8,
-        marker="o" if front.sum() <= 60 else None,
-        markersize=3.5,
+        linestyle="none",
+        color=FRONT_COLOURS[k % len(FRONT_COLOURS)],
+        marker=FRONT_MARKERS[k % len(FRONT_MARKERS)],
+        markersize=4.5 if n <= 60 else 3.0,
+        markeredgecolor="white",
+        markeredgewidth=0.5,
         zorder=5,
-        label=f"Pareto front ({int(front.sum()):,})",
-        path_effects=[pe.Stroke(linewidth=3.4, foreground="white"), pe.Normal()],
+        label=f"Pareto front{' ' + name if name else ''} ({n:,})",
         gid="pareto-front",
     )
     return line
 
 
 def _axis_labels(ax: plt.Axes, x_name: str, y_name: str) -> None:
-    ax.set_xlabel(label(x_name) + "   (better comfort <-)")
-    ax.set_ylabel(label(y_name) + "   (better road holding <-)")
+    """Each axis says which way is better in words (an arrow turns with a vertical label)."""
+    ax.set_xlabel(label(x_name) + "   (lower: better comfort)")
+    ax.set_ylabel(label(y_name) + "   (lower: better road holding)")
     ax.grid(alpha=0.3)
 
 
@@ -624,6 +678,9 @@ def pareto(
     labels_key: str = "",
     density: DensityBins | None = None,
     held_levels: Mapping[str, np.ndarray] | None = None,
+    fronts: Sequence[tuple[str, np.ndarray]] | None = None,
+    tire: str = "linear",
+    conditions: str = "",
 ) -> Figure:
     """The conflict diagram (the paper's Figure 1) from data, as engineers draw it: every
     combination, a carpet of lines of constant a and constant b (``analysis.Carpet``, the
@@ -655,13 +712,23 @@ def pareto(
     held_levels : mapping, optional
         The grid levels of the carpet's held parameters: the title says '(middle of N levels)'
         where one is held at its default level (``held_text``).
+    fronts : sequence of (str, ndarray of bool, shape (n,)), optional
+        One front per operating level (a file that sweeps the road or the speed: a front across
+        operating conditions would only pick the mildest excitation), each with its name
+        ('at speed = 5 m/s'); drawn instead of ``front``, each in its own marker and colour.
+    tire : {"linear", "contact"}
+        The file's tire law, for the words of lift-off (``LIFT_OFF_WORDS``).
+    conditions : str
+        The operating conditions and what differs from the paper (``conditions_text``), a title line.
     """
     x, y, front = np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64), np.asarray(front, dtype=bool)
+    fronts = [(name, np.asarray(mask, dtype=bool)) for name, mask in fronts or []]
     finite = np.isfinite(x) & np.isfinite(y)
     dropped = int((~finite).sum()) if density is None else density.seen - density.rows
     missing = f"{dropped:,} combinations without a finite value left out" if dropped else ""
     if not finite.all():  # NaN (settling never reached) has no place on the axes
         x, y, front = x[finite], y[finite], front[finite]
+        fronts = [(name, mask[finite]) for name, mask in fronts]
         lifts_off = None if lifts_off is None else np.asarray(lifts_off)[finite]
         labels = None if labels is None else [t for t, ok in zip(labels, finite, strict=True) if ok]
     fig = plt.figure(figsize=(7.2, 5.8), layout="constrained")
@@ -671,12 +738,13 @@ def pareto(
         density = DensityBins.of(x, y, None if lifts_off is None else lifts, HEXBIN_GRIDSIZE)
     n = len(x) if density is None else density.rows
     if density is None:
-        colour_lift, lift_note = _lift_off_note(lifts_off)
+        colour_lift, lift_note = _lift_off_note(lifts_off, tire)
     else:  # counted in the bins: lift-off known where the bins counted it
-        colour_lift, lift_note = (False, "") if density.lifted is None else _lift_off_counts(n, density.lifted_rows)
+        counted = density.lifted is not None
+        colour_lift, lift_note = _lift_off_counts(n, density.lifted_rows, tire) if counted else (False, "")
     handles: list = []
     if density is not None:  # draw their density, binned batch by batch or here
-        handles += _draw_density(fig, ax, density, colour_lift)
+        handles += _draw_density(fig, ax, density, colour_lift, tire)
     else:
         size = 18 if n <= LABEL_MAX_POINTS else (8 if n <= 2000 else 3)
         on = ~lifts if colour_lift else np.ones(n, dtype=bool)
@@ -686,12 +754,15 @@ def pareto(
         if colour_lift:
             handles.append(ax.scatter(x[lifts], y[lifts], s=size * 1.3, c=LIFT_OFF_COLOUR, marker="x",
                                       linewidths=0.8, zorder=2,
-                                      label=f"linear model predicts lift-off ({int(lifts.sum()):,})"))  # fmt: skip
-    line = _draw_front(ax, x, y, front)
-    held, carpet_labels = "", []
+                                      label=f"{_lift_words(tire)[0]} ({int(lifts.sum()):,})"))  # fmt: skip
+    if fronts:
+        front_lines = [_draw_front(ax, x, y, mask, name, k) for k, (name, mask) in enumerate(fronts)]
+    else:
+        front_lines = [_draw_front(ax, x, y, front)]
+    held, carpet_labels, middle_labels = "", [], []
     if carpet is not None:
-        more, carpet_labels = _draw_carpet(ax, carpet.x, carpet.y, carpet.a_levels, carpet.b_levels,
-                                           (carpet.a, carpet.b))  # fmt: skip
+        more, carpet_labels, middle_labels = _draw_carpet(ax, carpet.x, carpet.y, carpet.a_levels,
+                                                          carpet.b_levels, (carpet.a, carpet.b))  # fmt: skip
         handles += more
         if carpet.held:
             held = f"lines of constant {carpet.a} and {carpet.b} at " + held_text(carpet.held, held_levels)
@@ -699,17 +770,18 @@ def pareto(
     if point_texts and labels_key:
         held = "; ".join(t for t in (held, f"points: {labels_key}") if t)
     _axis_labels(ax, x_name, y_name)
-    lines = ["Comfort vs road holding" + (f": {title_note}" if title_note else ""), lift_note, held, missing]
+    lines = ["Comfort vs road holding" + (f": {title_note}" if title_note else ""), conditions, lift_note, held,
+             missing]  # fmt: skip
     ax.set_title("\n".join(t for t in lines if t), fontsize=9)
-    fig.legend(handles=[*handles, line], fontsize=7, loc="outside lower center", ncols=2, frameon=False)
+    fig.legend(handles=[*handles, *front_lines], fontsize=7, loc="outside lower center", ncols=2, frameon=False)
     # labels last: their overlaps are judged in the final layout (title and legend take room)
-    _hide_overlaps(ax, carpet_labels)
+    _hide_overlaps(ax, carpet_labels, middle_labels)
     if point_texts:
         _label_points(ax, x, y, labels)
     return fig
 
 
-def _draw_density(fig: Figure, ax: plt.Axes, density: DensityBins, colour_lift: bool) -> list:
+def _draw_density(fig: Figure, ax: plt.Axes, density: DensityBins, colour_lift: bool, tire: str = "linear") -> list:
     """The points' density as log-scaled hexagons with a colourbar, from their counts (the
     image ``hexbin`` draws from the points: each hexagon drawn once at its centre with its
     count), and the lift-off region when it is worth a colour; returns the legend handles."""
@@ -723,10 +795,10 @@ def _draw_density(fig: Figure, ax: plt.Axes, density: DensityBins, colour_lift: 
                       mincnt=1, cmap=cmap, norm=LogNorm(), linewidths=0.2, edgecolors="face", zorder=1,
                       gid="density")  # fmt: skip
     fig.colorbar(hexes, ax=ax, label="combinations per hexagon (log scale)", shrink=0.85)
-    return [_lift_off_region(ax, density)] if colour_lift else []
+    return [_lift_off_region(ax, density, tire)] if colour_lift else []
 
 
-def _lift_off_region(ax: plt.Axes, density: DensityBins) -> object:
+def _lift_off_region(ax: plt.Axes, density: DensityBins, tire: str = "linear") -> object:
     """Hatch, in red, where at least half of the combinations in a bin lift off (the square
     bins of ``density``, ``HEXBIN_GRIDSIZE`` across), and outline it; returns the legend handle."""
     from matplotlib.patches import Patch
@@ -741,7 +813,7 @@ def _lift_off_region(ax: plt.Axes, density: DensityBins) -> object:
     ax.contour(xc, yc, share, levels=[0.5], colors=LIFT_OFF_COLOUR, linewidths=1.0, zorder=2)
     n_lift = density.lifted_rows
     return Patch(facecolor="none", edgecolor=LIFT_OFF_COLOUR, hatch="////",
-                 label=f"linear model predicts lift-off ({n_lift:,}): at least half of a bin")  # fmt: skip
+                 label=f"{_lift_words(tire)[0]} ({n_lift:,}): at least half of a bin")  # fmt: skip
 
 
 HISTORY_PANELS = (
@@ -992,6 +1064,8 @@ def carpet(
     front: np.ndarray | None = None,
     lifts_off: np.ndarray | None = None,
     note: str = "",
+    tire: str = "linear",
+    conditions: str = "",
 ) -> Figure:
     """Conflict diagram as engineers draw it (the paper's Figure 1): the points of a grid over two
     parameters a and b, joined by lines of constant a and lines of constant b (a carpet), each
@@ -1016,28 +1090,33 @@ def carpet(
         or none do, the title says so instead.
     note : str
         A further title line (what is held fixed).
+    tire : {"linear", "contact"}
+        The file's tire law, for the words of lift-off (``LIFT_OFF_WORDS``).
+    conditions : str
+        The operating conditions (road class, speed) and what differs from the paper
+        (``conditions_text``), a title line.
     """
     fig = plt.figure(figsize=(7.2, 5.8), layout="constrained")
     ax = fig.add_subplot()
     present = np.isfinite(x) & np.isfinite(y)
-    colour_lift, lift_note = _lift_off_note(None if lifts_off is None else np.asarray(lifts_off)[present])
+    colour_lift, lift_note = _lift_off_note(None if lifts_off is None else np.asarray(lifts_off)[present], tire)
     lifts = np.zeros(x.shape, dtype=bool) if lifts_off is None else np.asarray(lifts_off, dtype=bool)
     nodes = np.zeros(x.shape, dtype=bool)  # where drawn lines cross: every point unless the lines are thinned
     nodes[np.ix_(_thin(len(a), CARPET_MAX_LINES), _thin(len(b), CARPET_MAX_LINES))] = True
     plain = present & nodes & ~(lifts & colour_lift)
     ax.plot(x[plain], y[plain], "o", color="0.2", markersize=3, zorder=4, gid="carpet-points")
-    handles, carpet_labels = _draw_carpet(ax, x, y, a, b, names[2:])
+    handles, carpet_labels, middle_labels = _draw_carpet(ax, x, y, a, b, names[2:])
     if colour_lift:
         lifted, count = lifts & present & nodes, int((lifts & present).sum())
         handles.append(ax.scatter(x[lifted], y[lifted], s=24, c=LIFT_OFF_COLOUR, marker="x", linewidths=0.9,
-                                  zorder=4, label=f"linear model predicts lift-off ({count:,})"))  # fmt: skip
+                                  zorder=4, label=f"{_lift_words(tire)[0]} ({count:,})"))  # fmt: skip
     if front is not None:
         on_front = np.asarray(front, dtype=bool).ravel() & present.ravel()
         handles.append(_draw_front(ax, x.ravel(), y.ravel(), on_front))
     ax.set_xlabel(label(names[0]))
     ax.set_ylabel(label(names[1]))
     ax.grid(alpha=0.3)
-    ax.set_title("\n".join(t for t in (title, lift_note, note) if t), fontsize=9)
+    ax.set_title("\n".join(t for t in (title, conditions, lift_note, note) if t), fontsize=9)
     fig.legend(handles=handles, fontsize=7, loc="outside lower center", ncols=min(len(handles), 3), frameon=False)
-    _hide_overlaps(ax, carpet_labels)  # in the final layout
+    _hide_overlaps(ax, carpet_labels, middle_labels)  # in the final layout
     return fig

@@ -600,3 +600,136 @@ def test_plot_carpet_reads_only_the_slice(big_dataset: Path, tmp_path: Path, mon
     want = brute_front(held.body_acc_rms.to_numpy(), held.tire_defl_rms.to_numpy())
     np.testing.assert_array_equal(got.on_front.to_numpy(), want)
     assert f"Pareto front of the slice: {want.sum()} of 1,000 points" in text
+
+
+# --- issue 20: fronts per operating level, tire words, road in the title, labels clear of lines ---
+
+
+@pytest.fixture(scope="module")
+def sine_grid(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A sine road at 2 frequencies (an operating condition) over k1 x b1 (3 x 4) at mu = 40 kg."""
+    path = tmp_path_factory.mktemp("op") / "sine.parquet"
+    spec = GridSpec.from_strings({"sine_freq": "1,4", "k1": "16000:24000:3", "b1": "1000:1800:4", "mu": "40"}, 3,
+                                 Physics(road="sine"))  # fmt: skip
+    write_grid(spec, path, SolverConfig(t_end=1.0))
+    return path
+
+
+def test_pareto_one_front_per_operating_level(sine_grid: Path, tmp_path: Path, captured: list) -> None:
+    """A front across sine frequencies would be the mildest excitation's points only: each
+    frequency gets its own front, equal to the brute-force front of its rows."""
+    data = tmp_path / "p.csv"
+    invoke(["plot", "pareto", str(sine_grid), "--out", str(tmp_path / "p.png"), "--data", str(data)])
+    (fig,) = captured
+    frame = pq.read_table(sine_grid).to_pandas()
+    fronts = by_gid(fig, "pareto-front")
+    assert len(fronts) == 2
+    names = [t.get_text() for t in fig.legends[0].get_texts()]
+    for f, line in zip((1.0, 4.0), fronts, strict=True):
+        assert f"Pareto front at sine_freq = {f:g} Hz" in line.get_label() and line.get_label() in names
+        rows = frame[frame["sine_freq"] == f]
+        keep = brute_front(rows["body_acc_rms"].to_numpy(), rows["tire_defl_rms"].to_numpy())
+        want = sorted(zip(rows["body_acc_rms"][keep], rows["tire_defl_rms"][keep], strict=True))
+        got = sorted(zip(line.get_xdata(), line.get_ydata(), strict=True))
+        np.testing.assert_allclose(got, want, rtol=0, atol=0)
+        assert line.get_linestyle() == "None"  # markers, not a saw-tooth line through them
+    written = strip_units(pd.read_csv(data))
+    assert int(written["on_front"].sum()) == sum(len(line.get_xdata()) for line in fronts)
+
+
+def test_pareto_at_an_operating_level_draws_that_levels_front(sine_grid: Path, tmp_path: Path, captured: list) -> None:
+    out = invoke(["plot", "pareto", str(sine_grid), "--at", "sine_freq=3.5", "--out", str(tmp_path / "p.png")])
+    assert "sine_freq=3.5 -> 4" in out
+    (fig,) = captured
+    (front,) = by_gid(fig, "pareto-front")
+    rows = pq.read_table(sine_grid).to_pandas().query("sine_freq == 4")
+    keep = brute_front(rows["body_acc_rms"].to_numpy(), rows["tire_defl_rms"].to_numpy())
+    assert len(front.get_xdata()) == keep.sum()
+    assert "12 of 24 combinations" in fig.axes[0].get_title()
+
+
+def test_pareto_refuses_too_many_operating_levels_and_a_streamed_file_without_at(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    path = tmp_path / "s.parquet"
+    spec = GridSpec.from_strings({"sine_freq": "1:7:7", "k1": "16000,24000", "b1": "1400", "mu": "40"}, 3,
+                                 Physics(road="sine"))  # fmt: skip
+    write_grid(spec, path, SolverConfig(t_end=0.5))
+    out = tmp_path / "p.png"
+    result = runner.invoke(app, ["plot", "pareto", str(path), "--out", str(out)])
+    lines = [line for line in result.output.splitlines() if line.strip()]
+    assert result.exit_code == 2 and len(lines) == 1, result.output
+    assert "sine_freq" in lines[0] and "design parameters" in lines[0] and "--at sine_freq=1" in lines[0]
+    assert not out.exists()
+    assert runner.invoke(app, ["plot", "pareto", str(path), "--at", "sine_freq=2", "--out", str(out)]).exit_code == 0
+    monkeypatch.setattr(plots, "SCATTER_MAX_POINTS", 5)  # 14 rows: the streamed path
+    result = runner.invoke(app, ["plot", "pareto", str(path), "--out", str(out), "--force"])
+    assert result.exit_code == 2 and "use plot carpet s.parquet --at sine_freq=1" in result.output
+    result = runner.invoke(app, ["plot", "pareto", str(path), "--out", str(out), "--force", "--at", "sine_freq=2"])
+    assert result.exit_code == 2  # the streamed front would still span every frequency
+
+
+def test_lift_off_words_follow_the_tire_law(tmp_path: Path, captured: list) -> None:
+    path = tmp_path / "c.parquet"
+    spec = GridSpec.from_strings({"k1": "16000:24000:3", "b1": "1000:1800:3", "mu": "40"}, 3, Physics(tire="contact"))
+    write_grid(spec, path, SolverConfig(t_end=1.0))
+    invoke(["plot", "pareto", str(path), "--out", str(tmp_path / "p.png")])
+    title = captured[0].axes[0].get_title()
+    assert "every one of the 9 combinations lifts the wheel off (contact tire" in title
+    assert "linear" not in title
+
+
+def test_carpet_title_names_the_road_and_the_speed(freq_file: Path, tmp_path: Path, captured: list) -> None:
+    invoke(["plot", "carpet", str(freq_file), "--out", str(tmp_path / "c.png")])
+    assert "ISO 8608 class C road, speed = 20 m/s" in captured[0].axes[0].get_title()
+
+
+def _densified(ax: plt.Axes, skip: object = None) -> np.ndarray:
+    """Every drawn line of ``ax`` in pixels, a point every pixel (an independent sampling)."""
+    pts = []
+    for line in ax.lines:
+        xy = ax.transData.transform(np.column_stack([line.get_xdata(), line.get_ydata()]).astype(float))
+        xy = xy[np.all(np.isfinite(xy), axis=1)]
+        if line.get_linestyle() in ("None", "") or len(xy) < 2:
+            pts.append(xy)
+            continue
+        for a, b in zip(xy[:-1], xy[1:], strict=True):
+            k = max(int(np.hypot(*(b - a))), 1)
+            pts.append(a + (b - a) * np.linspace(0, 1, k + 1)[:, None])
+    return np.concatenate(pts)
+
+
+@pytest.mark.parametrize("n", [4, 20])
+def test_carpet_labels_inside_apart_and_off_the_lines(tmp_path: Path, captured: list, n: int) -> None:
+    """Carpet labels (k1 = ..., b1 = ...): inside the frame, clear of each other and of every
+    line and point (the k1 labels sat on the b1 = 1000 line; 1703 and 1800 overlapped)."""
+    path = tmp_path / "f.parquet"
+    spec = GridSpec.from_strings({"k1": f"16000:24000:{n}", "b1": f"1000:1800:{n}", "mu": "40", "speed": "20"}, 3,
+                                 Physics(road="iso8608", road_class="C"))  # fmt: skip
+    frequency.write_frequency(spec, path, command="test")
+    invoke(["plot", "carpet", str(path), "--out", str(tmp_path / "c.png")])
+    (fig,) = captured
+    ax = fig.axes[0]
+    fig.canvas.draw()
+    r = fig.canvas.get_renderer()
+    frame = ax.get_window_extent(r)
+    labels = [t for t in ax.texts if str(t.get_gid()).startswith("carpet-label") and t.get_visible()]
+    drawn = 2 * min(n, plots.CARPET_MAX_LINES)
+    assert len(labels) >= 0.75 * drawn  # a crowded carpet drops a few middle labels, not more
+    texts = {t.get_text() for t in labels}
+    assert {"k1 = 16000", "24000", "b1 = 1000", "1800"} <= texts  # each family's ends always shown
+    boxes = [t.get_window_extent(r) for t in labels]
+    pts = _densified(ax)
+    for t, box in zip(labels, boxes, strict=True):
+        assert frame.x0 <= box.x0 and box.x1 <= frame.x1 and frame.y0 <= box.y0 and box.y1 <= frame.y1, t.get_text()
+        inner = box.padded(-1.0)
+        inside = (pts[:, 0] > inner.x0) & (pts[:, 0] < inner.x1) & (pts[:, 1] > inner.y0) & (pts[:, 1] < inner.y1)
+        assert not inside.any(), t.get_text()
+    assert not any(a.overlaps(b) for i, a in enumerate(boxes) for b in boxes[i + 1 :])
+
+
+def test_pareto_axes_say_lower_is_better_in_words(small_grid: Path, tmp_path: Path, captured: list) -> None:
+    invoke(["plot", "pareto", str(small_grid), "--out", str(tmp_path / "p.png")])
+    ax = captured[0].axes[0]
+    assert ax.get_ylabel().endswith("(lower: better road holding)") and "<-" not in ax.get_ylabel()
+    assert ax.get_xlabel().endswith("(lower: better comfort)")
