@@ -205,6 +205,7 @@ def _slice(grid: GridArrays, column: str, x: str, y: str, at: Mapping[str, float
     return values[np.argsort(grid.levels[y], kind="stable")][:, np.argsort(grid.levels[x], kind="stable")]
 
 
+SURFACE_FINE = 240  # fine cells across each axis of a surface's colour map (at least; a whole number per step)
 CONTOUR_LABEL_SIZE = 7  # [points] contour labels
 CONTOUR_LABEL_MIN_LENGTH = 0.12  # [axes fraction] a shorter piece of contour is not labelled (no room)
 
@@ -243,6 +244,34 @@ def _contour_labels(ax: plt.Axes, lines: object) -> list:
     return kept
 
 
+def subcells(n: int) -> int:
+    """Fine cells per step between two of an axis's ``n`` levels in a surface's colour map."""
+    return max(1, -(-SURFACE_FINE // max(n - 1, 1)))
+
+
+def _fine_axis(v: np.ndarray, log: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A fine axis over sorted levels ``v``: ``subcells`` cells per step, centred on every level
+    too (so the map holds the file's value there), the outer edges exactly at the first and last
+    level; (centres, edges, levels) in the interpolation coordinate (log for a log axis)."""
+    u = np.log(v) if log else np.asarray(v, dtype=np.float64)
+    k = subcells(len(v))
+    centres = np.concatenate([np.linspace(a, b, k + 1)[:-1] for a, b in zip(u[:-1], u[1:], strict=True)] + [u[-1:]])
+    edges = np.concatenate([u[:1], 0.5 * (centres[1:] + centres[:-1]), u[-1:]])
+    return centres, edges, u
+
+
+def _fine_values(xs: np.ndarray, ys: np.ndarray, values: np.ndarray, logs: tuple[bool, bool]) -> tuple:
+    """The slice's values interpolated linearly (in log coordinates on a log axis) onto fine
+    cells that cover exactly the swept range: (x edges, y edges, values) for ``pcolormesh``.  A
+    value at a level is the file's own; between levels it is drawn from its neighbours only."""
+    cx, ex, ux = _fine_axis(xs, logs[0])
+    cy, ey, uy = _fine_axis(ys, logs[1])
+    rows = np.array([np.interp(cx, ux, row) for row in values])  # along x, per level of y
+    fine = np.array([np.interp(cy, uy, col) for col in rows.T]).T  # then along y
+    back = (np.exp if logs[0] else np.asarray), (np.exp if logs[1] else np.asarray)
+    return back[0](ex), back[1](ey), fine
+
+
 def surface(
     grid: GridArrays,
     x: str,
@@ -275,8 +304,9 @@ def surface(
         The values asked for before they were snapped to the levels in ``at``: the subtitle says
         'mu = 39.74 kg (nearest level to 40 kg)', once.
 
-    The colour is the metric at the grid's points, interpolated between them (Gouraud shading),
-    so that the map covers exactly the swept range with no half cells at its edges; every
+    The colour is the metric at the grid's points, interpolated linearly between them onto fine
+    cells (``_fine_values``: colours of the colour bar, unlike Gouraud shading's blend of
+    RGB), so that the map covers exactly the swept range with no half cells at its edges; every
     contour level carries one label inside the frame (``_contour_labels``).  The subtitle names
     the held levels, the operating conditions and what differs from the paper (``conditions_text``).
     """
@@ -291,7 +321,10 @@ def surface(
     fig, ax = plt.subplots(figsize=(6.8, 5.6), layout="constrained")
     xs, ys = (np.sort(np.asarray(grid.levels[p], dtype=np.float64)) for p in (x, y))
     logs = log_spaced(xs), log_spaced(ys)
-    mesh = ax.pcolormesh(xs, ys, values, shading="gouraud", cmap=SURFACE_CMAP)  # values at the grid points
+    if min(len(xs), len(ys)) >= 2 and np.isfinite(values).all():
+        mesh = ax.pcolormesh(*_fine_values(xs, ys, values, logs), shading="flat", cmap=SURFACE_CMAP)
+    else:  # a single level or a hole: one flat cell per point, clipped to the swept range
+        mesh = ax.pcolormesh(xs, ys, values, shading="nearest", cmap=SURFACE_CMAP)
     lines = None
     if min(len(xs), len(ys)) >= 3 and np.isfinite(values).all() and np.ptp(values) > 0:
         lines = ax.contour(xs, ys, values, levels=8, colors="white", linewidths=0.7)

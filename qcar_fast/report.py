@@ -144,7 +144,8 @@ def _write_all(d: Path) -> list[str]:
     carpet = analysis.carpet_slice(points, "k1", "b1", {"mu": 40.0})
     labels, key = plots.point_labels({p: points.params[p] for p in PAPER_SWEPT})
     fig = plots.pareto(points.x, points.y, points.front, points.lifts_off, COMFORT, ROAD_HOLDING,
-                       "the paper's 27 cases", carpet=carpet, labels=labels, labels_key=key)  # fmt: skip
+                       "the paper's 27 cases", carpet=carpet, labels=labels, labels_key=key,
+                       held_levels=points.levels, conditions=plots.conditions_text(grid.fixed))  # fmt: skip
     plots.save(fig, d / "pareto.png")
     written += [f"surface_{COMFORT}.png", f"surface_{ROAD_HOLDING}.png", "effects.png", "pareto.png"]
 

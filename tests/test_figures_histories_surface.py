@@ -24,6 +24,13 @@ from qcar_fast.model import G
 from qcar_fast.simulate import simulate
 from qcar_fast.sweep import write_grid
 
+
+def plots_nodes(mesh, nx: int, ny: int) -> np.ndarray:
+    """A surface's colour-map values at the grid's points: every plots.subcells(n)-th fine cell."""
+    kx, ky = plots.subcells(nx), plots.subcells(ny)
+    return np.asarray(mesh.get_array()).reshape((ny - 1) * ky + 1, (nx - 1) * kx + 1)[::ky, ::kx]
+
+
 AXES = {"mu": "35:45:4", "k1": "16000:24000:4", "b1": "1000:1800:5"}  # mu: an even count of levels
 
 
@@ -201,10 +208,16 @@ def test_surface_cells_cover_the_swept_range_and_every_contour_is_labelled_insid
     fig = plots.surface(grid, "k1", "b1", "body_acc_rms", {"mu": 35.0})
     ax = fig.axes[0]
     mesh = ax.collections[0]
-    assert mesh._shading == "gouraud"  # values at the points, interpolated between them
-    coords = mesh.get_coordinates()
-    np.testing.assert_array_equal(coords[0, :, 0], np.sort(grid.levels["k1"]))
-    np.testing.assert_array_equal(coords[:, 0, 1], np.sort(grid.levels["b1"]))
+    coords = mesh.get_coordinates()  # cell edges: from the first level to the last, nothing beyond
+    k1, b1 = np.sort(grid.levels["k1"]), np.sort(grid.levels["b1"])
+    assert (coords[0, 0, 0], coords[0, -1, 0]) == (k1[0], k1[-1])
+    assert (coords[0, 0, 1], coords[-1, 0, 1]) == (b1[0], b1[-1])
+    widths = np.diff(coords[0, :, 0])
+    assert widths[0] <= widths[1] and widths.max() < (k1[-1] - k1[0]) / 50  # fine cells, no wide edge cell
+    slice_ = grid.metrics["body_acc_rms"][0].T  # (b1, k1) at mu = 35
+    np.testing.assert_array_equal(plots_nodes(mesh, len(k1), len(b1)), slice_)  # the file's values at the points
+    values = np.asarray(mesh.get_array())
+    assert slice_.min() <= values.min() and values.max() <= slice_.max()  # interpolated, never beyond
     fig.canvas.draw()
     r = fig.canvas.get_renderer()
     frame = ax.get_window_extent(r)
@@ -270,7 +283,7 @@ def test_default_slice_is_a_real_grid_level(crossing: Path) -> None:
     fig = plots.surface(grid, "k1", "b1", "body_acc_rms")
     ax = fig.axes[0]
     assert f"mu = {levels[1]:.4g} kg (lower middle of 4 levels)" in ax.get_title()  # 4 digits: 38.33
-    mesh = ax.collections[0].get_array().reshape(5, 4)
+    mesh = plots_nodes(ax.collections[0], 4, 5)
     np.testing.assert_array_equal(mesh, grid.metrics["body_acc_rms"][1].T)
     plt.close(fig)
     fig = plots.surface(grid, "mu", "b1", "body_acc_rms")  # k1: 4 levels as well

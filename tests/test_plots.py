@@ -27,6 +27,12 @@ def grid(tmp_path_factory: pytest.TempPathFactory) -> analysis.GridArrays:
     return analysis.load_grid(path)
 
 
+def plots_nodes(mesh, nx: int, ny: int) -> np.ndarray:
+    """The colour map's values at the grid's points: every plots.subcells(n)-th fine cell."""
+    kx, ky = plots.subcells(nx), plots.subcells(ny)
+    return np.asarray(mesh.get_array()).reshape((ny - 1) * ky + 1, (nx - 1) * kx + 1)[::ky, ::kx]
+
+
 def test_surface_labels_units_and_fixed_levels(grid: analysis.GridArrays, tmp_path: Path) -> None:
     fig = plots.surface(grid, "k1", "b1", "body_acc_rms", {"mu": 40.0})
     ax = fig.axes[0]
@@ -36,7 +42,7 @@ def test_surface_labels_units_and_fixed_levels(grid: analysis.GridArrays, tmp_pa
     assert "mu = 40 kg" in ax.get_title() and "step_height = 0.1 m" in ax.get_title()
     assert "ms = " not in ax.get_title() and "stop_k" not in ax.get_title()  # the paper's values are not listed
     # the colour mesh holds the slice at mu = 40: rows follow b1, columns k1
-    mesh = ax.collections[0].get_array().reshape(5, 4)
+    mesh = plots_nodes(ax.collections[0], 4, 5)
     np.testing.assert_array_equal(mesh, grid.metrics["body_acc_rms"][1].T)
     out = plots.save(fig, tmp_path / "s.png")
     assert out.stat().st_size > 10_000
