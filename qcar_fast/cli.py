@@ -1762,8 +1762,7 @@ def explore(
     
       qcar-fast explore qcar_grid_n100.parquet -o explore.html
       qcar-fast explore big/ -o big.html --max-points 15
-      qcar-fast explore g.parquet -o explore.html --force
-      qcar-fast explore g.parquet -o small.html --plotly cdn
+      qcar-fast explore g.parquet -o small.html --plotly cdn --force
     """
     from qcar_fast import explore as explore_mod
 
