@@ -1721,6 +1721,7 @@ def stream_front(
     density: bool = True,
     gridsize: int = DENSITY_GRIDSIZE,
     batch_rows: int = STREAM_BATCH_ROWS,
+    at: Mapping[str, float] | None = None,
 ) -> ConflictFront:
     """The Pareto front of (x, y), both minimised, of a grid or frequency file or a dataset,
     read batch by batch, and (``density``) the points' counts in fixed bins.
@@ -1742,6 +1743,10 @@ def stream_front(
         Also count every point in ``DensityBins`` of ``gridsize``.
     batch_rows : int
         Rows read per batch.
+    at : mapping, optional
+        Swept parameters and the level (exactly a grid level) each must have: only those rows
+        are binned and can be on the front (one operating level of a file that sweeps the road
+        or the speed, ``operating_swept``); the bins' range stays the whole file's.
 
     Returns
     -------
@@ -1766,8 +1771,17 @@ def stream_front(
     keep: list[np.ndarray] = [np.empty(0), np.empty(0), np.empty(0, dtype=bool), np.empty(0, dtype=np.int64)]
     keep += [np.empty(0) for _ in swept]  # x, y, lifts, row, parameters of the running front
     start = lifted = 0
+    at = dict(at or {})
+    for name in at:
+        if name not in swept:
+            raise ParameterError(f"{name!r} was not swept in this file; swept: {', '.join(swept)}")
     for batch in store.iter_batches(path, columns, batch_rows):
         values = [batch.column(i).to_numpy(zero_copy_only=False) for i in range(len(columns))]
+        rows = np.arange(start, start + batch.num_rows, dtype=np.int64)
+        start += batch.num_rows
+        if at:  # only the rows at the given levels
+            sel = np.logical_and.reduce([np.asarray(values[first + swept.index(p)]) == v for p, v in at.items()])
+            values, rows = [np.asarray(v)[sel] for v in values], rows[sel]
         bx, by = np.asarray(values[0], dtype=np.float64), np.asarray(values[1], dtype=np.float64)
         lifts = np.asarray(values[2], dtype=bool) if has_lifts else np.zeros(len(bx), dtype=bool)
         if has_lifts:
@@ -1775,11 +1789,10 @@ def stream_front(
         if bins is not None:
             bins.add(bx, by, lifts if has_lifts else None)
         take = np.flatnonzero(pareto_mask(bx, by))
-        here = [bx[take], by[take], lifts[take], start + take, *(np.asarray(v[take], float) for v in values[first:])]
+        here = [bx[take], by[take], lifts[take], rows[take], *(np.asarray(v[take], float) for v in values[first:])]
         merged = [np.concatenate([k, h]) for k, h in zip(keep, here, strict=True)]
         on = pareto_mask(merged[0], merged[1])
         keep = [m[on] for m in merged]
-        start += batch.num_rows
     points = ConflictPoints(
         x_name=x,
         y_name=y,

@@ -1162,8 +1162,7 @@ def plot_pareto(
     or dataset is streamed in batches (memory: the front, the bins and the carpet's slice).
     A front is over design parameters: a file that sweeps operating conditions (step or bump
     height, speed, sine frequency, road roughness) gets one front per operating level (at most
-    6; --at speed=20 keeps one level); above 20000 rows it is refused (plot carpet --at speed=20
-    draws one level's slice and front).
+    6; --at speed=20 keeps one level); above 20000 rows --at must give each its level.
 
     Examples:
 
@@ -1202,33 +1201,37 @@ def plot_pareto(
                                carpet=carpet, labels=labels, labels_key=key, held_levels=points.levels,
                                fronts=fronts, tire=tire, conditions=conditions)  # fmt: skip
             table = analysis.conflict_table(points) if data is not None else None
-            on_front = int(points.front.sum())
+            on_front, among = int(points.front.sum()), len(points.x)
         else:  # streamed: the front, the bins of the density view, and the carpet's slice read alone
-            if operating:  # the streamed front is the whole file's: across operating levels it means nothing
-                first = f"{operating[0]}={analysis.swept_levels(file)[operating[0]][0]:g}"
+            loose = [p for p in operating if p not in wanted]
+            if loose:  # a streamed front across operating levels would mean nothing; one front per level is too many
                 raise ParameterError(
-                    f"{', '.join(operating)} swept: operating conditions, and a Pareto front is over design "
-                    f"parameters at one operating level; above {plots.SCATTER_MAX_POINTS:,} rows use plot carpet "
-                    f"{file.name} --at {first} (one level's slice and its front)"
+                    f"{', '.join(loose)} swept: operating conditions, and a Pareto front is over design parameters "
+                    f"at one operating level; above {plots.SCATTER_MAX_POINTS:,} rows give each a level with --at, "
+                    f"e.g. --at {loose[0]}={analysis.swept_levels(file)[loose[0]][0]:g}"
                 )
+            level = analysis.nearest_levels(analysis.swept_levels(file), {p: wanted[p] for p in operating})
             part = carpet = None
             levels = analysis.swept_levels(file)
             if lines is not None or design or (a in levels and b in levels):  # before the pass: refusals first
                 part, held = analysis.slice_points(file, x, y, a, b, wanted)
                 carpet = analysis.carpet_slice(part, a, b, held)
-            found = analysis.stream_front(file, x, y, gridsize=plots.HEXBIN_GRIDSIZE)
+            found = analysis.stream_front(file, x, y, gridsize=plots.HEXBIN_GRIDSIZE, at=level)
             front = found.points
+            if level:
+                title = f"{file.name}, {found.density.seen:,} of {n:,} combinations"
             fig = plots.pareto(front.x, front.y, front.front, front.lifts_off, x, y, title, carpet=carpet,
                                density=found.density, held_levels=levels, tire=tire,
                                conditions=conditions)  # fmt: skip
             table = None
             if data is not None:
                 table = analysis.conflict_table(front) if part is None else analysis.front_and_slice_table(front, part)
-            on_front = len(front.x)
+            on_front, among = len(front.x), found.density.seen
         _finish_plot(fig, path, force)
         if table is not None:
             _write_data(table, data, force)
-        typer.echo(f"Pareto front: {on_front} of {n:,} combinations")
+        per_level = f", one front per level of {', '.join(operating)}" if fronts else ""
+        typer.echo(f"Pareto front: {on_front} of {among:,} combinations{per_level}")
         if carpet is not None:
             _echo_snapped(wanted, carpet.held)
 

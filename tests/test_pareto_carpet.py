@@ -364,7 +364,9 @@ def test_surface_of_body_freq_equals_eigvals(
     (mesh,) = [c for c in captured[0].axes[0].collections if type(c).__name__ == "QuadMesh"]
     held = freq_frame[freq_frame.mu == 35.0]
     want = held.pivot(index="b1", columns="k1", values="body_eig").to_numpy()  # rows follow b1, columns k1
-    np.testing.assert_allclose(np.asarray(mesh.get_array()).reshape(want.shape), want, rtol=1e-9)
+    kx, ky = plots.subcells(want.shape[1]), plots.subcells(want.shape[0])  # the map's values at the grid points
+    nodes = np.asarray(mesh.get_array()).reshape((want.shape[0] - 1) * ky + 1, -1)[::ky, ::kx]
+    np.testing.assert_allclose(nodes, want, rtol=1e-9)
 
 
 def test_effects_of_frequency_columns(
@@ -553,9 +555,12 @@ def test_plot_pareto_streams_a_large_dataset(
     data = tmp_path / "d.parquet"
     text = invoke(["plot", "pareto", str(big_dataset), "--at", "step_height=0.075", "--out", str(tmp_path / "p.png"),
                    "--data", str(data)])  # fmt: skip
+    # step_height is an operating condition: the front is that of the rows at 0.08 m (one level of 7)
+    level = (df.step_height == 0.08).to_numpy()
     x, y = df.body_acc_rms.to_numpy(), df.tire_defl_rms.to_numpy()
-    front = brute_front_chunked(x, y)
-    assert f"Pareto front: {front.sum()} of 35,000 combinations" in text
+    front = np.zeros(len(df), dtype=bool)
+    front[level] = brute_front_chunked(x[level], y[level])
+    assert level.sum() == 5000 and f"Pareto front: {front.sum()} of 5,000 combinations" in text
     assert "nearest grid level used: step_height=0.075 -> 0.08" in text
     # --data: the front's rows and the carpet's (mu at its centre 40, step height 0.08), once each, grid order
     held = (df.mu == 40.0) & (df.step_height == 0.08)
@@ -565,10 +570,11 @@ def test_plot_pareto_streams_a_large_dataset(
     for c in want.columns:
         np.testing.assert_array_equal(got[c].to_numpy(), want[c].to_numpy(), err_msg=c)
     np.testing.assert_array_equal(got.on_front.to_numpy(), front[front | held])
-    # the figure: every point in the density, the front, the carpet through the slice
+    # the figure: every point of that level in the density, the front, the carpet through the slice
     fig = captured[0]
     (density,) = by_gid(fig, "density")
-    assert density.get_array().sum() == len(df) and "combinations per hexagon" in fig.axes[1].get_ylabel()
+    assert density.get_array().sum() == level.sum() and "combinations per hexagon" in fig.axes[1].get_ylabel()
+    assert "5,000 of 35,000 combinations" in fig.axes[0].get_title()
     (line,) = by_gid(fig, "pareto-front")
     order = np.argsort(x[front], kind="stable")
     np.testing.assert_array_equal(line.get_xdata(), x[front][order])
@@ -577,13 +583,17 @@ def test_plot_pareto_streams_a_large_dataset(
     first = df[held & (df.k1 == df.k1.min())].sort_values("b1")
     np.testing.assert_array_equal(k1_lines[0].get_xdata(), first.body_acc_rms)
     lifts = df.lifts_off.to_numpy()
-    assert 0 < lifts.sum() < len(df) and has_red(fig)  # some lift off: the red region
-    # the same figure as the whole-array call draws (hexbin of every point)
-    whole = plots.pareto(x, y, front, lifts, "body_acc_rms", "tire_defl_rms")
-    (ref,) = by_gid(whole, "density")
+    assert 0 < lifts[level].sum() < level.sum() and has_red(fig)  # some lift off: the red region
+    # the same density as the whole-array call draws from that level's rows, on the file's range
+    ranges = analysis.finite_ranges(big_dataset, ["body_acc_rms", "tire_defl_rms"])
+    whole = analysis.DensityBins(ranges["body_acc_rms"], ranges["tire_defl_rms"], plots.HEXBIN_GRIDSIZE, True)
+    whole.add(x[level], y[level], lifts[level])
+    ref_fig = plots.pareto(x[front], y[front], np.ones(front.sum(), bool), lifts[front], "body_acc_rms",
+                           "tire_defl_rms", density=whole)  # fmt: skip
+    (ref,) = by_gid(ref_fig, "density")
     np.testing.assert_array_equal(ref.get_array(), density.get_array())
     np.testing.assert_allclose(ref.get_offsets(), density.get_offsets(), rtol=0, atol=1e-12)
-    plt.close(whole)
+    plt.close(ref_fig)
 
 
 def test_plot_carpet_reads_only_the_slice(big_dataset: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
@@ -619,7 +629,8 @@ def test_pareto_one_front_per_operating_level(sine_grid: Path, tmp_path: Path, c
     """A front across sine frequencies would be the mildest excitation's points only: each
     frequency gets its own front, equal to the brute-force front of its rows."""
     data = tmp_path / "p.csv"
-    invoke(["plot", "pareto", str(sine_grid), "--out", str(tmp_path / "p.png"), "--data", str(data)])
+    out = invoke(["plot", "pareto", str(sine_grid), "--out", str(tmp_path / "p.png"), "--data", str(data)])
+    assert "of 24 combinations, one front per level of sine_freq" in out
     (fig,) = captured
     frame = pq.read_table(sine_grid).to_pandas()
     fronts = by_gid(fig, "pareto-front")
@@ -639,7 +650,7 @@ def test_pareto_one_front_per_operating_level(sine_grid: Path, tmp_path: Path, c
 
 def test_pareto_at_an_operating_level_draws_that_levels_front(sine_grid: Path, tmp_path: Path, captured: list) -> None:
     out = invoke(["plot", "pareto", str(sine_grid), "--at", "sine_freq=3.5", "--out", str(tmp_path / "p.png")])
-    assert "sine_freq=3.5 -> 4" in out
+    assert "sine_freq=3.5 -> 4" in out and " of 12 combinations" in out
     (fig,) = captured
     (front,) = by_gid(fig, "pareto-front")
     rows = pq.read_table(sine_grid).to_pandas().query("sine_freq == 4")
@@ -664,9 +675,9 @@ def test_pareto_refuses_too_many_operating_levels_and_a_streamed_file_without_at
     assert runner.invoke(app, ["plot", "pareto", str(path), "--at", "sine_freq=2", "--out", str(out)]).exit_code == 0
     monkeypatch.setattr(plots, "SCATTER_MAX_POINTS", 5)  # 14 rows: the streamed path
     result = runner.invoke(app, ["plot", "pareto", str(path), "--out", str(out), "--force"])
-    assert result.exit_code == 2 and "use plot carpet s.parquet --at sine_freq=1" in result.output
+    assert result.exit_code == 2 and "give each a level with --at, e.g. --at sine_freq=1" in result.output
     result = runner.invoke(app, ["plot", "pareto", str(path), "--out", str(out), "--force", "--at", "sine_freq=2"])
-    assert result.exit_code == 2  # the streamed front would still span every frequency
+    assert result.exit_code == 0 and "of 2 combinations" in result.output  # streamed, one level's rows only
 
 
 def test_lift_off_words_follow_the_tire_law(tmp_path: Path, captured: list) -> None:
