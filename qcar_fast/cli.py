@@ -1474,8 +1474,8 @@ def simulate(
             fixed = [
                 a for a in spec.axes if not a.swept and (a.name in VEHICLE_AXES or a.name in ROAD_AXES[road.value])
             ]
-            words = ", ".join(f"{a.name} = {a.values[0]:g} {analysis.unit(a.name)}" for a in fixed)
-            title = f"{road.value.capitalize()} road, {tire.value} tire ({words})"
+            words = _plots().conditions_text({a.name: float(a.values[0]) for a in fixed})  # not the paper's ms, k2, b2
+            title = f"{road.value.capitalize()} road, {tire.value} tire" + (f" ({words})" if words else "")
             fig = _plots().histories(t, runs, labels, title, tire=tire.value)
             _finish_plot(fig, plot, force)
 

@@ -452,3 +452,18 @@ def test_simulate_plot_command_names_the_tire(tmp_path: Path, monkeypatch: pytes
     ((names, n_legends, n_axes),) = seen
     assert n_legends == 1 and n_axes == 2 * len(plots.HISTORY_PANELS)  # a bump changes the road once: zoom, whole run
     assert plots.LIFT_LABELS["contact"] in names and "road w" in names
+
+
+def test_simulate_plot_title_lists_the_road_and_what_differs_from_the_paper(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    seen = []
+    real = plots.save
+    monkeypatch.setattr(plots, "save", lambda fig, path, force=False: (seen.append(fig._suptitle.get_text()),
+                                                                       real(fig, path, force))[1])  # fmt: skip
+    args = ["simulate", "--road", "bump", "--bump-height=-0.05", "--k1", "16000,20000", "--t-end", "0.5"]
+    result = CliRunner().invoke(app, [*args, "--plot", str(tmp_path / "h.png")])
+    assert result.exit_code == 0, result.output
+    (title,) = seen
+    assert title.startswith("Bump road, linear tire (bump_height = -0.05 m") and "mu = 40 kg" in title
+    assert "ms = " not in title and "k2 = " not in title and "b2 = " not in title  # the paper's values
