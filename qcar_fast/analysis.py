@@ -27,9 +27,9 @@ import shutil
 import tempfile
 import threading
 import time
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -38,7 +38,7 @@ import pyarrow as pa
 
 from qcar_fast import store, untrusted
 from qcar_fast.metrics import FREQUENCY_METRICS, ISO2631, METRIC_NAMES, METRICS
-from qcar_fast.model import PARAMETERS, ParameterError
+from qcar_fast.model import PARAMETERS, ROAD_AXES, ParameterError
 
 # Metrics that sensitivity analysis covers: continuous ones (lifts_off is a flag).
 # continuous metrics of grid files and of frequency files (the flag lifts_off is not one)
@@ -115,6 +115,15 @@ def middle_level(levels: Sequence[float] | np.ndarray) -> float:
     if values.size == 0:
         raise ParameterError("a parameter without levels has no middle level")
     return float(values[(values.size - 1) // 2])
+
+
+def log_spaced(levels: Sequence[float] | np.ndarray) -> bool:
+    """True for an axis of >= 3 positive levels spaced evenly in log, not in linear scale (a
+    ``a:b:n:log`` range): figures and the explorer draw it on a log axis."""
+    v = np.sort(np.asarray(levels, dtype=np.float64))
+    if len(v) < 3 or v[0] <= 0:
+        return False
+    return bool(np.allclose(np.diff(np.log(v)), np.log(v[1] / v[0])) and not np.allclose(np.diff(v), v[1] - v[0]))
 
 
 def require_metric(name: str, what: str = "metric", path: str | Path | None = None) -> None:
@@ -1417,6 +1426,60 @@ def conflict_points(path: str | Path, x: str, y: str) -> ConflictPoints:
     )
 
 
+OPERATING = frozenset(p for axes in ROAD_AXES.values() for p in axes)  # road and speed: conditions, not design
+MAX_OPERATING_FRONTS = 6  # plot pareto draws one front per operating level up to this many levels
+
+
+def operating_swept(names: Iterable[str]) -> list[str]:
+    """The swept parameters among ``names`` that are operating conditions (the road's axes,
+    ``model.ROAD_AXES``: step or bump height, speed, sine frequency, road roughness), not design
+    parameters: a Pareto front is a choice over design parameters at one operating level."""
+    return [p for p in names if p in OPERATING]
+
+
+def at_operating_level(points: ConflictPoints, at: Mapping[str, float]) -> ConflictPoints:
+    """The rows of ``points`` at the operating levels in ``at`` (snapped to the nearest level,
+    ``nearest_levels``), their Pareto front recomputed; ``at``'s other entries are ignored."""
+    chosen = nearest_levels(points.levels, {p: v for p, v in at.items() if p in OPERATING})
+    if not chosen:
+        return points
+    keep = np.logical_and.reduce([points.params[p] == v for p, v in chosen.items()])
+    x, y = points.x[keep], points.y[keep]
+    return replace(
+        points,
+        x=x,
+        y=y,
+        params={p: v[keep] for p, v in points.params.items()},
+        front=pareto_mask(x, y),
+        lifts_off=None if points.lifts_off is None else points.lifts_off[keep],
+    )
+
+
+def operating_fronts(points: ConflictPoints) -> list[tuple[dict[str, float], np.ndarray]]:
+    """One Pareto front per combination of the operating levels the rows hold (a front across
+    operating conditions only picks the mildest excitation): per combination its levels and the
+    mask over all rows, true where a row is on its own level's front.  Empty when no operating
+    condition varies among the rows.  Refuses more than ``MAX_OPERATING_FRONTS`` combinations."""
+    ops = [p for p in operating_swept(points.params) if len(np.unique(points.params[p])) > 1]
+    if not ops:
+        return []
+    keys = np.column_stack([points.params[p] for p in ops])
+    combos, inverse = np.unique(keys, axis=0, return_inverse=True)
+    if len(combos) > MAX_OPERATING_FRONTS:
+        raise ParameterError(
+            f"{', '.join(ops)} swept: operating conditions, and a Pareto front is over design parameters at one "
+            f"operating level; {len(combos)} levels are more than the {MAX_OPERATING_FRONTS} fronts one figure "
+            f"shows: pick one with --at, e.g. --at {ops[0]}={np.unique(points.params[ops[0]])[0]:g}"
+        )
+    out = []
+    for k, combo in enumerate(combos):
+        rows = np.flatnonzero(inverse.ravel() == k)
+        mask = np.zeros(len(points.x), dtype=bool)
+        mask[rows] = pareto_mask(points.x[rows], points.y[rows])
+        out.append(({p: float(v) for p, v in zip(ops, combo, strict=True)}, mask))
+    return out
+
+
 def swept_levels(path: str | Path) -> dict[str, np.ndarray]:
     """The swept parameters of a file or dataset (grid order) and their sorted levels, from its
     metadata alone."""
@@ -1681,6 +1744,7 @@ def stream_front(
     density: bool = True,
     gridsize: int = DENSITY_GRIDSIZE,
     batch_rows: int = STREAM_BATCH_ROWS,
+    at: Mapping[str, float] | None = None,
 ) -> ConflictFront:
     """The Pareto front of (x, y), both minimised, of a grid or frequency file or a dataset,
     read batch by batch, and (``density``) the points' counts in fixed bins.
@@ -1702,6 +1766,10 @@ def stream_front(
         Also count every point in ``DensityBins`` of ``gridsize``.
     batch_rows : int
         Rows read per batch.
+    at : mapping, optional
+        Swept parameters and the level (exactly a grid level) each must have: only those rows
+        are binned and can be on the front (one operating level of a file that sweeps the road
+        or the speed, ``operating_swept``); the bins' range stays the whole file's.
 
     Returns
     -------
@@ -1726,8 +1794,17 @@ def stream_front(
     keep: list[np.ndarray] = [np.empty(0), np.empty(0), np.empty(0, dtype=bool), np.empty(0, dtype=np.int64)]
     keep += [np.empty(0) for _ in swept]  # x, y, lifts, row, parameters of the running front
     start = lifted = 0
+    at = dict(at or {})
+    for name in at:
+        if name not in swept:
+            raise ParameterError(f"{name!r} was not swept in this file; swept: {', '.join(swept)}")
     for batch in store.iter_batches(path, columns, batch_rows):
         values = [batch.column(i).to_numpy(zero_copy_only=False) for i in range(len(columns))]
+        rows = np.arange(start, start + batch.num_rows, dtype=np.int64)
+        start += batch.num_rows
+        if at:  # only the rows at the given levels
+            sel = np.logical_and.reduce([np.asarray(values[first + swept.index(p)]) == v for p, v in at.items()])
+            values, rows = [np.asarray(v)[sel] for v in values], rows[sel]
         bx, by = np.asarray(values[0], dtype=np.float64), np.asarray(values[1], dtype=np.float64)
         lifts = np.asarray(values[2], dtype=bool) if has_lifts else np.zeros(len(bx), dtype=bool)
         if has_lifts:
@@ -1735,11 +1812,10 @@ def stream_front(
         if bins is not None:
             bins.add(bx, by, lifts if has_lifts else None)
         take = np.flatnonzero(pareto_mask(bx, by))
-        here = [bx[take], by[take], lifts[take], start + take, *(np.asarray(v[take], float) for v in values[first:])]
+        here = [bx[take], by[take], lifts[take], rows[take], *(np.asarray(v[take], float) for v in values[first:])]
         merged = [np.concatenate([k, h]) for k, h in zip(keep, here, strict=True)]
         on = pareto_mask(merged[0], merged[1])
         keep = [m[on] for m in merged]
-        start += batch.num_rows
     points = ConflictPoints(
         x_name=x,
         y_name=y,

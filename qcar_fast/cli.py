@@ -6,6 +6,7 @@ and exit code 2; no command prints a traceback for a mistake a user can make.
 
 from __future__ import annotations
 
+import dataclasses
 import io
 import json
 import math
@@ -655,6 +656,11 @@ class Format(str, Enum):
     json = "json"
 
 
+class PlotlyMode(str, Enum):  # explore --plotly (explore.PLOTLY_MODES)
+    inline = "inline"
+    cdn = "cdn"
+
+
 def _split(text: str | None) -> list[str] | None:
     return [c.strip() for c in text.split(",") if c.strip()] if text else None
 
@@ -1074,7 +1080,7 @@ def plot_surface(
         number = plots.number
         moved = [f"{p}={number(wanted[p])} -> {number(chosen[p])}" for p in wanted if wanted[p] != chosen[p]]
         note = ("nearest grid level used: " + ", ".join(moved)) if moved else ""
-        fig = plots.surface(analysis.load_slice(file, x, y, [z, *lift], chosen), x, y, z, chosen, note)
+        fig = plots.surface(analysis.load_slice(file, x, y, [z, *lift], chosen), x, y, z, chosen, requested=wanted)
         _finish_plot(fig, path, force)
         if note:
             typer.echo(note)
@@ -1122,6 +1128,14 @@ def _conflict_inputs(
     return a, b, wanted, path
 
 
+def _conflict_context(file: Path) -> tuple[str, str]:
+    """The file's tire law (the words of lift-off) and the title line of its operating conditions
+    and of what differs from the paper (``plots.conditions_text``), from its metadata."""
+    laws = store.read_run(file).get("laws", {})
+    tire = laws.get("tire", "linear") if isinstance(laws, dict) else "linear"
+    return tire, _plots().conditions_text(analysis.grid_layout(file).fixed)
+
+
 @plot_app.command("pareto")
 def plot_pareto(
     file: FileArg,
@@ -1154,6 +1168,9 @@ def plot_pareto(
     title says so.  --data writes the points (parameters, x, y, on_front, lifts_off): every
     combination up to 20000; above that the front and the carpet's points only.  A large file
     or dataset is streamed in batches (memory: the front, the bins and the carpet's slice).
+    A front is over design parameters: a file that sweeps operating conditions (step or bump
+    height, speed, sine frequency, road roughness) gets one front per operating level (at most
+    6; --at speed=20 keeps one level); above 20000 rows --at must give each its level.
 
     Examples:
 
@@ -1169,10 +1186,21 @@ def plot_pareto(
         plots = _plots()
         n = store.count_rows(file)
         title = f"{file.name}, {n:,} combinations"
+        tire, conditions = _conflict_context(file)
+        operating = analysis.operating_swept(analysis.swept_levels(file))
+        design = [p for p in wanted if p not in analysis.OPERATING]  # --at for the carpet, not an operating level
+        fronts = None
         if n <= plots.SCATTER_MAX_POINTS:  # every point is drawn: read whole (20000 rows at most)
-            points = analysis.conflict_points(file, x, y)
+            points = analysis.at_operating_level(analysis.conflict_points(file, x, y), wanted)
+            if len(points.x) < n:
+                title = f"{file.name}, {len(points.x):,} of {n:,} combinations"
+            found = analysis.operating_fronts(points)  # one front per operating level, if more than one
+            if found:
+                union = np.logical_or.reduce([mask for _, mask in found])
+                points = dataclasses.replace(points, front=union)
+                fronts = [("at " + plots.fixed_text(levels, plots.HELD_DIGITS), mask) for levels, mask in found]
             carpet = None
-            if lines is not None or wanted or (a in points.levels and b in points.levels):
+            if lines is not None or design or (a in points.levels and b in points.levels):
                 carpet = analysis.carpet_slice(points, a, b, wanted)
             labels, key = None, ""
             if n <= plots.LABEL_MAX_POINTS:  # the carpet's parameters first: k1/b1/mu
@@ -1180,27 +1208,40 @@ def plot_pareto(
                 order = {p: points.params[p] for p in [*first, *(q for q in points.params if q not in first)]}
                 labels, key = plots.point_labels(order)
             fig = plots.pareto(points.x, points.y, points.front, points.lifts_off, x, y, title,
-                               carpet=carpet, labels=labels, labels_key=key, held_levels=points.levels)  # fmt: skip
+                               carpet=carpet, labels=labels, labels_key=key, held_levels=points.levels,
+                               fronts=fronts, tire=tire, conditions=conditions)  # fmt: skip
             table = analysis.conflict_table(points) if data is not None else None
-            on_front = int(points.front.sum())
+            on_front, among = int(points.front.sum()), len(points.x)
         else:  # streamed: the front, the bins of the density view, and the carpet's slice read alone
+            loose = [p for p in operating if p not in wanted]
+            if loose:  # a streamed front across operating levels would mean nothing; one front per level is too many
+                raise ParameterError(
+                    f"{', '.join(loose)} swept: operating conditions, and a Pareto front is over design parameters "
+                    f"at one operating level; above {plots.SCATTER_MAX_POINTS:,} rows give each a level with --at, "
+                    f"e.g. --at {loose[0]}={analysis.swept_levels(file)[loose[0]][0]:g}"
+                )
+            level = analysis.nearest_levels(analysis.swept_levels(file), {p: wanted[p] for p in operating})
             part = carpet = None
             levels = analysis.swept_levels(file)
-            if lines is not None or wanted or (a in levels and b in levels):  # before the pass: refusals first
+            if lines is not None or design or (a in levels and b in levels):  # before the pass: refusals first
                 part, held = analysis.slice_points(file, x, y, a, b, wanted)
                 carpet = analysis.carpet_slice(part, a, b, held)
-            found = analysis.stream_front(file, x, y, gridsize=plots.HEXBIN_GRIDSIZE)
+            found = analysis.stream_front(file, x, y, gridsize=plots.HEXBIN_GRIDSIZE, at=level)
             front = found.points
+            if level:
+                title = f"{file.name}, {found.density.seen:,} of {n:,} combinations"
             fig = plots.pareto(front.x, front.y, front.front, front.lifts_off, x, y, title, carpet=carpet,
-                               density=found.density, held_levels=levels)  # fmt: skip
+                               density=found.density, held_levels=levels, tire=tire,
+                               conditions=conditions)  # fmt: skip
             table = None
             if data is not None:
                 table = analysis.conflict_table(front) if part is None else analysis.front_and_slice_table(front, part)
-            on_front = len(front.x)
+            on_front, among = len(front.x), found.density.seen
         _finish_plot(fig, path, force)
         if table is not None:
             _write_data(table, data, force)
-        typer.echo(f"Pareto front: {on_front} of {n:,} combinations")
+        per_level = f", one front per level of {', '.join(operating)}" if fronts else ""
+        typer.echo(f"Pareto front: {on_front} of {among:,} combinations{per_level}")
         if carpet is not None:
             _echo_snapped(wanted, carpet.held)
 
@@ -1255,10 +1296,11 @@ def plot_carpet(
         plots = _plots()
         note = ("other swept parameters held at " + plots.held_text(carpet.held, points.levels)) if carpet.held else ""
         total = store.count_rows(file)
+        tire, conditions = _conflict_context(file)
         fig = plots.carpet(carpet.x, carpet.y, carpet.a_levels, carpet.b_levels, (x, y, a, b),
                            f"Comfort vs road holding: {file.name}, {len(rows):,} of {total:,} combinations",
-                           front=front,
-                           lifts_off=lifts, note=note)  # fmt: skip
+                           front=front, lifts_off=lifts, note=note, tire=tire,
+                           conditions=conditions)  # fmt: skip
         _finish_plot(fig, path, force)
         if data is not None:
             _write_data(analysis.conflict_table(points, rows, front[present]), data, force)
@@ -1442,8 +1484,8 @@ def simulate(
             fixed = [
                 a for a in spec.axes if not a.swept and (a.name in VEHICLE_AXES or a.name in ROAD_AXES[road.value])
             ]
-            words = ", ".join(f"{a.name} = {a.values[0]:g} {analysis.unit(a.name)}" for a in fixed)
-            title = f"{road.value.capitalize()} road, {tire.value} tire ({words})"
+            words = _plots().conditions_text({a.name: float(a.values[0]) for a in fixed})  # not the paper's ms, k2, b2
+            title = f"{road.value.capitalize()} road, {tire.value} tire" + (f" ({words})" if words else "")
             fig = _plots().histories(t, runs, labels, title, tire=tire.value)
             _finish_plot(fig, plot, force)
 
@@ -1710,12 +1752,22 @@ def explore(
             "page would exceed its 10 MB budget.",
         ),
     ] = 25,
+    plotly: Annotated[
+        PlotlyMode,
+        typer.Option(
+            case_sensitive=False,
+            help="inline: plotly.js inside the page (self-contained, about 4.7 MB); cdn: a link to plotly's CDN "
+            "(a small page that needs the network when opened).",
+        ),
+    ] = PlotlyMode.inline,
 ) -> None:
-    """An interactive explorer of a grid file in one self-contained HTML page.
+    """An interactive explorer of a grid file in one HTML page (self-contained by default).
 
     Pick a metric and the two swept parameters on the axes, move a slider for each other swept
-    parameter, and see the heat map with contours and the lift-off boundary (tire_load_ratio_peak
-    = 1, or the lifts_off flag); hover for values with units. The page holds plotly.js and the
+    parameter, and see the heat map with contours, the side where the wheel lifts off shaded
+    red behind its boundary (tire_load_ratio_peak = 1, or the lifts_off flag); hover for values
+    with units. The plot fills the window; its axes span exactly the swept range, log-spaced
+    levels on log axes. The page holds plotly.js (or, with --plotly cdn, links to it) and the
     file's values at the kept levels (float32), which it lists; it stays within 10 MB.
 
     Examples:
@@ -1723,14 +1775,15 @@ def explore(
     
       qcar-fast explore qcar_grid_n100.parquet -o explore.html
       qcar-fast explore big/ -o big.html --max-points 15
-      qcar-fast explore g.parquet -o explore.html --force
+      qcar-fast explore g.parquet -o small.html --plotly cdn --force
     """
     from qcar_fast import explore as explore_mod
 
     with user_errors():
-        summary = explore_mod.write_explorer(file, out, max_points, force)
+        summary = explore_mod.write_explorer(file, out, max_points, force, plotly.value)
     kept = ", ".join(f"{p} {k} of {n}" for p, (k, n) in summary.kept.items())
-    typer.echo(f"wrote {summary.path} ({summary.page_bytes / 1e6:.1f} MB; levels kept: {kept})")
+    size = f"{summary.page_bytes / 1e6:.1f} MB" if summary.page_bytes >= 1e6 else f"{summary.page_bytes / 1e3:.0f} kB"
+    typer.echo(f"wrote {summary.path} ({size}; levels kept: {kept})")
 
 
 @app.command()

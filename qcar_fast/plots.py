@@ -27,8 +27,17 @@ from matplotlib.patches import Patch  # noqa: E402
 from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter  # noqa: E402
 
 from qcar_fast import store  # noqa: E402
-from qcar_fast.analysis import DensityBins, GridArrays, main_effects, middle_level, unit  # noqa: E402
+from qcar_fast.analysis import (  # noqa: E402
+    OPERATING,
+    DensityBins,
+    GridArrays,
+    log_spaced,
+    main_effects,
+    middle_level,
+    unit,
+)
 from qcar_fast.model import PARAMETERS, ParameterError  # noqa: E402
+from qcar_fast.road import iso8608_class  # noqa: E402
 
 SURFACE_CMAP = "viridis"  # perceptually uniform, monotonic lightness
 FIG_DPI = 150  # PNG resolution
@@ -45,6 +54,17 @@ PRETTY = {
     "b1": "suspension damping b1",
     "b2": "tire damping b2",
     "step_height": "step height h",
+    # the road's other operating conditions and the laws' parameters (model.PARAMETERS)
+    "speed": "driving speed V",
+    "sine_freq": "sine road frequency f",
+    "sine_amplitude": "sine road amplitude A",
+    "bump_height": "bump height H",
+    "bump_length": "bump length L",
+    "road_delay": "bump arrival time t0",
+    "gd0": "road roughness Gd(n0)",
+    "rebound_ratio": "damper rebound ratio r",
+    "stop_gap": "bump-stop gap",
+    "stop_k": "bump-stop stiffness",
     "body_acc_peak": "peak body acceleration",
     "body_acc_rms": "RMS body acceleration",
     "susp_travel_peak": "peak suspension travel",
@@ -88,6 +108,11 @@ def number(value: float, digits: int = 6) -> str:
     return np.format_float_positional(value, precision=digits, unique=False, fractional=False, trim="-")
 
 
+def _unit_suffix(column: str) -> str:
+    """' kg' after a value of ``column``; nothing after a dimensionless one."""
+    return f" {unit(column)}" if unit(column) != "1" else ""
+
+
 def fixed_text(fixed: Mapping[str, float], digits: int = 6) -> str:
     """'mu = 40 kg, k2 = 170000 N/m, rebound_ratio = 1': names, values (``number`` with
     ``digits`` significant digits) and units, no unit after a dimensionless value."""
@@ -95,6 +120,21 @@ def fixed_text(fixed: Mapping[str, float], digits: int = 6) -> str:
 
 
 HELD_DIGITS = 4  # significant digits of a held level in a title (39.95 kg, not 39.9495 kg)
+
+
+def conditions_text(fixed: Mapping[str, float]) -> str:
+    """What a figure's reader needs of the fixed parameters: the operating conditions (the road,
+    'ISO 8608 class C road, speed = 20 m/s', 'step_height = 0.1 m') and the vehicle and law
+    parameters that differ from the paper's (``model.PARAMETERS`` defaults: ms = 255 kg, k2 =
+    170000 N/m, b2 = 0, symmetric damper, no bump stop are not listed)."""
+    parts = []
+    for p, v in fixed.items():
+        if p == "gd0" and iso8608_class(v):
+            parts.insert(0, f"ISO 8608 class {iso8608_class(v)} road")
+        elif p in OPERATING:
+            parts.append(fixed_text({p: v}, HELD_DIGITS))
+    design = [p for p, v in fixed.items() if p not in OPERATING and PARAMETERS[p].default != (float(v),)]
+    return ", ".join(parts + [fixed_text({p: fixed[p]}, HELD_DIGITS) for p in design])
 
 
 def held_text(held: Mapping[str, float], levels: Mapping[str, np.ndarray] | None = None) -> str:
@@ -137,21 +177,16 @@ def centre_levels(levels: Mapping[str, np.ndarray]) -> dict[str, float]:
     return {p: middle_level(v) for p, v in levels.items()}
 
 
-def _held_words(p: str, value: float, levels: np.ndarray | None) -> str:
-    """'mu = 40 kg (middle of 3 levels)' when ``value`` is the middle level of ``levels``."""
+def _held_words(p: str, value: float, levels: np.ndarray | None, requested: float | None = None) -> str:
+    """'mu = 40 kg (middle of 3 levels)' when ``value`` is the middle level of ``levels``; 'mu =
+    39.74 kg (nearest level to 40 kg)' when it was snapped from ``requested``."""
     text = fixed_text({p: value}, HELD_DIGITS)
-    if levels is not None and len(levels) > 1 and value == centre_levels({p: levels})[p]:
+    if requested is not None and requested != value:
+        text += f" (nearest level to {number(requested, HELD_DIGITS)}{_unit_suffix(p)})"
+    elif levels is not None and len(levels) > 1 and value == centre_levels({p: levels})[p]:
         n = len(levels)
         text += f" (middle of {n} levels)" if n % 2 else f" (lower middle of {n} levels)"
     return text
-
-
-def _log_spaced(v: np.ndarray) -> bool:
-    """True for an axis of >= 3 positive levels spaced evenly in log, not in linear scale."""
-    v = np.sort(v)
-    if len(v) < 3 or v[0] <= 0:
-        return False
-    return bool(np.allclose(np.diff(np.log(v)), np.log(v[1] / v[0])) and not np.allclose(np.diff(v), v[1] - v[0]))
 
 
 def _slice(grid: GridArrays, column: str, x: str, y: str, at: Mapping[str, float]) -> np.ndarray:
@@ -170,14 +205,82 @@ def _slice(grid: GridArrays, column: str, x: str, y: str, at: Mapping[str, float
     return values[np.argsort(grid.levels[y], kind="stable")][:, np.argsort(grid.levels[x], kind="stable")]
 
 
-def _edges(v: np.ndarray, log: bool) -> np.ndarray:
-    """Cell edges around sorted levels ``v``: midway between neighbours (geometrically on a log
-    axis), the outer edges at the first and last level, so the cells cover exactly the swept range."""
-    mids = np.sqrt(v[1:] * v[:-1]) if log else 0.5 * (v[1:] + v[:-1])
-    return np.concatenate([[v[0]], mids, [v[-1]]])
+SURFACE_FINE = 240  # fine cells across each axis of a surface's colour map (at least; a whole number per step)
+CONTOUR_LABEL_SIZE = 7  # [points] contour labels
+CONTOUR_LABEL_MIN_LENGTH = 0.12  # [axes fraction] a shorter piece of contour is not labelled (no room)
 
 
-def surface(grid: GridArrays, x: str, y: str, z: str, at: Mapping[str, float] | None = None, note: str = "") -> Figure:
+def _contour_labels(ax: plt.Axes, lines: object) -> list:
+    """One label per piece of contour line, placed at its point farthest inside the frame
+    (in axes fractions, so log axes too) and away from the labels placed before it; a label whose
+    box would still cross the frame or another label is removed.  Returns the labels kept."""
+    to_axes = ax.transData + ax.transAxes.inverted()
+    chosen: list[np.ndarray] = []
+    positions = []
+    segments = [seg for path in lines.get_paths() for seg in path.to_polygons(closed_only=False) if len(seg) > 1]
+    for data in segments:  # each piece of each level: a level may cross the slice more than once
+        frac = to_axes.transform(data)
+        if np.sum(np.hypot(*np.diff(frac, axis=0).T)) < CONTOUR_LABEL_MIN_LENGTH:
+            continue
+        inside = np.min(np.column_stack([frac, 1 - frac]), axis=1)  # distance to the nearest edge of the frame
+        apart = np.min([np.hypot(*(frac - c).T) for c in chosen], axis=0) if chosen else np.ones(len(frac))
+        k = int(np.argmax(np.minimum(inside, 0.5 * apart)))
+        chosen.append(frac[k])
+        positions.append(tuple(data[k]))
+    if not positions:
+        return []
+    texts = ax.clabel(lines, fontsize=CONTOUR_LABEL_SIZE, fmt=lambda v: number(v, 3), manual=positions, inline=True)
+    ax.figure.canvas.draw()
+    renderer = ax.figure.canvas.get_renderer()
+    frame = ax.get_window_extent(renderer)
+    kept = []
+    for t in list(texts):
+        box = t.get_window_extent(renderer).padded(2.0)  # [px] clear of the frame, not touching it
+        inside = frame.x0 <= box.x0 and box.x1 <= frame.x1 and frame.y0 <= box.y0 and box.y1 <= frame.y1
+        if inside and not any(box.overlaps(k.get_window_extent(renderer)) for k in kept):
+            kept.append(t)
+        else:
+            t.remove()
+    return kept
+
+
+def subcells(n: int) -> int:
+    """Fine cells per step between two of an axis's ``n`` levels in a surface's colour map."""
+    return max(1, -(-SURFACE_FINE // max(n - 1, 1)))
+
+
+def _fine_axis(v: np.ndarray, log: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A fine axis over sorted levels ``v``: ``subcells`` cells per step, centred on every level
+    too (so the map holds the file's value there), the outer edges exactly at the first and last
+    level; (centres, edges, levels) in the interpolation coordinate (log for a log axis)."""
+    u = np.log(v) if log else np.asarray(v, dtype=np.float64)
+    k = subcells(len(v))
+    centres = np.concatenate([np.linspace(a, b, k + 1)[:-1] for a, b in zip(u[:-1], u[1:], strict=True)] + [u[-1:]])
+    edges = np.concatenate([u[:1], 0.5 * (centres[1:] + centres[:-1]), u[-1:]])
+    return centres, edges, u
+
+
+def _fine_values(xs: np.ndarray, ys: np.ndarray, values: np.ndarray, logs: tuple[bool, bool]) -> tuple:
+    """The slice's values interpolated linearly (in log coordinates on a log axis) onto fine
+    cells that cover exactly the swept range: (x edges, y edges, values) for ``pcolormesh``.  A
+    value at a level is the file's own; between levels it is drawn from its neighbours only."""
+    cx, ex, ux = _fine_axis(xs, logs[0])
+    cy, ey, uy = _fine_axis(ys, logs[1])
+    rows = np.array([np.interp(cx, ux, row) for row in values])  # along x, per level of y
+    fine = np.array([np.interp(cy, uy, col) for col in rows.T]).T  # then along y
+    back = (np.exp if logs[0] else np.asarray), (np.exp if logs[1] else np.asarray)
+    return back[0](ex), back[1](ey), fine
+
+
+def surface(
+    grid: GridArrays,
+    x: str,
+    y: str,
+    z: str,
+    at: Mapping[str, float] | None = None,
+    note: str = "",
+    requested: Mapping[str, float] | None = None,
+) -> Figure:
     """Heat map with contour lines of metric z over parameters x and y, the other swept
     parameters held at grid levels.
 
@@ -196,7 +299,16 @@ def surface(grid: GridArrays, x: str, y: str, z: str, at: Mapping[str, float] | 
         Level of each other swept parameter (already a grid level, e.g. ``analysis.nearest_levels``);
         a parameter not given is held at its middle level (``centre_levels``).
     note : str
-        A line added to the subtitle (e.g. which requested values were snapped to grid levels).
+        A line added to the subtitle.
+    requested : mapping, optional
+        The values asked for before they were snapped to the levels in ``at``: the subtitle says
+        'mu = 39.74 kg (nearest level to 40 kg)', once.
+
+    The colour is the metric at the grid's points, interpolated linearly between them onto fine
+    cells (``_fine_values``: colours of the colour bar, unlike Gouraud shading's blend of
+    RGB), so that the map covers exactly the swept range with no half cells at its edges; every
+    contour level carries one label inside the frame (``_contour_labels``).  The subtitle names
+    the held levels, the operating conditions and what differs from the paper (``conditions_text``).
     """
     for name in (x, y):
         if name not in grid.swept:
@@ -208,11 +320,14 @@ def surface(grid: GridArrays, x: str, y: str, z: str, at: Mapping[str, float] | 
     values = _slice(grid, z, x, y, at)
     fig, ax = plt.subplots(figsize=(6.8, 5.6), layout="constrained")
     xs, ys = (np.sort(np.asarray(grid.levels[p], dtype=np.float64)) for p in (x, y))
-    logs = _log_spaced(xs), _log_spaced(ys)
-    mesh = ax.pcolormesh(_edges(xs, logs[0]), _edges(ys, logs[1]), values, shading="flat", cmap=SURFACE_CMAP)
+    logs = log_spaced(xs), log_spaced(ys)
+    if min(len(xs), len(ys)) >= 2 and np.isfinite(values).all():
+        mesh = ax.pcolormesh(*_fine_values(xs, ys, values, logs), shading="flat", cmap=SURFACE_CMAP)
+    else:  # a single level or a hole: one flat cell per point, clipped to the swept range
+        mesh = ax.pcolormesh(xs, ys, values, shading="nearest", cmap=SURFACE_CMAP)
+    lines = None
     if min(len(xs), len(ys)) >= 3 and np.isfinite(values).all() and np.ptp(values) > 0:
         lines = ax.contour(xs, ys, values, levels=8, colors="white", linewidths=0.7)
-        ax.clabel(lines, fontsize=7, fmt=lambda v: number(v, 3))
     notes = [note] if note else []
     handles = []
     if LIFT_METRIC in grid.metrics:
@@ -252,49 +367,56 @@ def surface(grid: GridArrays, x: str, y: str, z: str, at: Mapping[str, float] | 
             axis.set_major_formatter(FuncFormatter(lambda v, _: number(v, 3)))
             axis.set_minor_formatter(NullFormatter())
         set_lim(float(levels[0]), float(levels[-1]))  # the swept range: no padding beyond the data
-    held = [_held_words(p, at[p], held_levels[p]) for p in held_levels]
-    held += [fixed_text({p: v}) for p, v in grid.fixed.items()]
-    subtitle = _wrap(", ".join(held), SUBTITLE_WIDTH) if held else ""
+    requested = requested or {}
+    held = [_held_words(p, at[p], held_levels[p], requested.get(p)) for p in held_levels]
+    conditions = conditions_text(grid.fixed)
+    said = [*held, conditions] if conditions else held
+    subtitle = _wrap(", ".join(said), SUBTITLE_WIDTH) if said else ""
     lines_ = [subtitle, *(_wrap(n, SUBTITLE_WIDTH) for n in notes)]
     fig.suptitle(f"{PRETTY.get(z, z)} over {x} and {y}", fontsize=10)
     ax.set_title("\n".join(t for t in lines_ if t), fontsize=7.5)
     if handles:
         fig.legend(handles=handles, loc="outside lower center", ncol=len(handles), fontsize=7.5, frameon=False)
+    if lines is not None:  # labels last: in the final layout
+        _contour_labels(ax, lines)
     return fig
+
+
+EFFECT_MARKER_LEVELS = 12  # a curve of at most this many levels marks them; a finer one is a plain line
 
 
 def effects(grid: GridArrays, metrics: Sequence[str]) -> Figure:
     """Main-effect curves: one panel per metric, one curve per swept parameter, against the
-    parameter relative to its grid centre (dimensionless, so the curves share an axis)."""
+    parameter relative to its default level (``analysis.middle_level``, the lower middle for an
+    even count, as every other figure holds it), so that the curves share a dimensionless axis.
+    Levels are marked on coarse grids only; one legend for the figure, under the panels; the
+    title lists the operating conditions and what differs from the paper (``conditions_text``)."""
     n = len(metrics)
     cols = 2 if n == 4 else min(n, 3)
     rows = -(-n // cols)
-    fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.3 * rows), squeeze=False)
+    fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.1 * rows + 0.9), squeeze=False, layout="constrained")
     for ax, m in zip(axes.flat, metrics, strict=False):
         curves = main_effects(grid.metrics[m])
         for i, (p, curve) in enumerate(zip(grid.swept, curves, strict=True)):
-            levels = grid.levels[p]
-            centre = levels[len(levels) // 2]
-            ax.plot(
-                levels / centre,
-                curve,
-                LINESTYLES[i % len(LINESTYLES)],
-                marker="o",
-                markersize=3,
-                label=f"{p} (centre {centre:g} {unit(p)})",
-            )
-        ax.set_xlabel("parameter / its grid centre [-]")
+            levels = np.asarray(grid.levels[p], dtype=np.float64)
+            centre = middle_level(levels)
+            marker = "o" if len(levels) <= EFFECT_MARKER_LEVELS else None
+            ax.plot(levels / centre, curve, LINESTYLES[i % len(LINESTYLES)], marker=marker, markersize=3.5,
+                    color=f"C{i}", label=f"{p} / {number(centre, HELD_DIGITS)}{_unit_suffix(p)}")  # fmt: skip
+        ax.set_xlabel("parameter / its default level [-]")
         ax.set_ylabel(label(m))
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=7)
     for ax in list(axes.flat)[n:]:
         ax.set_visible(False)
+    handles, names = axes.flat[0].get_legend_handles_labels()
+    fig.legend(handles, names, loc="outside lower center", ncols=min(len(names), 4), fontsize=8, frameon=False,
+               title="each parameter divided by its default level (the middle one; the lower middle for an even count)",
+               title_fontsize=7.5)  # fmt: skip
+    held = conditions_text(grid.fixed)
     fig.suptitle(
-        "Main effects: mean of each metric at each level of one parameter"
-        + (f"\n(fixed: {fixed_text(grid.fixed)})" if grid.fixed else ""),
+        "Main effects: mean of each metric at each level of one parameter" + (f"\n({held})" if held else ""),
         fontsize=10,
     )
-    fig.tight_layout()
     return fig
 
 
@@ -316,20 +438,30 @@ def _thin(n: int, most: int) -> np.ndarray:
     return np.unique(np.round(np.linspace(0, n - 1, most)).astype(int))
 
 
-def _lift_off_note(lifts_off: np.ndarray | None) -> tuple[bool, str]:
+LIFT_OFF_WORDS = {  # tire law -> (a lift-off marker's legend text, the reason said when every combination lifts off)
+    "linear": ("linear model predicts lift-off", "glued linear tire: its force would turn negative; lifts_off"),
+    "contact": ("wheel leaves the ground", "contact tire: the wheel is off the ground for a while; lifts_off"),
+}
+
+
+def _lift_words(tire: str) -> tuple[str, str]:
+    return LIFT_OFF_WORDS.get(tire, LIFT_OFF_WORDS["linear"])
+
+
+def _lift_off_note(lifts_off: np.ndarray | None, tire: str = "linear") -> tuple[bool, str]:
     """Whether lift-off is worth a colour (some but not all combinations), and the sentence for
-    the title when it is not (all, or none, lift off)."""
+    the title when it is not (all, or none, lift off), in the words of the file's tire law."""
     if lifts_off is None or len(lifts_off) == 0:
         return False, ""
-    return _lift_off_counts(len(lifts_off), int(np.count_nonzero(lifts_off)))
+    return _lift_off_counts(len(lifts_off), int(np.count_nonzero(lifts_off)), tire)
 
 
-def _lift_off_counts(n: int, n_lift: int) -> tuple[bool, str]:
+def _lift_off_counts(n: int, n_lift: int, tire: str = "linear") -> tuple[bool, str]:
     """``_lift_off_note`` from the counts: n combinations, n_lift of which lift off."""
     if n == 0:
         return False, ""
     if n_lift == n:
-        return False, f"every one of the {n_lift:,} combinations lifts the wheel off (linear model: lifts_off)"
+        return False, f"every one of the {n_lift:,} combinations lifts the wheel off ({_lift_words(tire)[1]})"
     if n_lift == 0:
         return False, "no combination lifts the wheel off"
     return True, ""
@@ -421,37 +553,69 @@ def _end_label(ax: plt.Axes, xs: np.ndarray, ys: np.ndarray, text: str, colour: 
 LABEL_NUDGE = 6.0  # [points] offset of a label moved off its line's end (above, below, beside the point)
 
 
-def _hide_overlaps(ax: plt.Axes, texts: Sequence[object]) -> None:
-    """Place labels ends first (the first label of a family names its parameter): each keeps its
-    place at the end of its line if it fits inside the axes frame without touching a label
-    already placed, else takes the first of above, below, right of or left of its point that
-    does, else its first place free of other labels even across the frame; a label with no such
-    place is hidden, so that no label overprints another or the frame when room exists."""
+LINE_SAMPLE_PX = 2.0  # [px] spacing of the points at which a label's box is tested against the lines
+
+
+def _line_points(ax: plt.Axes) -> np.ndarray:
+    """Points every ``LINE_SAMPLE_PX`` along every drawn line of ``ax`` (the carpet, the front),
+    and its markers, in display pixels, shape (n, 2)."""
+    out = [np.empty((0, 2))]
+    for line in ax.lines:
+        xy = np.column_stack([line.get_xdata(), line.get_ydata()]).astype(np.float64)
+        xy = xy[np.all(np.isfinite(xy), axis=1)]
+        if not len(xy):
+            continue
+        px = ax.transData.transform(xy)
+        out.append(px)
+        if line.get_linestyle() in ("None", "", " ") or len(px) < 2:
+            continue
+        for a, b in zip(px[:-1], px[1:], strict=True):
+            k = int(np.hypot(*(b - a)) // LINE_SAMPLE_PX)
+            if k > 1:
+                out.append(a + (b - a) * np.linspace(0.0, 1.0, k + 1)[1:-1, None])
+    return np.concatenate(out)
+
+
+def _hide_overlaps(ax: plt.Axes, texts: Sequence[object], optional: Sequence[object] = ()) -> None:
+    """Place labels ends first (the first label of a family names its parameter): each takes the
+    first of its places (at the end of its line, pushed outwards; above, below, right or left of
+    its point, near and then twice as far) that lies inside the axes frame clear of the labels
+    already placed and of every drawn line and point (a k1 label no longer sits on the b1 = 1000
+    line); failing that, the first inside the frame clear of labels; failing that, the first
+    clear of labels even across the frame; a label with no such place is hidden, so that no
+    label overprints another, a line or the frame when room exists.  The ``optional`` labels
+    (a family's middle levels, tried after ``texts``) are shown only where they are clear of
+    everything: a crowded carpet drops some middle labels rather than print them on a line."""
     ax.figure.canvas.draw()
     renderer = ax.figure.canvas.get_renderer()
     frame = ax.get_window_extent(renderer)
+    lines = _line_points(ax)
     kept: list = []
-    n = LABEL_NUDGE
-    for text in texts:
-        places = [
-            (text.xyann, text.get_ha(), text.get_va()),  # at the line's end, pushed outwards
-            ((0.0, n), "center", "bottom"),
-            ((0.0, -n), "center", "top"),
-            ((n, 0.0), "left", "center"),
-            ((-n, 0.0), "right", "center"),
-        ]
-        free = []  # the places that touch no placed label; the first inside the frame wins
-        for place in places:
+    must = len(texts)
+    for k, text in enumerate([*texts, *optional]):
+        places = [(text.xyann, text.get_ha(), text.get_va())]  # at the line's end, pushed outwards
+        for n in (LABEL_NUDGE, 2 * LABEL_NUDGE, 3 * LABEL_NUDGE):
+            places += [((0.0, n), "center", "bottom"), ((0.0, -n), "center", "top"),
+                       ((n, 0.0), "left", "center"), ((-n, 0.0), "right", "center"),
+                       ((n, n), "left", "bottom"), ((-n, n), "right", "bottom"),
+                       ((n, -n), "left", "top"), ((-n, -n), "right", "top")]  # fmt: skip
+        ranked = []  # (rank, order, place, box): 0 clear of all, 1 inside the frame, 2 clear of labels only
+        for order, place in enumerate(places):
             box = _place_label(text, place, renderer)
-            if not any(box.overlaps(other) for other in kept):
-                free.append((place, box))
-                if frame.contains(box.x0, box.y0) and frame.contains(box.x1, box.y1):
-                    free.insert(0, free.pop())
-                    break
-        if not free:
+            if any(box.overlaps(other) for other in kept):
+                continue
+            inside = frame.x0 <= box.x0 and box.x1 <= frame.x1 and frame.y0 <= box.y0 and box.y1 <= frame.y1
+            hits = bool(np.any((lines[:, 0] > box.x0) & (lines[:, 0] < box.x1)
+                               & (lines[:, 1] > box.y0) & (lines[:, 1] < box.y1)))  # fmt: skip
+            ranked.append((0 if inside and not hits else (1 if inside else 2), order, place, box))
+            if ranked[-1][0] == 0:
+                break
+        if k >= must:
+            ranked = [r for r in ranked if r[0] == 0]
+        if not ranked:
             text.set_visible(False)
             continue
-        place, box = free[0]
+        _, _, place, box = min(ranked, key=lambda r: (r[0], r[1]))
         _place_label(text, place, renderer)
         kept.append(box)
 
@@ -467,12 +631,13 @@ def _place_label(text: object, place: tuple, renderer: object) -> object:
 
 def _draw_carpet(
     ax: plt.Axes, x: np.ndarray, y: np.ndarray, a: np.ndarray, b: np.ndarray, names: Sequence[str]
-) -> tuple[list, list]:
+) -> tuple[list, list, list]:
     """Lines of constant a (through x[i, :]) and of constant b (through x[:, j]), at most
     ``CARPET_MAX_LINES`` of each, each labelled with its level at one end (constant-a lines at
     their lowest b, constant-b lines at their highest a; the lowest level of each family says
     the parameter's name, ``k1 = 16000``).  Returns the two legend handles and the labels, in
-    the order ``_hide_overlaps`` should try them once the figure's layout is final."""
+    the order ``_hide_overlaps`` should try them once the figure's layout is final: the first
+    and last of each family, then (optional: shown where clear of everything) the others."""
     ax.margins(0.06)
     ax.autoscale_view()
     families = (
@@ -494,32 +659,41 @@ def _draw_carpet(
         every = "" if len(chosen) == len(levels) else f", {len(chosen)} of {len(levels)} levels"
         (handle,) = ax.plot([], [], style, color=colour, label=f"constant {name} [{unit(name)}]{every}")
         handles.append(handle)
-    return handles, ends + middles  # the first and last label of each family have precedence
+    return handles, ends, middles  # the first and last label of each family have precedence
 
 
-def _draw_front(ax: plt.Axes, x: np.ndarray, y: np.ndarray, front: np.ndarray) -> plt.Line2D:
-    import matplotlib.patheffects as pe
+FRONT_MARKERS = ("o", "s", "^", "D", "v", "P")  # one per front when there is one per operating level
+FRONT_COLOURS = ("black", "tab:purple", "tab:brown", "tab:olive", "tab:cyan", "tab:pink")  # never red (lift-off)
 
+
+def _draw_front(
+    ax: plt.Axes, x: np.ndarray, y: np.ndarray, front: np.ndarray, name: str = "", k: int = 0
+) -> plt.Line2D:
+    """The front's points as markers, not joined: on a grid the non-dominated points of
+    neighbouring lines alternate, and a line through them in x order is a saw-tooth the design
+    space does not have.  ``name`` qualifies the legend text, ``k`` picks the marker and colour."""
     order = np.argsort(x[front], kind="stable")
+    n = int(front.sum())
     (line,) = ax.plot(
         x[front][order],
         y[front][order],
-        "-",
-        color=FRONT_COLOUR,
-        linewidth=1.8,
-        marker="o" if front.sum() <= 60 else None,
-        markersize=3.5,
+        linestyle="none",
+        color=FRONT_COLOURS[k % len(FRONT_COLOURS)],
+        marker=FRONT_MARKERS[k % len(FRONT_MARKERS)],
+        markersize=4.5 if n <= 60 else 3.0,
+        markeredgecolor="white",
+        markeredgewidth=0.5,
         zorder=5,
-        label=f"Pareto front ({int(front.sum()):,})",
-        path_effects=[pe.Stroke(linewidth=3.4, foreground="white"), pe.Normal()],
+        label=f"Pareto front{' ' + name if name else ''} ({n:,})",
         gid="pareto-front",
     )
     return line
 
 
 def _axis_labels(ax: plt.Axes, x_name: str, y_name: str) -> None:
-    ax.set_xlabel(label(x_name) + "   (better comfort <-)")
-    ax.set_ylabel(label(y_name) + "   (better road holding <-)")
+    """Each axis says which way is better in words (an arrow turns with a vertical label)."""
+    ax.set_xlabel(label(x_name) + "   (lower: better comfort)")
+    ax.set_ylabel(label(y_name) + "   (lower: better road holding)")
     ax.grid(alpha=0.3)
 
 
@@ -537,6 +711,9 @@ def pareto(
     labels_key: str = "",
     density: DensityBins | None = None,
     held_levels: Mapping[str, np.ndarray] | None = None,
+    fronts: Sequence[tuple[str, np.ndarray]] | None = None,
+    tire: str = "linear",
+    conditions: str = "",
 ) -> Figure:
     """The conflict diagram (the paper's Figure 1) from data, as engineers draw it: every
     combination, a carpet of lines of constant a and constant b (``analysis.Carpet``, the
@@ -568,13 +745,23 @@ def pareto(
     held_levels : mapping, optional
         The grid levels of the carpet's held parameters: the title says '(middle of N levels)'
         where one is held at its default level (``held_text``).
+    fronts : sequence of (str, ndarray of bool, shape (n,)), optional
+        One front per operating level (a file that sweeps the road or the speed: a front across
+        operating conditions would only pick the mildest excitation), each with its name
+        ('at speed = 5 m/s'); drawn instead of ``front``, each in its own marker and colour.
+    tire : {"linear", "contact"}
+        The file's tire law, for the words of lift-off (``LIFT_OFF_WORDS``).
+    conditions : str
+        The operating conditions and what differs from the paper (``conditions_text``), a title line.
     """
     x, y, front = np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64), np.asarray(front, dtype=bool)
+    fronts = [(name, np.asarray(mask, dtype=bool)) for name, mask in fronts or []]
     finite = np.isfinite(x) & np.isfinite(y)
     dropped = int((~finite).sum()) if density is None else density.seen - density.rows
     missing = f"{dropped:,} combinations without a finite value left out" if dropped else ""
     if not finite.all():  # NaN (settling never reached) has no place on the axes
         x, y, front = x[finite], y[finite], front[finite]
+        fronts = [(name, mask[finite]) for name, mask in fronts]
         lifts_off = None if lifts_off is None else np.asarray(lifts_off)[finite]
         labels = None if labels is None else [t for t, ok in zip(labels, finite, strict=True) if ok]
     fig = plt.figure(figsize=(7.2, 5.8), layout="constrained")
@@ -584,12 +771,13 @@ def pareto(
         density = DensityBins.of(x, y, None if lifts_off is None else lifts, HEXBIN_GRIDSIZE)
     n = len(x) if density is None else density.rows
     if density is None:
-        colour_lift, lift_note = _lift_off_note(lifts_off)
+        colour_lift, lift_note = _lift_off_note(lifts_off, tire)
     else:  # counted in the bins: lift-off known where the bins counted it
-        colour_lift, lift_note = (False, "") if density.lifted is None else _lift_off_counts(n, density.lifted_rows)
+        counted = density.lifted is not None
+        colour_lift, lift_note = _lift_off_counts(n, density.lifted_rows, tire) if counted else (False, "")
     handles: list = []
     if density is not None:  # draw their density, binned batch by batch or here
-        handles += _draw_density(fig, ax, density, colour_lift)
+        handles += _draw_density(fig, ax, density, colour_lift, tire)
     else:
         size = 18 if n <= LABEL_MAX_POINTS else (8 if n <= 2000 else 3)
         on = ~lifts if colour_lift else np.ones(n, dtype=bool)
@@ -599,12 +787,15 @@ def pareto(
         if colour_lift:
             handles.append(ax.scatter(x[lifts], y[lifts], s=size * 1.3, c=LIFT_OFF_COLOUR, marker="x",
                                       linewidths=0.8, zorder=2,
-                                      label=f"linear model predicts lift-off ({int(lifts.sum()):,})"))  # fmt: skip
-    line = _draw_front(ax, x, y, front)
-    held, carpet_labels = "", []
+                                      label=f"{_lift_words(tire)[0]} ({int(lifts.sum()):,})"))  # fmt: skip
+    if fronts:
+        front_lines = [_draw_front(ax, x, y, mask, name, k) for k, (name, mask) in enumerate(fronts)]
+    else:
+        front_lines = [_draw_front(ax, x, y, front)]
+    held, carpet_labels, middle_labels = "", [], []
     if carpet is not None:
-        more, carpet_labels = _draw_carpet(ax, carpet.x, carpet.y, carpet.a_levels, carpet.b_levels,
-                                           (carpet.a, carpet.b))  # fmt: skip
+        more, carpet_labels, middle_labels = _draw_carpet(ax, carpet.x, carpet.y, carpet.a_levels,
+                                                          carpet.b_levels, (carpet.a, carpet.b))  # fmt: skip
         handles += more
         if carpet.held:
             held = f"lines of constant {carpet.a} and {carpet.b} at " + held_text(carpet.held, held_levels)
@@ -612,17 +803,18 @@ def pareto(
     if point_texts and labels_key:
         held = "; ".join(t for t in (held, f"points: {labels_key}") if t)
     _axis_labels(ax, x_name, y_name)
-    lines = ["Comfort vs road holding" + (f": {title_note}" if title_note else ""), lift_note, held, missing]
+    lines = ["Comfort vs road holding" + (f": {title_note}" if title_note else ""), conditions, lift_note, held,
+             missing]  # fmt: skip
     ax.set_title("\n".join(t for t in lines if t), fontsize=9)
-    fig.legend(handles=[*handles, line], fontsize=7, loc="outside lower center", ncols=2, frameon=False)
+    fig.legend(handles=[*handles, *front_lines], fontsize=7, loc="outside lower center", ncols=2, frameon=False)
     # labels last: their overlaps are judged in the final layout (title and legend take room)
-    _hide_overlaps(ax, carpet_labels)
+    _hide_overlaps(ax, carpet_labels, middle_labels)
     if point_texts:
         _label_points(ax, x, y, labels)
     return fig
 
 
-def _draw_density(fig: Figure, ax: plt.Axes, density: DensityBins, colour_lift: bool) -> list:
+def _draw_density(fig: Figure, ax: plt.Axes, density: DensityBins, colour_lift: bool, tire: str = "linear") -> list:
     """The points' density as log-scaled hexagons with a colourbar, from their counts (the
     image ``hexbin`` draws from the points: each hexagon drawn once at its centre with its
     count), and the lift-off region when it is worth a colour; returns the legend handles."""
@@ -636,10 +828,10 @@ def _draw_density(fig: Figure, ax: plt.Axes, density: DensityBins, colour_lift: 
                       mincnt=1, cmap=cmap, norm=LogNorm(), linewidths=0.2, edgecolors="face", zorder=1,
                       gid="density")  # fmt: skip
     fig.colorbar(hexes, ax=ax, label="combinations per hexagon (log scale)", shrink=0.85)
-    return [_lift_off_region(ax, density)] if colour_lift else []
+    return [_lift_off_region(ax, density, tire)] if colour_lift else []
 
 
-def _lift_off_region(ax: plt.Axes, density: DensityBins) -> object:
+def _lift_off_region(ax: plt.Axes, density: DensityBins, tire: str = "linear") -> object:
     """Hatch, in red, where at least half of the combinations in a bin lift off (the square
     bins of ``density``, ``HEXBIN_GRIDSIZE`` across), and outline it; returns the legend handle."""
     from matplotlib.patches import Patch
@@ -654,7 +846,7 @@ def _lift_off_region(ax: plt.Axes, density: DensityBins) -> object:
     ax.contour(xc, yc, share, levels=[0.5], colors=LIFT_OFF_COLOUR, linewidths=1.0, zorder=2)
     n_lift = density.lifted_rows
     return Patch(facecolor="none", edgecolor=LIFT_OFF_COLOUR, hatch="////",
-                 label=f"linear model predicts lift-off ({n_lift:,}): at least half of a bin")  # fmt: skip
+                 label=f"{_lift_words(tire)[0]} ({n_lift:,}): at least half of a bin")  # fmt: skip
 
 
 HISTORY_PANELS = (
@@ -662,11 +854,16 @@ HISTORY_PANELS = (
     ("tire_defl", "tire deflection x2 - w (< 0: compressed)", "m"),
     ("susp_travel", "suspension travel x1 - x2", "m"),
     ("x1", "body displacement x1", "m"),
+    ("x2", "wheel displacement x2", "m"),
 )
+ROAD_PANELS = ("x1", "x2")  # the panels that show the road w under the displacement
 HISTORY_ZOOM = 0.5  # [s] of the zoomed row after the road's last change (a step: the first 0.5 s)
 HISTORY_ZOOM_MAX = 0.6  # zoom only if the zoomed window is at most this fraction of the run
+HISTORY_ZOOM_ROUND = 0.05  # [s] the zoomed window's ends are rounded to this (0 to 0.55 s, not 0 to 0.563 s)
 HISTORY_CMAP = "viridis"  # runs of one parameter swept in order: dark (lowest) to light (highest)
-HISTORY_CMAP_TOP = 0.85  # top of the map used, so the highest value is not pale yellow on white
+HISTORY_CMAP_TOP = 0.58  # top of the map used: every line at least 3:1 contrast on white (WCAG), none pale
+HISTORY_LINE_WIDTH = 1.3  # [points]
+HISTORY_LABEL_SIZE = 9  # [points] panel y labels
 HISTORY_COLOURBAR_RUNS = 7  # from this many ordered runs a colour bar replaces their legend entries
 HISTORY_CYCLE = ("C0", "C1", "C2", "C4", "C5", "C6", "C7", "C8", "C9")  # the default cycle without red (lift-off)
 LIFT_LABELS = {
@@ -691,8 +888,11 @@ def _zoom_window(t: np.ndarray, runs: Sequence[Mapping[str, np.ndarray]]) -> tup
     changes = [c for c in changes if c.size]
     first = min(int(c[0]) for c in changes) if changes else 0
     last = max(int(c[-1]) + 1 for c in changes) if changes else 0
-    lo = max(float(t[0]), float(t[first]) - 0.1 * HISTORY_ZOOM)
-    hi = float(t[last]) + HISTORY_ZOOM
+    step = HISTORY_ZOOM_ROUND
+    lo = max(float(t[0]), np.floor((float(t[first]) - 0.1 * HISTORY_ZOOM) / step) * step)
+    hi = max(np.round((float(t[last]) + HISTORY_ZOOM) / step) * step, float(t[last]) + 0.5 * HISTORY_ZOOM)
+    hi = float(np.round(hi, 9))  # 0.55, not 0.5500000000000000444
+    lo = float(np.round(lo, 9))
     span = float(t[-1] - t[0])
     return (lo, hi) if span > 0 and hi - lo <= HISTORY_ZOOM_MAX * span else None
 
@@ -733,13 +933,17 @@ def histories(
     Returns
     -------
     Figure
-        For a road that changes once (a step, a bump) two rows: the window where the runs differ
-        (``_zoom_window``) on top, the whole run below; otherwise one row of four panels' 2x2.
+        One panel per ``HISTORY_PANELS`` entry (body acceleration, tire deflection, suspension
+        travel, body and wheel displacement with the road under them).  For a road that changes
+        once (a step, a bump) two rows: the window where the runs differ (``_zoom_window``, its ends
+        rounded to ``HISTORY_ZOOM_ROUND``) on top, the whole run below; otherwise the five panels in
+        a 2x3 grid.
         Intervals where a wheel is off the ground (F <= 0; with the linear tire, where the
         model says it would be) are shaded in every panel with one legend entry; the body panel
         shows the road w; one legend for the figure.  Runs of one parameter swept in order are
-        drawn in value order on a sequential colour map (a colour bar from
-        ``HISTORY_COLOURBAR_RUNS`` runs on), others in the default colour cycle.
+        drawn in value order on the dark part of a sequential colour map (each line at least 3:1
+        contrast on white; a colour bar from ``HISTORY_COLOURBAR_RUNS`` runs on), others in the
+        default colour cycle.
     """
     param = _swept_in_order(runs) if len(runs) > 1 else None
     order = sorted(range(len(runs)), key=lambda i: float(runs[i][param])) if param else list(range(len(runs)))
@@ -751,24 +955,27 @@ def histories(
         colours = [HISTORY_CYCLE[i % len(HISTORY_CYCLE)] for i in range(len(runs))]
     with_bar = param is not None and len(runs) >= HISTORY_COLOURBAR_RUNS
     zoom = _zoom_window(t, runs)
+    n_panels = len(HISTORY_PANELS)
     if zoom:
         fig, grid_axes = plt.subplots(
-            2, 4, figsize=(15, 7.2), height_ratios=(2.2, 1.0), sharex="row", layout="constrained"
+            2, n_panels, figsize=(3.6 * n_panels, 7.4), height_ratios=(2.2, 1.0), sharex="row", layout="constrained"
         )
-        rows = [grid_axes[0], grid_axes[1]]
+        rows = [list(grid_axes[0]), list(grid_axes[1])]
     else:
-        fig, grid_axes = plt.subplots(2, 2, figsize=(10, 7.0), sharex=True, layout="constrained")
-        rows = [list(grid_axes.flat)]
+        fig, grid_axes = plt.subplots(2, 3, figsize=(13, 7.0), sharex=True, layout="constrained")
+        for ax in grid_axes.flat[n_panels:]:
+            fig.delaxes(ax)
+        rows = [list(grid_axes.flat)[:n_panels]]
     for r, row in enumerate(rows):
         for ax, (key, name, u) in zip(row, HISTORY_PANELS, strict=True):
             for j, i in enumerate(order):
-                ax.plot(t, runs[i][key], "-" if with_bar else LINESTYLES[j % len(LINESTYLES)], color=colours[j], lw=1.0,
-                        label=None if with_bar else labels[i])  # fmt: skip
-            ax.set_ylabel(f"{name} [{u}]" if r == 0 else f"[{u}]", fontsize=8 if r == 0 else 7)
+                ax.plot(t, runs[i][key], "-" if with_bar else LINESTYLES[j % len(LINESTYLES)], color=colours[j],
+                        lw=HISTORY_LINE_WIDTH, label=None if with_bar else labels[i])  # fmt: skip
+            ax.set_ylabel(f"{name} [{u}]" if r == 0 else f"[{u}]", fontsize=HISTORY_LABEL_SIZE)
             ax.grid(alpha=0.3)
             if r == 1:
-                ax.set_title(f"{name.split(' (')[0]}: whole run", fontsize=7.5)
-            if key == "x1":
+                ax.set_title(f"{name.split(' (')[0]}: whole run", fontsize=8.5)
+            if key in ROAD_PANELS:
                 ws = [np.asarray(runs[i]["w"]) for i in order if "w" in runs[i]]
                 distinct = [w for k, w in enumerate(ws) if not any(np.array_equal(w, v) for v in ws[:k])]
                 for k, w in enumerate(distinct):  # the road under the body, once per distinct road
@@ -779,8 +986,9 @@ def histories(
                 _fit_y(ax, t, zoom)
         else:
             row[0].set_xlim(float(t[0]), float(t[-1]))  # the whole run, no margin beyond it
-        for ax in row[-2:] if not zoom else row:
-            ax.set_xlabel(f"time t [s], zoom: {zoom[0]:.3g} to {zoom[1]:.3g} s" if zoom and not r else "time t [s]")
+        for ax in row:
+            window = f"time t [s], zoom: {number(zoom[0], 3)} to {number(zoom[1], 3)} s" if zoom and not r else ""
+            ax.set_xlabel(window or "time t [s]")
     flags = [
         np.asarray(run["airborne"], dtype=bool) if "airborne" in run else np.asarray(run["tire_force"]) <= 0
         for run in runs
@@ -843,8 +1051,9 @@ def transmissibility(
     title: str,
 ) -> Figure:
     """Bode magnitudes per road displacement of several combinations overlaid (linear model),
-    one panel per quantity, log frequency; the ISO 2631-1 Wk weighting |Wk(f)| on a second
-    axis of the body-acceleration panel.
+    one panel per quantity, log frequency and log magnitude; the ISO 2631-1 Wk weighting
+    |Wk(f)| in its own panel below, on a linear scale (a second, linear axis in the log
+    body-acceleration panel left a wide empty band), so each axis has one scale.
 
     Parameters
     ----------
@@ -856,22 +1065,24 @@ def transmissibility(
     wk : ndarray, shape (n,)
         |Wk(f)| [-] (``iso2631.wk_magnitude``).
     """
-    fig, axes = plt.subplots(3, 1, figsize=(7.5, 8.4), sharex=True)
-    for ax, (key, name, u) in zip(axes, TRANSMISSIBILITY_PANELS, strict=True):
+    n = len(TRANSMISSIBILITY_PANELS)
+    fig, axes = plt.subplots(n + 1, 1, figsize=(7.5, 9.4), sharex=True, height_ratios=(*([1.0] * n), 0.55),
+                             layout="constrained")  # fmt: skip
+    for ax, (key, name, u) in zip(axes, TRANSMISSIBILITY_PANELS, strict=False):
         for i, (curve, lab) in enumerate(zip(curves, labels, strict=True)):
             ax.loglog(f, np.abs(curve[key]), LINESTYLES[i % len(LINESTYLES)], linewidth=1.2, label=lab)
         ax.set_ylabel(f"{name} [{u}]", fontsize=8)
         ax.grid(alpha=0.3, which="both")
-    weight_ax = axes[0].twinx()
-    weight_ax.semilogx(f, wk, color="0.45", linewidth=1.0, linestyle=(0, (1, 1)), label="ISO 2631-1 Wk (right axis)")
+    weight_ax = axes[-1]
+    weight_ax.semilogx(f, wk, color="0.3", linewidth=1.2, label="ISO 2631-1 Wk (bottom panel)")
     weight_ax.set_ylabel("weighting |Wk(f)| [-]", fontsize=8)
     weight_ax.set_ylim(0.0, 1.2)
-    axes[-1].set_xlabel("frequency f [Hz]")
+    weight_ax.set_xlim(float(f[0]), float(f[-1]))
+    weight_ax.grid(alpha=0.3, which="both")
+    weight_ax.set_xlabel("frequency f [Hz]")
     handles, names = axes[0].get_legend_handles_labels()
-    h2, n2 = weight_ax.get_legend_handles_labels()
-    fig.legend(handles + h2, names + n2, loc="lower center", ncol=2, fontsize=7, frameon=False)
+    fig.legend(handles, names, loc="outside lower center", ncol=2, fontsize=7, frameon=False)
     fig.suptitle(title, fontsize=10)
-    fig.tight_layout(rect=(0, 0.08, 1, 1))
     return fig
 
 
@@ -886,6 +1097,8 @@ def carpet(
     front: np.ndarray | None = None,
     lifts_off: np.ndarray | None = None,
     note: str = "",
+    tire: str = "linear",
+    conditions: str = "",
 ) -> Figure:
     """Conflict diagram as engineers draw it (the paper's Figure 1): the points of a grid over two
     parameters a and b, joined by lines of constant a and lines of constant b (a carpet), each
@@ -910,28 +1123,33 @@ def carpet(
         or none do, the title says so instead.
     note : str
         A further title line (what is held fixed).
+    tire : {"linear", "contact"}
+        The file's tire law, for the words of lift-off (``LIFT_OFF_WORDS``).
+    conditions : str
+        The operating conditions (road class, speed) and what differs from the paper
+        (``conditions_text``), a title line.
     """
     fig = plt.figure(figsize=(7.2, 5.8), layout="constrained")
     ax = fig.add_subplot()
     present = np.isfinite(x) & np.isfinite(y)
-    colour_lift, lift_note = _lift_off_note(None if lifts_off is None else np.asarray(lifts_off)[present])
+    colour_lift, lift_note = _lift_off_note(None if lifts_off is None else np.asarray(lifts_off)[present], tire)
     lifts = np.zeros(x.shape, dtype=bool) if lifts_off is None else np.asarray(lifts_off, dtype=bool)
     nodes = np.zeros(x.shape, dtype=bool)  # where drawn lines cross: every point unless the lines are thinned
     nodes[np.ix_(_thin(len(a), CARPET_MAX_LINES), _thin(len(b), CARPET_MAX_LINES))] = True
     plain = present & nodes & ~(lifts & colour_lift)
     ax.plot(x[plain], y[plain], "o", color="0.2", markersize=3, zorder=4, gid="carpet-points")
-    handles, carpet_labels = _draw_carpet(ax, x, y, a, b, names[2:])
+    handles, carpet_labels, middle_labels = _draw_carpet(ax, x, y, a, b, names[2:])
     if colour_lift:
         lifted, count = lifts & present & nodes, int((lifts & present).sum())
         handles.append(ax.scatter(x[lifted], y[lifted], s=24, c=LIFT_OFF_COLOUR, marker="x", linewidths=0.9,
-                                  zorder=4, label=f"linear model predicts lift-off ({count:,})"))  # fmt: skip
+                                  zorder=4, label=f"{_lift_words(tire)[0]} ({count:,})"))  # fmt: skip
     if front is not None:
         on_front = np.asarray(front, dtype=bool).ravel() & present.ravel()
         handles.append(_draw_front(ax, x.ravel(), y.ravel(), on_front))
     ax.set_xlabel(label(names[0]))
     ax.set_ylabel(label(names[1]))
     ax.grid(alpha=0.3)
-    ax.set_title("\n".join(t for t in (title, lift_note, note) if t), fontsize=9)
+    ax.set_title("\n".join(t for t in (title, conditions, lift_note, note) if t), fontsize=9)
     fig.legend(handles=handles, fontsize=7, loc="outside lower center", ncols=min(len(handles), 3), frameon=False)
-    _hide_overlaps(ax, carpet_labels)  # in the final layout
+    _hide_overlaps(ax, carpet_labels, middle_labels)  # in the final layout
     return fig

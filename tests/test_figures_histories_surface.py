@@ -24,6 +24,13 @@ from qcar_fast.model import G
 from qcar_fast.simulate import simulate
 from qcar_fast.sweep import write_grid
 
+
+def plots_nodes(mesh, nx: int, ny: int) -> np.ndarray:
+    """A surface's colour-map values at the grid's points: every plots.subcells(n)-th fine cell."""
+    kx, ky = plots.subcells(nx), plots.subcells(ny)
+    return np.asarray(mesh.get_array()).reshape((ny - 1) * ky + 1, (nx - 1) * kx + 1)[::ky, ::kx]
+
+
 AXES = {"mu": "35:45:4", "k1": "16000:24000:4", "b1": "1000:1800:5"}  # mu: an even count of levels
 
 
@@ -69,12 +76,14 @@ def test_histories_one_figure_legend_and_one_shading_entry(step_runs) -> None:
 def test_histories_zoom_on_the_step_and_the_whole_run_below(step_runs) -> None:
     t, runs = step_runs
     fig = plots.histories(t, runs, ["a", "b", "c"], "title")
-    top, bottom = fig.axes[:4], fig.axes[4:8]
+    n = len(plots.HISTORY_PANELS)
+    top, bottom = fig.axes[:n], fig.axes[n : 2 * n]
     assert all(ax.get_xlim() == (0.0, plots.HISTORY_ZOOM) for ax in top)
     assert all(ax.get_xlim() == (0.0, 1.5) for ax in bottom)
     inside = t <= plots.HISTORY_ZOOM
     for ax, (key, _, _) in zip(top, plots.HISTORY_PANELS, strict=True):
-        data = np.concatenate([r[key][inside] for r in runs] + ([r["w"][inside] for r in runs] if key == "x1" else []))
+        road = [r["w"][inside] for r in runs] if key in plots.ROAD_PANELS else []
+        data = np.concatenate([r[key][inside] for r in runs] + road)
         lo, hi = ax.get_ylim()
         span = data.max() - data.min()
         assert lo <= data.min() and hi >= data.max()  # the zoomed data fit ...
@@ -93,6 +102,42 @@ def test_histories_one_swept_parameter_on_a_sequential_map(step_runs) -> None:
         want = cmap(plots.HISTORY_CMAP_TOP * frac)
         np.testing.assert_allclose(plt.matplotlib.colors.to_rgba(line.get_color()), want, atol=0.01)
     np.testing.assert_array_equal(lines[0].get_ydata(), runs[1]["body_acc"])  # 16000 is the second run
+    plt.close(fig)
+
+
+def _contrast_on_white(colour) -> float:
+    """WCAG 2 contrast ratio of a colour against white."""
+    c = np.asarray(plt.matplotlib.colors.to_rgb(colour))
+    c = np.where(c <= 0.03928, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
+    return 1.05 / (0.2126 * c[0] + 0.7152 * c[1] + 0.0722 * c[2] + 0.05)
+
+
+def test_histories_every_run_visible_labels_readable_and_the_wheel_plotted(step_runs) -> None:
+    """Three runs of one parameter: each line at least 3:1 on white (the third was pale green);
+    y labels at 9 pt inside the figure and apart; the wheel displacement x2 has its panel in both
+    rows, with the road under it; the zoom window's ends are round numbers."""
+    t, runs = step_runs
+    fig = plots.histories(t, runs, [f"k1 = {r['k1']:g}" for r in runs], "title")
+    n = len(plots.HISTORY_PANELS)
+    assert all(_contrast_on_white(line.get_color()) >= 3.0 for line in fig.axes[0].lines)
+    wheel = [ax for ax in fig.axes if "wheel displacement x2" in ax.get_ylabel() + ax.get_title()]
+    assert len(wheel) == 2
+    np.testing.assert_array_equal(wheel[0].lines[0].get_ydata(), runs[1]["x2"])  # k1 = 16000 first
+    assert "road w" in [line.get_label() for line in wheel[0].lines]
+    fig.canvas.draw()
+    r = fig.canvas.get_renderer()
+    labels = [ax.yaxis.label for ax in fig.axes[: 2 * n]]
+    assert all(label.get_fontsize() >= 9 for label in labels)
+    boxes = [label.get_window_extent(r) for label in labels]
+    assert all(b.x0 >= 0 and b.y0 >= 0 and b.x1 <= fig.bbox.width and b.y1 <= fig.bbox.height for b in boxes)
+    assert not any(a.overlaps(b) for i, a in enumerate(boxes) for b in boxes[i + 1 :])
+    assert fig.axes[0].get_xlabel() == "time t [s], zoom: 0 to 0.5 s"
+    plt.close(fig)
+    spec = GridSpec.from_strings({"k1": "20000", "b1": "1400", "mu": "40"}, 3, Physics(road="bump"))
+    t, runs = simulate(spec, SolverConfig(t_end=2.0))  # a 0.5 m bump at 10 m/s: the road changes until 0.05 s
+    fig = plots.histories(t, runs, ["run"], "title")
+    lo, hi = fig.axes[0].get_xlim()
+    assert (lo, hi) == (0.0, 0.55) and fig.axes[0].get_xlabel() == "time t [s], zoom: 0 to 0.55 s"
     plt.close(fig)
 
 
@@ -120,7 +165,7 @@ def test_histories_no_zoom_on_a_road_that_keeps_changing() -> None:
     spec = GridSpec.from_strings({"k1": "20000", "b1": "1400", "mu": "40"}, 3, Physics(road="sine"))
     t, runs = simulate(spec, SolverConfig(t_end=2.0))
     fig = plots.histories(t, runs, ["run"], "title")
-    assert len(fig.axes) == 4 and all(ax.get_xlim() == (0.0, 2.0) for ax in fig.axes)
+    assert len(fig.axes) == 5 and all(ax.get_xlim() == (0.0, 2.0) for ax in fig.axes)
     plt.close(fig)
 
 
@@ -153,6 +198,51 @@ def test_surface_axes_span_exactly_the_swept_range(crossing: Path) -> None:
     fig = plots.surface(analysis.load_grid(crossing), "k1", "b1", "body_acc_rms", {"mu": 35.0})
     ax = fig.axes[0]
     assert ax.get_xlim() == (16000.0, 24000.0) and ax.get_ylim() == (1000.0, 1800.0)
+    plt.close(fig)
+
+
+def test_surface_cells_cover_the_swept_range_and_every_contour_is_labelled_inside(crossing: Path) -> None:
+    """The colour is given at the grid's points (Gouraud shading: no half-width cells at the edges);
+    each contour piece long enough for a label carries one, every label inside the frame and apart."""
+    grid = analysis.load_grid(crossing)
+    fig = plots.surface(grid, "k1", "b1", "body_acc_rms", {"mu": 35.0})
+    ax = fig.axes[0]
+    mesh = ax.collections[0]
+    coords = mesh.get_coordinates()  # cell edges: from the first level to the last, nothing beyond
+    k1, b1 = np.sort(grid.levels["k1"]), np.sort(grid.levels["b1"])
+    assert (coords[0, 0, 0], coords[0, -1, 0]) == (k1[0], k1[-1])
+    assert (coords[0, 0, 1], coords[-1, 0, 1]) == (b1[0], b1[-1])
+    widths = np.diff(coords[0, :, 0])
+    assert widths[0] <= widths[1] and widths.max() < (k1[-1] - k1[0]) / 50  # fine cells, no wide edge cell
+    slice_ = grid.metrics["body_acc_rms"][0].T  # (b1, k1) at mu = 35
+    np.testing.assert_array_equal(plots_nodes(mesh, len(k1), len(b1)), slice_)  # the file's values at the points
+    values = np.asarray(mesh.get_array())
+    assert slice_.min() <= values.min() and values.max() <= slice_.max()  # interpolated, never beyond
+    fig.canvas.draw()
+    r = fig.canvas.get_renderer()
+    frame = ax.get_window_extent(r)
+    labels = [t for t in ax.texts if t.get_visible()]
+    assert len(labels) >= 3
+    boxes = [t.get_window_extent(r) for t in labels]
+    for box in boxes:
+        assert frame.x0 <= box.x0 and box.x1 <= frame.x1 and frame.y0 <= box.y0 and box.y1 <= frame.y1
+    assert not any(a.overlaps(b) for i, a in enumerate(boxes) for b in boxes[i + 1 :])
+    (lines,) = [c for c in ax.collections if hasattr(c, "levels") and c.get_gid() is None]
+    values = {t.get_text() for t in labels}
+    long_levels = {plots.number(v, 3) for v, p in zip(lines.levels, lines.get_paths(), strict=True)
+                   if len(p.vertices) > 1 and np.ptp(p.vertices[:, 0]) > 0.3 * 8000}  # fmt: skip
+    assert long_levels <= values, (long_levels, values)
+    plt.close(fig)
+
+
+def test_surface_axis_labels_name_road_parameters(tmp_path: Path) -> None:
+    path = tmp_path / "sine.parquet"
+    spec = GridSpec.from_strings({"sine_freq": "0.5:5:4", "k1": "16000:24000:3"}, 3, Physics(road="sine"))
+    write_grid(spec, path, SolverConfig(t_end=0.5))
+    fig = plots.surface(analysis.load_grid(path), "sine_freq", "k1", "body_acc_rms")
+    assert fig.axes[0].get_xlabel() == "sine road frequency f [Hz]"
+    assert "sine_amplitude = 0.01 m" in fig.axes[0].get_title()  # the operating condition, always said
+    assert "k2 = " not in fig.axes[0].get_title()
     plt.close(fig)
 
 
@@ -193,7 +283,7 @@ def test_default_slice_is_a_real_grid_level(crossing: Path) -> None:
     fig = plots.surface(grid, "k1", "b1", "body_acc_rms")
     ax = fig.axes[0]
     assert f"mu = {levels[1]:.4g} kg (lower middle of 4 levels)" in ax.get_title()  # 4 digits: 38.33
-    mesh = ax.collections[0].get_array().reshape(5, 4)
+    mesh = plots_nodes(ax.collections[0], 4, 5)
     np.testing.assert_array_equal(mesh, grid.metrics["body_acc_rms"][1].T)
     plt.close(fig)
     fig = plots.surface(grid, "mu", "b1", "body_acc_rms")  # k1: 4 levels as well
@@ -247,7 +337,8 @@ def test_plot_surface_command_reads_the_ratio_and_defaults_to_a_level(
     assert result.exit_code == 0 and "mu=39 -> 38.3333" in result.output
     (t0, n0), (t1, n1) = seen
     assert "mu = 38.33 kg (lower middle of 4 levels)" in t0 and n0 == 1
-    assert "nearest grid level used: mu=39 -> 38.3333" in t1 and n1 == 1
+    assert "mu = 38.33 kg (nearest level to 39 kg)" in t1 and n1 == 1
+    assert "38.3333" not in t1 and t1.count("38.33") == 1  # the snapped level said once, in 4 digits
 
 
 # ---------------------------------------------------------------- report.md
@@ -359,5 +450,20 @@ def test_simulate_plot_command_names_the_tire(tmp_path: Path, monkeypatch: pytes
     result = CliRunner().invoke(app, [*args, "--plot", str(tmp_path / "b.png")])
     assert result.exit_code == 0, result.output
     ((names, n_legends, n_axes),) = seen
-    assert n_legends == 1 and n_axes == 8  # a bump changes the road once: zoomed row and whole run
+    assert n_legends == 1 and n_axes == 2 * len(plots.HISTORY_PANELS)  # a bump changes the road once: zoom, whole run
     assert plots.LIFT_LABELS["contact"] in names and "road w" in names
+
+
+def test_simulate_plot_title_lists_the_road_and_what_differs_from_the_paper(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    seen = []
+    real = plots.save
+    monkeypatch.setattr(plots, "save", lambda fig, path, force=False: (seen.append(fig._suptitle.get_text()),
+                                                                       real(fig, path, force))[1])  # fmt: skip
+    args = ["simulate", "--road", "bump", "--bump-height=-0.05", "--k1", "16000,20000", "--t-end", "0.5"]
+    result = CliRunner().invoke(app, [*args, "--plot", str(tmp_path / "h.png")])
+    assert result.exit_code == 0, result.output
+    (title,) = seen
+    assert title.startswith("Bump road, linear tire (bump_height = -0.05 m") and "mu = 40 kg" in title
+    assert "ms = " not in title and "k2 = " not in title and "b2 = " not in title  # the paper's values

@@ -27,15 +27,22 @@ def grid(tmp_path_factory: pytest.TempPathFactory) -> analysis.GridArrays:
     return analysis.load_grid(path)
 
 
+def plots_nodes(mesh, nx: int, ny: int) -> np.ndarray:
+    """The colour map's values at the grid's points: every plots.subcells(n)-th fine cell."""
+    kx, ky = plots.subcells(nx), plots.subcells(ny)
+    return np.asarray(mesh.get_array()).reshape((ny - 1) * ky + 1, (nx - 1) * kx + 1)[::ky, ::kx]
+
+
 def test_surface_labels_units_and_fixed_levels(grid: analysis.GridArrays, tmp_path: Path) -> None:
     fig = plots.surface(grid, "k1", "b1", "body_acc_rms", {"mu": 40.0})
     ax = fig.axes[0]
     assert ax.get_xlabel() == "suspension stiffness k1 [N/m]"
     assert ax.get_ylabel() == "suspension damping b1 [N*s/m]"
     assert fig.axes[1].get_ylabel() == "RMS body acceleration [m/s^2]"
-    assert "mu = 40 kg" in ax.get_title() and "ms = 255 kg" in ax.get_title()
+    assert "mu = 40 kg" in ax.get_title() and "step_height = 0.1 m" in ax.get_title()
+    assert "ms = " not in ax.get_title() and "stop_k" not in ax.get_title()  # the paper's values are not listed
     # the colour mesh holds the slice at mu = 40: rows follow b1, columns k1
-    mesh = ax.collections[0].get_array().reshape(5, 4)
+    mesh = plots_nodes(ax.collections[0], 4, 5)
     np.testing.assert_array_equal(mesh, grid.metrics["body_acc_rms"][1].T)
     out = plots.save(fig, tmp_path / "s.png")
     assert out.stat().st_size > 10_000
@@ -70,6 +77,46 @@ def test_effects_one_panel_per_metric(grid: analysis.GridArrays) -> None:
     plt.close(fig)
 
 
+def _boxes_apart(fig, texts) -> None:
+    """Each text's bounding box inside the figure and clear of every other."""
+    fig.canvas.draw()
+    r = fig.canvas.get_renderer()
+    boxes = [(t.get_text(), t.get_window_extent(r)) for t in texts if t.get_visible() and t.get_text()]
+    for name, box in boxes:
+        assert box.x0 >= 0 and box.y0 >= 0 and box.x1 <= fig.bbox.width and box.y1 <= fig.bbox.height, name
+    for i, (a, box_a) in enumerate(boxes):
+        for b, box_b in boxes[i + 1 :]:
+            assert not box_a.overlaps(box_b), (a, b)
+
+
+def test_effects_one_legend_the_default_level_and_labels_clear_of_the_title(grid: analysis.GridArrays) -> None:
+    """Curves are divided by the level every figure holds (analysis.middle_level: k1 has 4 levels,
+    the lower middle 18666.67 N/m); one legend for the figure; y labels clear of the title."""
+    fig = plots.effects(grid, ["body_acc_rms", "tire_defl_rms", "susp_travel_peak", "tire_load_ratio_peak",
+                               "body_acc_peak", "tire_rebound_peak"])  # fmt: skip
+    assert len(fig.legends) == 1 and not any(ax.get_legend() for ax in fig.axes)
+    names = [t.get_text() for t in fig.legends[0].get_texts()]
+    assert names == ["mu / 40 kg", "k1 / 18670 N/m", "b1 / 1400 N*s/m"]
+    k1 = fig.axes[0].lines[1]
+    np.testing.assert_allclose(k1.get_xdata(), np.sort(grid.levels["k1"]) / np.sort(grid.levels["k1"])[1])
+    assert k1.get_marker() == "o"  # 4 levels: marked
+    assert "stop_k" not in fig._suptitle.get_text()  # paper defaults are not listed
+    _boxes_apart(fig, [fig._suptitle, *(ax.yaxis.label for ax in fig.axes), *(ax.xaxis.label for ax in fig.axes)])
+    plt.close(fig)
+
+
+def test_effects_of_a_fine_grid_are_lines_without_markers() -> None:
+    levels = {"k1": np.linspace(16000, 24000, 100), "b1": np.linspace(1000, 1800, 3)}
+    z = np.add.outer(levels["k1"] / 1e4, levels["b1"] / 1e3)
+    fine = analysis.GridArrays(("k1", "b1"), levels, {"speed": 20.0, "gd0": 256e-6}, {"body_acc_rms": z})
+    fig = plots.effects(fine, ["body_acc_rms"])
+    k1, b1 = fig.axes[0].lines
+    assert k1.get_marker() in ("None", None, "") and b1.get_marker() == "o"
+    assert k1.get_xdata()[49] == 1.0  # divided by the lower middle of 100 levels
+    assert "ISO 8608 class C road, speed = 20 m/s" in fig._suptitle.get_text()
+    plt.close(fig)
+
+
 def test_pareto_marks_front_and_lift_off() -> None:
     rng = np.random.default_rng(0)
     x, y = rng.random(50), rng.random(50)
@@ -96,7 +143,9 @@ def test_histories_panels_and_lift_off_level() -> None:
         "tire deflection x2 - w (< 0: compressed) [m]",
         "suspension travel x1 - x2 [m]",
         "body displacement x1 [m]",
+        "wheel displacement x2 [m]",
         "[m/s^2]",
+        "[m]",
         "[m]",
         "[m]",
         "[m]",
@@ -142,4 +191,21 @@ def test_carpet_draws_lines_of_constant_a_and_b() -> None:
     np.testing.assert_array_equal(solid[1].get_xdata(), x[1, :])
     assert {t.get_text() for t in ax.texts} == {"k1 = 1", "2", "3", "b1 = 10", "20"}  # the first names it
     assert ax.get_xlabel().endswith("[m/s^2]")
+    plt.close(fig)
+
+
+def test_transmissibility_wk_in_its_own_linear_panel() -> None:
+    """One scale per axis: the three log-log transmissibility panels and, below them, |Wk| on a
+    linear axis of its own (no twin axis in the log body-acceleration panel)."""
+    f = np.logspace(-1, 2, 50)
+    curves = [{key: f * (i + 1) for key, _, _ in plots.TRANSMISSIBILITY_PANELS} for i in range(2)]
+    fig = plots.transmissibility(f, curves, ["a", "b"], np.linspace(0.1, 1.0, 50), "title")
+    axes = fig.axes
+    assert len(axes) == len(plots.TRANSMISSIBILITY_PANELS) + 1
+    positions = [tuple(np.round(ax.get_position().bounds, 6)) for ax in axes]
+    assert len(set(positions)) == len(axes)  # no two axes drawn in the same panel
+    assert [ax.get_yscale() for ax in axes] == ["log", "log", "log", "linear"]
+    assert all(ax.get_xscale() == "log" for ax in axes)
+    assert axes[-1].get_ylabel() == "weighting |Wk(f)| [-]" and axes[-1].get_ylim() == (0.0, 1.2)
+    assert len(fig.legends) == 1 and [t.get_text() for t in fig.legends[0].get_texts()] == ["a", "b"]
     plt.close(fig)
