@@ -3,7 +3,7 @@ Sobol' branch of sensitivity.  Parse, call the library (``points``, ``design``, 
 ``optimize``), print; ``cli.py`` registers them (``register``) and lends its shared options.
 
 Every refusal is one line on stderr and exit code 2 (``cli.user_errors``), a missing optional
-dependency included (``design.require``: "pip install 'qcar-fast[design]'").
+dependency included (``design.require``: "pip install '.[design]'").
 """
 
 from __future__ import annotations

@@ -24,7 +24,7 @@ import numba
 from qcar_fast import dataset, sweep
 from qcar_fast.model import ParameterError
 
-INSTALL_HINT = "pip install 'qcar-fast[dask]'"  # what the refusal without dask says to run
+INSTALL_HINT = "pip install '.[dask]' in the qcar-fast clone"  # what the refusal without dask says to run
 _LOCAL = re.compile(r"local:(\d+)")  # --dask local:N
 _REMOTE = re.compile(r"(tcp|tls)://[^\s/:]+:\d+")  # --dask tcp://HOST:PORT
 

@@ -25,7 +25,6 @@ import pyarrow as pa
 
 from qcar_fast.model import PARAMETERS, ParameterError
 
-EXTRA = "qcar-fast[design]"  # the optional dependencies of this module, as pip names them
 MAX_SAMPLES = 10_000_000  # rows a design may have
 SOBOL_RESAMPLES = 100  # bootstrap resamples of SALib's confidence intervals
 CONF_LEVEL = 0.95  # confidence level of the intervals
@@ -39,7 +38,7 @@ def require(module: str) -> Any:
         return importlib.import_module(module)
     except ImportError:
         top = module.split(".")[0]
-        raise ParameterError(f"this needs {top}: pip install '{EXTRA}'") from None
+        raise ParameterError(f"this needs {top}: pip install '.[design]' in the qcar-fast clone") from None
 
 
 @dataclass(frozen=True)

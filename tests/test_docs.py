@@ -75,8 +75,11 @@ def test_every_document_links_to_files_that_exist() -> None:
             assert (path.parent / target).exists(), f"{path.name}: link to missing {target}"
 
 
+OWN_RUNNER = {"design.md"}  # tests/test_design_docs.py runs it, with checks of what each example prints
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("path", DOCS, ids=lambda p: p.name)
+@pytest.mark.parametrize("path", [p for p in DOCS if p.name not in OWN_RUNNER], ids=lambda p: p.name)
 def test_every_block_runs(path: Path, tmp_path: Path) -> None:
     env = {**os.environ, "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ.get('PATH', '')}"}
     env["PYTHONPATH"] = str(ROOT)
