@@ -227,7 +227,8 @@ def test_cli_dask_without_dask_says_how_to_install(tmp_path: Path, monkeypatch: 
     result = runner.invoke(app, ["grid", "--n", "2", "--t-end", "0.1", "--out", f"{tmp_path}/d/", "--dask", "local:2"])
     assert result.exit_code == 2
     assert result.output.strip() == (
-        "Error: --dask needs dask and distributed, which are not installed: pip install '.[dask]' in the qcar-fast clone"
+        "Error: --dask needs dask and distributed, which are not installed: "
+        "pip install '.[dask]' in the qcar-fast clone"
     )
 
 
