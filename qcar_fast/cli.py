@@ -926,10 +926,6 @@ def query(
     typer.echo(f"wrote {out}", err=True)
 
 
-# said once on stderr whenever sensitivity -o is given (0.1's -o printed the table and wrote a copy)
-SENSITIVITY_OUT_NOTE = "note: sensitivity -o now writes the table instead of printing it (since 0.2)"
-
-
 @app.command()
 def sensitivity(
     file: FileArg,
@@ -975,7 +971,6 @@ def sensitivity(
         fmt_out = _out_format(out, fmt, (".csv", ".json", ".parquet"), "sensitivity tables")  # before any work
         if out is not None:
             store.check_writable(out, force)
-            typer.echo(SENSITIVITY_OUT_NOTE, err=True)
         table = cli_design.sensitivity_table(file, chosen, method, second_order, curves)  # sobol; None: anova
         if table is None:
             table = analysis.main_effect_curves(file, chosen) if curves else analysis.sensitivity(file, chosen)
@@ -1522,9 +1517,6 @@ def bench(
     out: Annotated[
         Path | None, typer.Option("-o", "--out", help="Write the records as JSON here (.json) as well as the table.")
     ] = None,
-    json_path: Annotated[
-        Path | None, typer.Option("--json", metavar="PATH", help="Deprecated spelling of -o/--out (one more release).")
-    ] = None,
     force: Annotated[bool, typer.Option("-f", "--force", help="Overwrite --out if it exists.")] = False,
     check: Annotated[
         bool,
@@ -1549,13 +1541,9 @@ def bench(
     from qcar_fast import bench as bench_mod
 
     with user_errors():
-        if json_path is not None:
-            if out is not None:
-                raise ParameterError("give -o/--out, not --json as well (--json is its old spelling)")
-            typer.echo(f"Warning: --json is deprecated and goes in the next release; use -o {json_path}", err=True)
+        json_path = out
         if out is not None:
             store.check_suffix(out, (".json",), "bench records")
-            json_path = out
         if json_path is not None:
             store.check_writable(json_path, force)
         result = bench_mod.run_suite(quick, progress=lambda what: typer.echo(f"  {what}", err=True))

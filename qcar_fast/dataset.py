@@ -336,7 +336,7 @@ def _absent(folder: Path | remote.Folder) -> str | None:
             names = folder.names()
         except Exception:  # noqa: BLE001 - _open reports what is wrong with the URL
             return None
-        return None if store.manifest_name(names) in names else "manifest"
+        return None if store.MANIFEST_NAME in names else "manifest"
     if not folder.exists():
         return "folder"
     return None if store.manifest_path(folder).exists() else "manifest"
@@ -345,7 +345,7 @@ def _absent(folder: Path | remote.Folder) -> str | None:
 def _discard(folder: Path | remote.Folder, created: str) -> None:
     """Undo ``_open``'s creation of a dataset no partition was written to."""
     if isinstance(folder, remote.Folder):
-        folder.fs.rm(folder.path(store.manifest_name(folder.names())))
+        folder.fs.rm(folder.path(store.MANIFEST_NAME))
         return
     store.manifest_path(folder).unlink(missing_ok=True)
     if created == "folder":

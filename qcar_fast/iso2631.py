@@ -54,7 +54,6 @@ MTVV_TAU = 1.0  # integration time tau of the running RMS for the MTVV [s] (ISO 
 # one-third-octave bands x = -10 .. 26, 0.1 .. 400 Hz.  The formula reproduces the table at the
 # nominal centre frequencies (within 0.3 %, measured), not at the exact ones 10^(x/10) (up to
 # 2.5 % off where Wk is steep), so the nominal ones are the table's.
-WK_TABLE_BANDS = np.arange(-10, 27)
 WK_TABLE = (
     np.array(
         [31.2, 48.6, 79.0, 121.0, 182.0, 263.0, 352.0, 418.0, 459.0, 477.0, 482.0, 484.0, 494.0]

@@ -42,7 +42,6 @@ from qcar_fast.road import iso8608_class  # noqa: E402
 SURFACE_CMAP = "viridis"  # perceptually uniform, monotonic lightness
 FIG_DPI = 150  # PNG resolution
 SCATTER_MAX_POINTS = 20_000  # above this the conflict diagram shows point density, not markers
-DENSITY_BINS = 300  # bins per axis of that density image
 AIRBORNE_LABEL = "tire force F <= 0: off the ground (glued tire: would be)"
 LINESTYLES = ("-", "--", ":", "-.")  # so overlaid curves differ without colour too
 

@@ -158,7 +158,7 @@ class Folder:
 
     def read_manifest(self) -> dict[str, Any] | None:
         """The folder's manifest, checked as a local one is; None when there is none."""
-        name = store.manifest_name(self.names())
+        name = store.MANIFEST_NAME
         if not self.exists(name):
             return None
         try:
@@ -169,7 +169,7 @@ class Folder:
 
     def write_manifest(self, manifest: dict[str, Any]) -> None:
         data = (json.dumps(manifest, sort_keys=True, indent=1) + "\n").encode("utf-8")
-        _put_atomic(self.fs, self.path(store.manifest_name(self.names())), lambda handle: handle.write(data))
+        _put_atomic(self.fs, self.path(store.MANIFEST_NAME), lambda handle: handle.write(data))
 
     def size(self, name: str) -> int:
         return int(self.fs.size(self.path(name)))

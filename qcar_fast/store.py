@@ -34,9 +34,8 @@ FIGURE_SUFFIXES = (".png", ".svg", ".pdf")  # figure formats, chosen by extensio
 TEMP_TAG = ".partial-"  # temporary names: .<name>.partial-<pid>-<token><suffix>, beside the target
 # The manifest that makes a folder a qcar-fast dataset (dataset.py).  Its leading underscore
 # makes pyarrow, pandas and polars skip it when they read the folder as a Parquet dataset
-# (pd.read_parquet("big/")); datasets written before it had the name without it, still read.
+# (pd.read_parquet("big/")).
 MANIFEST_NAME = "_qcar-fast-dataset.json"
-LEGACY_MANIFEST_NAME = "qcar-fast-dataset.json"
 PART_NAME = "part-{:06d}.parquet"  # partition file names of a dataset, by partition index
 DATASET_FORMAT = 1  # bump when the manifest's layout changes
 
@@ -276,7 +275,7 @@ def dataset_temp_pid(name: str) -> int | None:
     if match is None:
         return None
     target = match.group(1)
-    if not (_PART_PATTERN.fullmatch(target) or target in (MANIFEST_NAME, LEGACY_MANIFEST_NAME)):
+    if not (_PART_PATTERN.fullmatch(target) or target == MANIFEST_NAME):
         return None
     full = _temp_pattern(Path(target)).fullmatch(name)
     return None if full is None else int(full.group(1))
@@ -657,16 +656,9 @@ def read_manifest(path: Path) -> dict[str, Any]:
     return parse_manifest(data, path)
 
 
-def manifest_name(names: Iterable[str]) -> str:
-    """The manifest name a folder holding ``names`` uses: the legacy one if only it is there."""
-    names = set(names)
-    return LEGACY_MANIFEST_NAME if LEGACY_MANIFEST_NAME in names and MANIFEST_NAME not in names else MANIFEST_NAME
-
-
 def manifest_path(folder: Path) -> Path:
     """The manifest of the dataset folder ``folder`` (which may not exist yet)."""
-    legacy = folder / LEGACY_MANIFEST_NAME
-    return legacy if legacy.is_file() and not (folder / MANIFEST_NAME).exists() else folder / MANIFEST_NAME
+    return folder / MANIFEST_NAME
 
 
 def parse_manifest(text: str | bytes, where: object) -> dict[str, Any]:

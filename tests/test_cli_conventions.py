@@ -1,5 +1,5 @@
 """The command line's conventions (issue 11), one CliRunner test each: -h everywhere, short flags
-on every command that writes, one meaning for -o/--out, the --json deprecation line, metric and
+on every command that writes, one meaning for -o/--out, metric and
 column names listed in errors and offered by completion, units in CSV headers, true/false, and
 simulate's files read by query and describe."""
 
@@ -192,17 +192,11 @@ def tiny_bench(monkeypatch: pytest.MonkeyPatch) -> list[dict]:
     return records
 
 
-def test_bench_out_and_the_deprecated_json(tiny_bench: list[dict], tmp_path: Path) -> None:
+def test_bench_out(tiny_bench: list[dict], tmp_path: Path) -> None:
     result = ok(["bench", "--quick", "-o", str(tmp_path / "b.json")])
     assert json.loads((tmp_path / "b.json").read_text()) == tiny_bench and "| engine-rk4 |" in result.stdout
     assert result.stderr == ""
-    old = ok(["bench", "--quick", "--json", str(tmp_path / "old.json")])
-    assert json.loads((tmp_path / "old.json").read_text()) == tiny_bench
-    warnings = old.stderr.strip().splitlines()
-    assert len(warnings) == 1 and "--json is deprecated" in warnings[0] and "-o" in warnings[0]
-    assert "not --json as well" in one_line_error(
-        ["bench", "-o", str(tmp_path / "a.json"), "--json", str(tmp_path / "b2.json")]
-    )
+    assert "No such option: --json" in runner.invoke(app, ["bench", "--json", str(tmp_path / "old.json")]).output
     assert ".json" in one_line_error(["bench", "-o", str(tmp_path / "b.txt")])
     assert "exists" in one_line_error(["bench", "-o", str(tmp_path / "b.json")])
     ok(["bench", "-o", str(tmp_path / "b.json"), "-f"])
@@ -472,14 +466,6 @@ def test_frequency_quiet_prints_no_progress(tmp_path: Path) -> None:
     result = ok(["frequency", "-n", "2", "--progress", "-q", "-o", str(tmp_path / "f.parquet")])
     assert result.stderr == "" and "combinations" in result.stdout
     assert "-q" in options(by_words()["frequency"])["quiet"]
-
-
-def test_sensitivity_out_says_once_that_it_writes_now(grid_file: Path, tmp_path: Path) -> None:
-    result = ok(["sensitivity", str(grid_file), "--metrics", "body_acc_rms", "-o", str(tmp_path / "s.csv")])
-    notes = [line for line in result.stderr.splitlines() if line.startswith("note:")]
-    assert notes == ["note: sensitivity -o now writes the table instead of printing it (since 0.2)"]
-    printed = ok(["sensitivity", str(grid_file), "--metrics", "body_acc_rms"])
-    assert "note:" not in printed.stderr and "note:" not in printed.stdout
 
 
 # --- wrong metric names on a file list the FILE's metrics ----------------------------------------------

@@ -7,7 +7,6 @@ from __future__ import annotations
 import json
 import os
 import random
-import shutil
 import signal
 import subprocess
 import sys
@@ -297,19 +296,3 @@ def test_pandas_pyarrow_polars_and_duckdb_read_the_folder(folder: Path, single: 
     assert duckdb.sql(f"select count(*) from read_parquet('{folder}/*.parquet')").fetchall()[0][0] == 300
     polars = pytest.importorskip("polars")  # polars reads a folder of .parquet files only: a glob
     assert polars.read_parquet(f"{folder}/*.parquet").height == 300
-
-
-def test_a_dataset_with_the_old_manifest_name_is_read_and_resumed(tmp_path: Path, folder: Path) -> None:
-    old = tmp_path / "old"
-    shutil.copytree(folder, old)
-    (old / store.MANIFEST_NAME).rename(old / store.LEGACY_MANIFEST_NAME)
-    (old / "part-000001.parquet").unlink()  # an unfinished old dataset
-    assert store.read_manifest(old)["plan"]["partitions"] == 3
-    summary = _write(old, resume=True)
-    assert summary.computed == 1
-    assert sorted(p.name for p in old.iterdir()) == sorted(
-        ["part-000000.parquet", "part-000001.parquet", "part-000002.parquet", store.LEGACY_MANIFEST_NAME]
-    )  # it keeps its own manifest name
-    assert _bytes(old) == {
-        n if n != store.MANIFEST_NAME else store.LEGACY_MANIFEST_NAME: b for n, b in _bytes(folder).items()
-    }
