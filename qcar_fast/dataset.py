@@ -132,7 +132,9 @@ class DatasetSummary(sweep.GridSummary):
 
 class PartitionRunner(Protocol):
     """Computes partitions of a dataset and publishes each file; yields them as they finish
-    (any order)."""
+    (any order).  ``name`` says where, for the summary ("local", "dask tcp://...")."""
+
+    name: str
 
     def run(self, job: Job, indices: list[int], progress: Callable[[int], None] | None) -> Iterator[PartResult]: ...
 
@@ -519,6 +521,6 @@ def write_dataset(
         tire=spec.physics.tire,
         partitions=plan.partitions,
         computed=sum(not results[i].found for i in todo),
-        backend=getattr(runner, "name", "local"),
+        backend=runner.name,
         computed_rows=sum(results[i].rows for i in todo if not results[i].found),
     )

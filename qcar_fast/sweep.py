@@ -1,9 +1,9 @@
-"""Sweeps: a grid cut into chunks, each chunk's metrics computed by a backend, the rows streamed
-to Parquet, and the run description stored with them.
+"""Sweeps: a grid cut into chunks, each chunk's metrics computed in this process (the kernels use
+every core), the rows streamed to Parquet, and the run description stored with them.
 
 Memory stays bounded however large the grid is: a chunk is computed, handed to the writer and
-dropped.  ``LocalBackend`` computes chunks in this process (the kernels use every core); a
-distributed backend (Dask) implements the same ``map_chunks`` and slots in at ``write_grid``.
+dropped.  Beyond one process a grid is a dataset (``dataset.py``), whose partitions a
+``dataset.PartitionRunner`` computes: this process, or a Dask cluster (``dask_backend.py``).
 This module computes no metric itself (``engine.py``) and formats nothing for people.
 """
 
@@ -14,7 +14,7 @@ import time
 from collections.abc import Callable, Iterable, Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 import pyarrow as pa
@@ -52,24 +52,6 @@ def chunk_table(spec: GridSpec, solver: SolverConfig, start: int, stop: int, sch
     return store.table({**params, **metrics}, schema)
 
 
-class Backend(Protocol):
-    """Computes the chunks of a sweep; yields their tables in grid order."""
-
-    def map_chunks(
-        self, spec: GridSpec, solver: SolverConfig, bounds: Iterable[tuple[int, int]], schema: pa.Schema
-    ) -> Iterator[pa.Table]: ...
-
-
-class LocalBackend:
-    """Chunks one after another in this process; each kernel call uses numba's threads."""
-
-    def map_chunks(
-        self, spec: GridSpec, solver: SolverConfig, bounds: Iterable[tuple[int, int]], schema: pa.Schema
-    ) -> Iterator[pa.Table]:
-        for start, stop in bounds:
-            yield chunk_table(spec, solver, start, stop, schema)
-
-
 def chunk_bounds(size: int, chunk_rows: int = CHUNK_ROWS) -> list[tuple[int, int]]:
     """[start, stop) of every chunk of a grid of ``size`` rows, in order."""
     return [(start, min(start + chunk_rows, size)) for start in range(0, size, chunk_rows)]
@@ -80,11 +62,12 @@ def iter_tables(
     solver: SolverConfig,
     schema: pa.Schema,
     chunk_rows: int = CHUNK_ROWS,
-    backend: Backend | None = None,
 ) -> Iterator[pa.Table]:
-    """Tables of at most ``chunk_rows`` combinations each, in grid order."""
+    """Tables of at most ``chunk_rows`` combinations each, in grid order, computed one after
+    another in this process."""
     check(spec, solver, chunk_rows)
-    yield from (backend or LocalBackend()).map_chunks(spec, solver, chunk_bounds(spec.size, chunk_rows), schema)
+    for start, stop in chunk_bounds(spec.size, chunk_rows):
+        yield chunk_table(spec, solver, start, stop, schema)
 
 
 def run_description(
@@ -203,7 +186,6 @@ def write_grid(
     command: str | None = None,
     progress: ProgressFn | None = None,
     compression: str = "snappy",
-    backend: Backend | None = None,
     study: Mapping[str, Any] | None = None,
 ) -> GridSummary:
     """Sweep ``spec`` and stream the rows to the Parquet file ``path``.
@@ -216,8 +198,6 @@ def write_grid(
     ----------
     progress : callable, optional
         Called with the number of rows finished after each chunk.
-    backend : Backend, optional
-        Who computes the chunks (default: ``LocalBackend``, this process).
     study : mapping, optional
         The study to store in the metadata (``run_description``).
     """
@@ -230,9 +210,7 @@ def write_grid(
     threads_before = numba.get_num_threads()
     threads = set_threads(threads)
     try:
-        return _write_grid(
-            spec, path, solver, threads, chunk_rows, command, progress, compression, force, backend, study
-        )
+        return _write_grid(spec, path, solver, threads, chunk_rows, command, progress, compression, force, study)
     except OSError as err:  # disk full, folder removed, ...: name the file; nothing was published
         raise OutputError(f"writing {path} failed: {err.strerror or err}; no file was written") from None
     finally:
@@ -249,7 +227,6 @@ def _write_grid(
     progress: ProgressFn | None,
     compression: str,
     force: bool,
-    backend: Backend | None,
     study: Mapping[str, Any] | None = None,
 ) -> GridSummary:
     schema = store.schema(spec.columns_order, run_description(spec, solver, command, study), solver.metrics)
@@ -263,7 +240,7 @@ def _write_grid(
             lifts_off += int(pc.sum(table["lifts_off"]).as_py() or 0)
             yield table
 
-    tables = (backend or LocalBackend()).map_chunks(spec, solver, chunk_bounds(spec.size, chunk_rows), schema)
+    tables = iter_tables(spec, solver, schema, chunk_rows)
     store.stream_tables(path, schema, counted(tables), compression, force, progress)
     wall = time.perf_counter() - t0
     return GridSummary(

@@ -425,7 +425,7 @@ def test_a_missing_extra_is_one_line(monkeypatch: pytest.MonkeyPatch) -> None:
 
     for key in [k for k in sys.modules if k.startswith("SALib")]:
         monkeypatch.delitem(sys.modules, key)
-    with pytest.raises(ParameterError, match=r"pip install 'qcar-fast\[design\]'"):
+    with pytest.raises(ParameterError, match=r"pip install '\.\[design\]' in the qcar-fast clone"):
         design.require("SALib.sample.sobol")
 
 
