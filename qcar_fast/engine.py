@@ -152,6 +152,8 @@ class Method:
         step-matrix method needs a linear, autonomous system).
     stability : bool
         RK4's stability region limits dt (not so for the exact exponential).
+    located : bool
+        RK4 with every switch of the force laws located inside its step (``kernels.cpu.locate_step``).
     """
 
     name: str
@@ -159,6 +161,7 @@ class Method:
     dtype: type
     general: bool
     stability: bool
+    located: bool = False
 
     def check(self, physics: Physics, weighted: bool = False) -> None:
         """Refuse physics (or weighted metrics) this method cannot simulate, with the reason."""
@@ -191,7 +194,7 @@ class Method:
             return
         t = self.dtype
         rw, rv = tables if tables is not None else (np.zeros(1, t), np.zeros(1, t))
-        sweep = kernel or cpu.sweep_kernel(*physics.flags, solver.weighted)
+        sweep = kernel or cpu.sweep_kernel(*physics.flags, solver.weighted, self.located)
         args = [np.ascontiguousarray(cols[name], dtype=t) for name in KERNEL_AXES]
         wk = _wk_coefficients(solver.dt).astype(t) if solver.weighted else np.zeros(cpu.N_WK, t)
         dts = (t(solver.dt), t(solver.dt / 2), t(solver.dt / 6))
@@ -222,6 +225,15 @@ METHODS: dict[str, Method] = {
             np.float32,
             True,
             True,
+        ),
+        Method(
+            "rk4-located",
+            "classical RK4, float64, each step split where a switch of the force laws (tire contact, rebound, "
+            "bump stop) falls inside it: order 4 across switches, airborne and stop times from the located instants",
+            np.float64,
+            True,
+            True,
+            located=True,
         ),
         Method(
             "rk4-matrix",

@@ -291,6 +291,82 @@ def lane_slopes(
     return a1, a2, unload, defl, comp
 
 
+def lane_mode(z1, v1, z2, v2, wt, wd, tb, tc, rr, gap, fsm, one, zero, contact, asym, stop, road):
+    """Which side of each switch a lane is on, as one number: 1 airborne + 2 rebound + 4 on the stop.
+
+    The sides are those ``lane_slopes`` and the kernels' sample counts use: airborne when the
+    unclipped (Fs - F)/mu >= Fs/mu (F <= 0, (L3)), rebound when s' > 0 (L4), on the stop when
+    -s - gap > 0 (L5).  A law that is off (compile-time flag false) adds nothing, nor does the
+    damper of a lane with r = 1 (no kink there).  Two stages of an RK4 step with different codes
+    mean a switch inside the step.
+
+    Parameters
+    ----------
+    z1, v1, z2, v2, wt, wd, tb, tc, rr, gap, fsm, zero, contact, asym, stop, road
+        As for ``lane_slopes``.
+    one : float
+        1 of the arithmetic's type.
+    """
+    code = zero
+    if contact:
+        unload = tb * (z2 - wt) + tc * (v2 - wd) if road else tb * z2 + tc * v2
+        code = code + (one if unload >= fsm else zero)
+    if asym:
+        code = code + (one + one if (v1 - v2 > zero and rr != one) else zero)
+    if stop:
+        code = code + (4 * one if -(z1 - z2) - gap > zero else zero)
+    return code
+
+
+def lane_switches(z1, v1, z2, v2, wt, wd, tb, tc, gap, fsm, road):
+    """The three switching functions of a lane, each positive on the side ``lane_mode`` counts.
+
+    Returns
+    -------
+    g_tire : float
+        (Fs - F_unclipped)/mu - Fs/mu = -F_unclipped/mu [m/s^2]: >= 0 airborne, (L3).
+    g_damper : float
+        s' = x1' - x2' [m/s]: > 0 rebound, (L4).
+    g_stop : float
+        -s - gap [m]: > 0 on the bump stop, (L5).
+    """
+    unload = tb * (z2 - wt) + tc * (v2 - wd) if road else tb * z2 + tc * v2
+    return unload - fsm, v1 - v2, -(z1 - z2) - gap
+
+
+def mode_slopes(z1, v1, z2, v2, wt, wd, ka, ca, kb, cb, tb, tc, rr, gap, ksa, ksb, fsm, air, reb, on, road):
+    """Accelerations (x1'', x2'') [m/s^2] with every switch frozen in a mode, (E1)-(E2) / ms, mu.
+
+    Each law is one of its smooth branches, continued beyond its switch: ``air`` the airborne
+    tire (F = 0) instead of (L2), ``reb`` the rebound branch r*b1*s' instead of b1*s', ``on`` the
+    stop's spring k_stop*(-s - gap) (negative beyond the gap) instead of nothing.  This is the
+    right-hand side a switch-located integrator advances between switches; with each mode set
+    to the side the state is on it equals ``lane_slopes``.  Runtime flags: meant for the few
+    lanes that switch, not for the vectorised lane loop.
+
+    Parameters
+    ----------
+    z1, v1, z2, v2, wt, wd, ka, ca, kb, cb, tb, tc, rr, gap, ksa, ksb, fsm, road
+        As for ``lane_slopes``.
+    air, reb, on : bool
+        The mode of the tire, the damper and the stop.
+    """
+    s = z1 - z2
+    r = v1 - v2
+    unload = tb * (z2 - wt) + tc * (v2 - wd) if road else tb * z2 + tc * v2
+    if air:
+        unload = fsm  # F = 0: (Fs - F)/mu = Fs/mu
+    if reb:
+        r = r * rr
+    a1 = -ka * s - ca * r  # (E1) / ms
+    a2 = kb * s + cb * r - unload  # (E2) / mu
+    if on:
+        comp = -s - gap
+        a1 = a1 + ksa * comp
+        a2 = a2 - ksb * comp
+    return a1, a2
+
+
 def compile_with(jit: Callable) -> types.SimpleNamespace:
     """Every function of LAW_FUNCTIONS wrapped by the decorator ``jit``, each calling the others' wrapped forms.
 

@@ -84,6 +84,13 @@ N_WORK = 42
 N_WK = 22  # the Wk tuple: 4 sections x (b0, b1, b2, a1, a2), then alpha = exp(-dt/tau), 1 - alpha
 P0 = N_WORK  # sweep_linear: rows P0 .. P0 + 15 hold the lane's step matrix, row-major
 N_WORK_LINEAR = N_WORK + 16
+# The switch-located kernels (``located``): rows N_WORK .. hold the state a step started from and
+# how many of the step's stages were on another side of a switch than its first (0: none).
+Y1_0, V1_0, Y2_0, V2_0, SWITCHED = N_WORK, N_WORK + 1, N_WORK + 2, N_WORK + 3, N_WORK + 4
+N_WORK_LOCATED = N_WORK + 5
+MAX_SPLITS = 8  # sub-steps one located step may take (each ends at a switch); the last runs to the step's end
+ROOT_ITERATIONS = 60  # Illinois iterations bound for one switch instant (converges in ~10)
+ROOT_TOL = 1e-14  # switch instant located to this fraction of the sub-step
 
 # Output rows (metrics.KERNEL_ROWS), as compile-time constants.
 (
@@ -116,6 +123,9 @@ assert KERNEL_ROWS[O_STOP] == "stop_samples" and KERNEL_ROWS[O_TRAVEL_SQ] == "su
 # not inlined).  Measured in alternating fresh processes: default 1.08-1.09e9, with the Wk filter
 # 5-6e8 combination-steps/s.
 lane_slopes = njit(forceinline=True, **NUMBA_OPTS)(laws.lane_slopes)
+lane_mode = njit(forceinline=True, **NUMBA_OPTS)(laws.lane_mode)
+lane_switches = njit(forceinline=True, **NUMBA_OPTS)(laws.lane_switches)
+mode_slopes = njit(forceinline=True, **NUMBA_OPTS)(laws.mode_slopes)
 NO_WK = (0.0,) * N_WK  # the Wk tuple of a kernel without the weighted metrics
 
 
@@ -244,9 +254,13 @@ def finish_block(work, o, base, ms, mu, h, n_steps, g, out, step, contact, iso):
 
 
 @njit(inline="always", **NUMBA_OPTS)
-def advance_rk4(work, jj, k, w1, d1, w2, d2, w4, d4, dt, hdt, sdt, one, zero, flags, wq, with_record, with_step):
+def advance_rk4(
+    work, jj, k, w1, d1, w2, d2, w4, d4, dt, hdt, sdt, one, zero, flags, wq, with_record, with_step, with_located=False
+):
     """Lane jj: record sample k (when with_record) from the first RK4 stage, then take the step
-    (when with_step).
+    (when with_step).  With ``with_located`` (compile-time, like the other two) the step also keeps
+    the state it started from (rows Y1_0 ..) and marks in row SWITCHED whether any of its stages or
+    its end lies on another side of a switch than its start: ``locate_step`` then takes it again.
 
     Parameters
     ----------
@@ -314,14 +328,281 @@ def advance_rk4(work, jj, k, w1, d1, w2, d2, w4, d4, dt, hdt, sdt, one, zero, fl
     m_v1 = a1_2 + a1_3
     m_z2 = v2_2 + v2_3
     m_v2 = a2_2 + a2_3
-    work[Y1, jj] = z1 + sdt * (v1 + (m_z1 + m_z1) + v1_4)
-    work[V1, jj] = v1 + sdt * (a1_1 + (m_v1 + m_v1) + a1_4)
-    work[Y2, jj] = z2 + sdt * (v2 + (m_z2 + m_z2) + v2_4)
-    work[V2, jj] = v2 + sdt * (a2_1 + (m_v2 + m_v2) + a2_4)
+    n_z1 = z1 + sdt * (v1 + (m_z1 + m_z1) + v1_4)
+    n_v1 = v1 + sdt * (a1_1 + (m_v1 + m_v1) + a1_4)
+    n_z2 = z2 + sdt * (v2 + (m_z2 + m_z2) + v2_4)
+    n_v2 = v2 + sdt * (a2_1 + (m_v2 + m_v2) + a2_4)
+    work[Y1, jj] = n_z1
+    work[V1, jj] = n_v1
+    work[Y2, jj] = n_z2
+    work[V2, jj] = n_v2
+    if with_located:  # which side of each switch: stages 1-4 and the end (branch-free, vectorised)
+        work[Y1_0, jj] = z1
+        work[V1_0, jj] = v1
+        work[Y2_0, jj] = z2
+        work[V2_0, jj] = v2
+        c1 = lane_mode(z1, v1, z2, v2, w1, d1, tb, tc, rr, gap, fsm, one, zero, contact, asym, stop, road)
+        c2 = lane_mode(z1_2, v1_2, z2_2, v2_2, w2, d2, tb, tc, rr, gap, fsm, one, zero, contact, asym, stop, road)
+        c3 = lane_mode(z1_3, v1_3, z2_3, v2_3, w2, d2, tb, tc, rr, gap, fsm, one, zero, contact, asym, stop, road)
+        c4 = lane_mode(z1_4, v1_4, z2_4, v2_4, w4, d4, tb, tc, rr, gap, fsm, one, zero, contact, asym, stop, road)
+        c5 = lane_mode(n_z1, n_v1, n_z2, n_v2, w4, d4, tb, tc, rr, gap, fsm, one, zero, contact, asym, stop, road)
+        work[SWITCHED, jj] = abs(c2 - c1) + abs(c3 - c1) + abs(c4 - c1) + abs(c5 - c1)
+
+
+@njit(forceinline=True, **NUMBA_OPTS)
+def road_inside(u, rt, dt):
+    """Road height [m] and rate [m/s] at t_k + u*dt inside a step, 0 <= u <= 1: the quintic
+    Hermite interpolant of the step's three stage-table points (heights and rates at u = 0,
+    1/2, 1; ``rt`` = (w1, d1, w2, d2, w4, d4)), by confluent divided differences.  Exact for a
+    polynomial road of degree <= 5, error O(dt^6) on a smooth one (a breakpoint inside the
+    step is not resolved)."""
+    w1, d1, w2, d2, w4, d4 = rt
+    p1 = d1 * dt  # dw/du at the nodes
+    p2 = d2 * dt
+    p4 = d4 * dt
+    f01 = (w2 - w1) * 2.0
+    f12 = (w4 - w2) * 2.0
+    f001 = (f01 - p1) * 2.0
+    f011 = (p2 - f01) * 2.0
+    f112 = (f12 - p2) * 2.0
+    f122 = (p4 - f12) * 2.0
+    f0011 = (f011 - f001) * 2.0
+    f0112 = f112 - f011
+    f1122 = (f122 - f112) * 2.0
+    c4 = f0112 - f0011
+    c5 = (f1122 - f0112) - c4
+    e = u - 0.5
+    q3 = c4 + (u - 1.0) * c5  # p(u) = w1 + u*(p1 + u*(f001 + e*(f0011 + e*q3)))
+    q2 = f0011 + e * q3
+    dq2 = q3 + e * c5
+    q1 = f001 + e * q2
+    dq1 = q2 + e * dq2
+    q0 = p1 + u * q1
+    dq0 = q1 + u * dq1
+    return w1 + u * q0, (q0 + u * dq0) / dt
+
+
+@njit(forceinline=True, **NUMBA_OPTS)
+def frozen_rk4(z1, v1, z2, v2, ta, h, p, rt, dt, air, reb, on, road):
+    """One RK4 step of length h [s] from t_k + ta with every switch frozen (``laws.mode_slopes``);
+    returns the new state and the slopes (x1'', x2'') at the start."""
+    ka, ca, kb, cb, tb, tc, rr, gap, ksa, ksb, fsm = p
+    wa = da = wm = dm = we = de = 0.0
+    if road:
+        wa, da = road_inside(ta / dt, rt, dt)
+        wm, dm = road_inside((ta + 0.5 * h) / dt, rt, dt)
+        we, de = road_inside((ta + h) / dt, rt, dt)
+    hh = 0.5 * h
+    # 1. slope at the start
+    a1_1, a2_1 = mode_slopes(z1, v1, z2, v2, wa, da, ka, ca, kb, cb, tb, tc, rr, gap, ksa, ksb, fsm, air, reb, on, road)
+    # 2. midpoint, from stage 1
+    z1_2, v1_2, z2_2, v2_2 = z1 + hh * v1, v1 + hh * a1_1, z2 + hh * v2, v2 + hh * a2_1
+    a1_2, a2_2 = mode_slopes(
+        z1_2, v1_2, z2_2, v2_2, wm, dm, ka, ca, kb, cb, tb, tc, rr, gap, ksa, ksb, fsm, air, reb, on, road
+    )
+    # 3. midpoint, from stage 2
+    z1_3, v1_3, z2_3, v2_3 = z1 + hh * v1_2, v1 + hh * a1_2, z2 + hh * v2_2, v2 + hh * a2_2
+    a1_3, a2_3 = mode_slopes(
+        z1_3, v1_3, z2_3, v2_3, wm, dm, ka, ca, kb, cb, tb, tc, rr, gap, ksa, ksb, fsm, air, reb, on, road
+    )
+    # 4. end, from stage 3
+    z1_4, v1_4, z2_4, v2_4 = z1 + h * v1_3, v1 + h * a1_3, z2 + h * v2_3, v2 + h * a2_3
+    a1_4, a2_4 = mode_slopes(
+        z1_4, v1_4, z2_4, v2_4, we, de, ka, ca, kb, cb, tb, tc, rr, gap, ksa, ksb, fsm, air, reb, on, road
+    )
+    sh = h / 6.0
+    return (
+        z1 + sh * (v1 + 2.0 * (v1_2 + v1_3) + v1_4),
+        v1 + sh * (a1_1 + 2.0 * (a1_2 + a1_3) + a1_4),
+        z2 + sh * (v2 + 2.0 * (v2_2 + v2_3) + v2_4),
+        v2 + sh * (a2_1 + 2.0 * (a2_2 + a2_3) + a2_4),
+        a1_1,
+        a2_1,
+    )
+
+
+@njit(forceinline=True, **NUMBA_OPTS)
+def switch_on_hermite(th, which, sign, y0, f0, y1, f1, h, ta, p, rt, dt, road):
+    """sign * the switching function ``which`` (0 tire, 1 damper, 2 stop) at the fraction th of
+    a sub-step [ta, ta + h], on the cubic Hermite interpolant of its end states y0, y1 and their
+    slopes f0, f1 (each (z1, v1, z2, v2) and (v1, a1, v2, a2))."""
+    t2 = th * th
+    t3 = t2 * th
+    h00 = 2.0 * t3 - 3.0 * t2 + 1.0
+    h10 = (t3 - 2.0 * t2 + th) * h
+    h01 = -2.0 * t3 + 3.0 * t2
+    h11 = (t3 - t2) * h
+    z1 = h00 * y0[0] + h10 * f0[0] + h01 * y1[0] + h11 * f1[0]
+    v1 = h00 * y0[1] + h10 * f0[1] + h01 * y1[1] + h11 * f1[1]
+    z2 = h00 * y0[2] + h10 * f0[2] + h01 * y1[2] + h11 * f1[2]
+    v2 = h00 * y0[3] + h10 * f0[3] + h01 * y1[3] + h11 * f1[3]
+    w = wd = 0.0
+    if road:
+        w, wd = road_inside((ta + th * h) / dt, rt, dt)
+    g = lane_switches(z1, v1, z2, v2, w, wd, p[4], p[5], p[7], p[10], road)
+    return sign * g[which]
+
+
+@njit(forceinline=True, **NUMBA_OPTS)
+def locate_crossing(which, sign, y0, f0, y1, f1, h, ta, p, rt, dt, road):
+    """The first fraction th of the sub-step where sign * switching function ``which`` turns
+    positive (it is <= 0 at th = 0 by the mode, > 0 at th = 1 or at the midpoint): regula falsi
+    with the Illinois modification on the Hermite interpolant (``switch_on_hermite``)."""
+    fa = switch_on_hermite(0.0, which, sign, y0, f0, y1, f1, h, ta, p, rt, dt, road)
+    if fa >= 0.0:
+        return 0.0  # already across (a state on the switching surface): switch at once
+    a = 0.0
+    b = 1.0
+    fb = switch_on_hermite(0.5, which, sign, y0, f0, y1, f1, h, ta, p, rt, dt, road)
+    if fb > 0.0:  # across at the midpoint: the first crossing is before it
+        b = 0.5
+    else:
+        a = 0.5
+        fa = fb
+        fb = switch_on_hermite(1.0, which, sign, y0, f0, y1, f1, h, ta, p, rt, dt, road)
+    kept = 0
+    for _ in range(ROOT_ITERATIONS):
+        c = (a * fb - b * fa) / (fb - fa)
+        c = min(max(c, a), b)
+        fc = switch_on_hermite(c, which, sign, y0, f0, y1, f1, h, ta, p, rt, dt, road)
+        if fc > 0.0:
+            b = c
+            fb = fc
+            if kept == -1:
+                fa *= 0.5
+            kept = -1
+        else:
+            a = c
+            fa = fc
+            if kept == 1:
+                fb *= 0.5
+            kept = 1
+        if b - a <= ROOT_TOL:
+            break
+    return b
+
+
+@njit(forceinline=True, **NUMBA_OPTS)
+def locate_step(work, jj, rt, dt, flags):
+    """Lane jj: take the step from the state in rows Y1_0 .. again, split at every switch.
+
+    Between switches the right-hand side is smooth (``laws.mode_slopes``, each switch frozen in
+    its mode), so RK4 keeps its order there.  A sub-step runs to the step's end in the current
+    mode; if a switching function (``laws.lane_switches``) is then on the other side of its
+    mode, or at the sub-step's midpoint, its crossing is located on the sub-step's cubic Hermite
+    interpolant (``locate_crossing``), the sub-step is taken again up to the earliest crossing,
+    that switch flips and the next sub-step starts there; at most MAX_SPLITS sub-steps.  The
+    time spent airborne and on the stop inside the step replaces the end sample's count (rows AIR
+    and ON_STOP), so those metrics integrate the switch instants instead of counting samples.
+
+    Parameters
+    ----------
+    rt : tuple of float
+        The step's road stage table (w1, d1, w2, d2, w4, d4), zeros for the step road.
+    flags : tuple of bool
+        (contact, asym, stop, road, iso), compile-time constants.
+    """
+    contact, asym, stop, road, _ = flags
+    p = (work[KA, jj], work[CA, jj], work[KB, jj], work[CB, jj], work[TB, jj], work[TC, jj], work[RR, jj],
+         work[GAP, jj], work[KSA, jj], work[KSB, jj], work[FSM, jj])  # fmt: skip
+    tb, tc, rr, gap, fsm = p[4], p[5], p[6], p[7], p[10]
+    z1 = work[Y1_0, jj]
+    v1 = work[V1_0, jj]
+    z2 = work[Y2_0, jj]
+    v2 = work[V2_0, jj]
+    g = lane_switches(z1, v1, z2, v2, rt[0], rt[1], tb, tc, gap, fsm, road)
+    air = contact and g[0] >= 0.0  # the sides lane_mode counts
+    reb = asym and rr != 1.0 and g[1] > 0.0
+    on = stop and g[2] > 0.0
+    ta = 0.0
+    t_air = 0.0
+    t_stop = 0.0
+    for split in range(MAX_SPLITS):
+        h = dt - ta
+        e1, e2, e3, e4, a1, a2 = frozen_rk4(z1, v1, z2, v2, ta, h, p, rt, dt, air, reb, on, road)
+        if split == MAX_SPLITS - 1 or h <= 0.0:
+            z1, v1, z2, v2 = e1, e2, e3, e4
+            t_air += h if air else 0.0
+            t_stop += h if on else 0.0
+            break
+        we = de = 0.0
+        if road:
+            we, de = road_inside(1.0, rt, dt)
+        b1e, b2e = mode_slopes(
+            e1, e2, e3, e4, we, de, p[0], p[1], p[2], p[3], tb, tc, rr, gap, p[8], p[9], fsm, air, reb, on, road
+        )
+        y0 = (z1, v1, z2, v2)
+        f0 = (v1, a1, v2, a2)
+        y1 = (e1, e2, e3, e4)
+        f1 = (e2, b1e, e4, b2e)
+        best = 2.0
+        which = -1
+        for sw in range(3):  # sw is a constant after unrolling: tire, damper, stop
+            active = (contact, asym and rr != 1.0, stop)[sw]
+            mode = (air, reb, on)[sw]
+            if not active:
+                continue
+            sign = -1.0 if mode else 1.0
+            ends = (
+                sign * lane_switches(e1, e2, e3, e4, we, de, tb, tc, gap, fsm, road)[sw],
+                switch_on_hermite(0.5, sw, sign, y0, f0, y1, f1, h, ta, p, rt, dt, road),
+            )
+            crossed = ends[0] >= 0.0 if (sw == 0 and not mode) else ends[0] > 0.0  # airborne at F <= 0
+            if crossed or ends[1] > 0.0:
+                th = locate_crossing(sw, sign, y0, f0, y1, f1, h, ta, p, rt, dt, road)
+                if th < best:
+                    best = th
+                    which = sw
+        if which < 0:  # no switch in the rest of the step
+            z1, v1, z2, v2 = e1, e2, e3, e4
+            t_air += h if air else 0.0
+            t_stop += h if on else 0.0
+            break
+        hs = best * h
+        if hs > 0.0:  # up to the switch, in the old mode
+            z1, v1, z2, v2, _, _ = frozen_rk4(z1, v1, z2, v2, ta, hs, p, rt, dt, air, reb, on, road)
+            t_air += hs if air else 0.0
+            t_stop += hs if on else 0.0
+        ta += hs
+        if which == 0:
+            air = not air
+        elif which == 1:
+            reb = not reb
+        else:
+            on = not on
+    work[Y1, jj] = z1
+    work[V1, jj] = v1
+    work[Y2, jj] = z2
+    work[V2, jj] = v2
+    # the end sample will be counted by record: replace its count by the located times
+    g = lane_switches(z1, v1, z2, v2, rt[4], rt[5], tb, tc, gap, fsm, road)
+    work[AIR, jj] += t_air / dt - (1.0 if g[0] >= 0.0 else 0.0)
+    if stop:
+        work[ON_STOP, jj] += t_stop / dt - (1.0 if g[2] > 0.0 else 0.0)
+
+
+@njit(forceinline=True, **NUMBA_OPTS)
+def locate_block(work, o, rt, dt, flags):
+    """Take again, switch-located, the steps of the lanes o .. o + BLOCK - 1 that switched
+    (row SWITCHED); a vectorised sum first, so a block without a switch pays one pass."""
+    total = 0.0
+    for j in range(BLOCK):
+        total += work[SWITCHED, o + j]
+    if total > 0.0:
+        for j in range(BLOCK):
+            if work[SWITCHED, o + j] > 0.0:
+                locate_step(work, o + j, rt, dt, flags)
 
 
 @functools.cache
-def sweep_kernel(contact: bool = False, asym: bool = False, stop: bool = False, road: bool = False, iso: bool = False):
+def sweep_kernel(
+    contact: bool = False,
+    asym: bool = False,
+    stop: bool = False,
+    road: bool = False,
+    iso: bool = False,
+    located: bool = False,
+):
     """The RK4 sweep entry point for one combination of force laws, compiled on first use.
 
     Parameters
@@ -331,6 +612,10 @@ def sweep_kernel(contact: bool = False, asym: bool = False, stop: bool = False, 
         (L5), a road given by stage tables instead of the step.
     iso : bool
         Also the ISO 2631-1 weighted metrics (the Wk filter on the body acceleration).
+    located : bool
+        Switch-located RK4 (``locate_block``): every step in which some lane crosses a switch of
+        its laws is taken again for that lane, split at the crossing; float64 only.  False is
+        the plain RK4 kernel, its arithmetic unchanged.
 
     Returns
     -------
@@ -362,6 +647,7 @@ def sweep_kernel(contact: bool = False, asym: bool = False, stop: bool = False, 
             Overwritten in place, rows as in metrics.KERNEL_ROWS.
     """
     flags = (contact, asym, stop, road, iso)
+    n_rows = N_WORK_LOCATED if located else N_WORK
 
     @njit(parallel=True, **NUMBA_OPTS)
     def sweep(ms, mu, k1, k2, b1, b2, h, rr, gap, kstop, rw, rv, wk, dt, hdt, sdt, n_steps, settling_band, g, out):
@@ -371,20 +657,28 @@ def sweep_kernel(contact: bool = False, asym: bool = False, stop: bool = False, 
               wk[11], wk[12], wk[13], wk[14], wk[15], wk[16], wk[17], wk[18], wk[19], wk[20], wk[21])  # fmt: skip
         for blk in prange(ms.size // BLOCK):
             base = blk * BLOCK
-            work, o = block_work(N_WORK, ms.dtype)
+            work, o = block_work(n_rows, ms.dtype)
             init_block(work, o, base, ms, mu, k1, k2, b1, b2, h, rr, gap, kstop, settling_band, g)
             w1 = d1 = w2 = d2 = w4 = d4 = zero
             if flags[3]:
                 w1, d1, w2, d2, w4, d4 = rw[0], rv[0], rw[1], rv[1], rw[2], rv[2]
             for j in range(BLOCK):  # step 1 starts at t = 0+, which is not a sample
-                advance_rk4(work, o + j, 0.0, w1, d1, w2, d2, w4, d4, dt, hdt, sdt, one, zero, flags, wq, False, True)
+                advance_rk4(
+                    work, o + j, 0.0, w1, d1, w2, d2, w4, d4, dt, hdt, sdt, one, zero, flags, wq, False, True, located
+                )
+            if located:
+                locate_block(work, o, (w1, d1, w2, d2, w4, d4), dt, flags)
             for k in range(1, n_steps):
                 fk = float(k)
                 if flags[3]:
                     w1, d1, w2, d2 = rw[2 * k], rv[2 * k], rw[2 * k + 1], rv[2 * k + 1]
                     w4, d4 = rw[2 * k + 2], rv[2 * k + 2]
                 for j in range(BLOCK):  # innermost: LLVM vectorises across the lanes
-                    advance_rk4(work, o + j, fk, w1, d1, w2, d2, w4, d4, dt, hdt, sdt, one, zero, flags, wq, True, True)
+                    advance_rk4(
+                        work, o + j, fk, w1, d1, w2, d2, w4, d4, dt, hdt, sdt, one, zero, flags, wq, True, True, located
+                    )
+                if located:  # the few lanes that switched, one by one
+                    locate_block(work, o, (w1, d1, w2, d2, w4, d4), dt, flags)
             if flags[3]:
                 w1, d1 = rw[2 * n_steps], rv[2 * n_steps]
             for j in range(BLOCK):  # the last sample: record only
@@ -521,7 +815,9 @@ TRAJECTORY_COLUMNS = ("z1", "v1", "z2", "v2", "body_acc", "unload", "tire_defl",
 
 
 @functools.cache
-def trajectory_kernel(contact: bool = False, asym: bool = False, stop: bool = False, road: bool = False):
+def trajectory_kernel(
+    contact: bool = False, asym: bool = False, stop: bool = False, road: bool = False, located: bool = False
+):
     """RK4 for one combination (float64), keeping the whole time history; laws as for
     ``sweep_kernel``, the same arithmetic.
 
@@ -534,13 +830,14 @@ def trajectory_kernel(contact: bool = False, asym: bool = False, stop: bool = Fa
         row k at t = k*dt (row 0 at t = 0+), columns as in TRAJECTORY_COLUMNS (shifted frame).
     """
     flags = (contact, asym, stop, road, False)
+    n_rows = N_WORK_LOCATED if located else N_WORK
 
     @njit(**NUMBA_OPTS)
     def trajectory(params, rw, rv, dt, n_steps, g, out):
         lanes = np.empty((10, BLOCK))  # the combination in every lane of one block
         for q in range(10):
             lanes[q, :] = params[q]
-        work, o = block_work(N_WORK, lanes.dtype)
+        work, o = block_work(n_rows, lanes.dtype)
         init_block(work, o, 0, lanes[0], lanes[1], lanes[2], lanes[3], lanes[4], lanes[5], lanes[6], lanes[7],
                    lanes[8], lanes[9], 0.0, g)  # fmt: skip
         hdt = 0.5 * dt
@@ -570,7 +867,9 @@ def trajectory_kernel(contact: bool = False, asym: bool = False, stop: bool = Fa
             out[k, 7] = comp
             if k < n_steps:
                 advance_rk4(
-                    work, o, float(k), w1, d1, w2, d2, w4, d4, dt, hdt, sdt, 1.0, 0.0, flags, NO_WK, False, True
+                    work, o, float(k), w1, d1, w2, d2, w4, d4, dt, hdt, sdt, 1.0, 0.0, flags, NO_WK, False, True, located
                 )
+                if located and work[SWITCHED, o] > 0.0:
+                    locate_step(work, o, (w1, d1, w2, d2, w4, d4), dt, flags)
 
     return trajectory
