@@ -84,9 +84,13 @@ N_WORK = 42
 N_WK = 22  # the Wk tuple: 4 sections x (b0, b1, b2, a1, a2), then alpha = exp(-dt/tau), 1 - alpha
 P0 = N_WORK  # sweep_linear: rows P0 .. P0 + 15 hold the lane's step matrix, row-major
 N_WORK_LINEAR = N_WORK + 16
-# The switch-located kernels (``located``): rows N_WORK .. hold the state a step started from and
-# how many of the step's stages were on another side of a switch than its first (0: none).
-Y1_0, V1_0, Y2_0, V2_0, SWITCHED = N_WORK, N_WORK + 1, N_WORK + 2, N_WORK + 3, N_WORK + 4
+# The switch-located kernels (``located``) keep two copies of the state, rows Y1 .. V2 (A) and
+# B = N_WORK .. N_WORK + 3 in the same order, and alternate: a step reads one and writes the other,
+# so the state a step started from is still there if the step must be taken again, at no extra
+# store (saving it cost 0.55x -> 0.8x).  Row SWITCHED: how many of the step's stages and its end
+# were on another side of a switch than its start (0: none).
+B = N_WORK  # offset of the second state copy
+SWITCHED = N_WORK + 4
 N_WORK_LOCATED = N_WORK + 5
 MAX_SPLITS = 8  # sub-steps one located step may take (each ends at a switch); the last runs to the step's end
 ROOT_ITERATIONS = 60  # Illinois iterations bound for one switch instant (converges in ~10)
@@ -255,11 +259,32 @@ def finish_block(work, o, base, ms, mu, h, n_steps, g, out, step, contact, iso):
 
 @njit(inline="always", **NUMBA_OPTS)
 def advance_rk4(
-    work, jj, k, w1, d1, w2, d2, w4, d4, dt, hdt, sdt, one, zero, flags, wq, with_record, with_step, with_located=False
+    work,
+    jj,
+    k,
+    w1,
+    d1,
+    w2,
+    d2,
+    w4,
+    d4,
+    dt,
+    hdt,
+    sdt,
+    one,
+    zero,
+    flags,
+    wq,
+    with_record,
+    with_step,
+    with_located=False,
+    src=0,
+    dst=0,
 ):
     """Lane jj: record sample k (when with_record) from the first RK4 stage, then take the step
-    (when with_step).  With ``with_located`` (compile-time, like the other two) the step also keeps
-    the state it started from (rows Y1_0 ..) and marks in row SWITCHED whether any of its stages or
+    (when with_step).  The state is read from rows src + (Y1, V1, Y2, V2) and written to rows
+    dst + (...) (constants: 0 and 0 but in the located kernels).  With ``with_located``
+    (compile-time, like the other two) the step marks in row SWITCHED whether any of its stages or
     its end lies on another side of a switch than its start: ``locate_step`` then takes it again.
 
     Parameters
@@ -276,10 +301,10 @@ def advance_rk4(
         The Wk filter's coefficients (``N_WK`` of them), used when iso.
     """
     contact, asym, stop, road, iso = flags
-    z1 = work[Y1, jj]
-    v1 = work[V1, jj]
-    z2 = work[Y2, jj]
-    v2 = work[V2, jj]
+    z1 = work[Y1 + src, jj]
+    v1 = work[V1 + src, jj]
+    z2 = work[Y2 + src, jj]
+    v2 = work[V2 + src, jj]
     ka = work[KA, jj]
     ca = work[CA, jj]
     kb = work[KB, jj]
@@ -332,15 +357,11 @@ def advance_rk4(
     n_v1 = v1 + sdt * (a1_1 + (m_v1 + m_v1) + a1_4)
     n_z2 = z2 + sdt * (v2 + (m_z2 + m_z2) + v2_4)
     n_v2 = v2 + sdt * (a2_1 + (m_v2 + m_v2) + a2_4)
-    work[Y1, jj] = n_z1
-    work[V1, jj] = n_v1
-    work[Y2, jj] = n_z2
-    work[V2, jj] = n_v2
+    work[Y1 + dst, jj] = n_z1
+    work[V1 + dst, jj] = n_v1
+    work[Y2 + dst, jj] = n_z2
+    work[V2 + dst, jj] = n_v2
     if with_located:  # which side of each switch: stages 1-4 and the end (branch-free, vectorised)
-        work[Y1_0, jj] = z1
-        work[V1_0, jj] = v1
-        work[Y2_0, jj] = z2
-        work[V2_0, jj] = v2
         c1 = lane_mode(z1, v1, z2, v2, w1, d1, tb, tc, rr, gap, fsm, one, zero, contact, asym, stop, road)
         c2 = lane_mode(z1_2, v1_2, z2_2, v2_2, w2, d2, tb, tc, rr, gap, fsm, one, zero, contact, asym, stop, road)
         c3 = lane_mode(z1_3, v1_3, z2_3, v2_3, w2, d2, tb, tc, rr, gap, fsm, one, zero, contact, asym, stop, road)
@@ -483,8 +504,9 @@ def locate_crossing(which, sign, y0, f0, y1, f1, h, ta, p, rt, dt, road):
 
 
 @njit(forceinline=True, **NUMBA_OPTS)
-def locate_step(work, jj, rt, dt, flags):
-    """Lane jj: take the step from the state in rows Y1_0 .. again, split at every switch.
+def locate_step(work, jj, rt, dt, flags, src, dst):
+    """Lane jj: take the step from the state in rows src + (Y1 ..) again, split at every switch,
+    writing the state it ends in to rows dst + (Y1 ..).
 
     Between switches the right-hand side is smooth (``laws.mode_slopes``, each switch frozen in
     its mode), so RK4 keeps its order there.  A sub-step runs to the step's end in the current
@@ -506,10 +528,10 @@ def locate_step(work, jj, rt, dt, flags):
     p = (work[KA, jj], work[CA, jj], work[KB, jj], work[CB, jj], work[TB, jj], work[TC, jj], work[RR, jj],
          work[GAP, jj], work[KSA, jj], work[KSB, jj], work[FSM, jj])  # fmt: skip
     tb, tc, rr, gap, fsm = p[4], p[5], p[6], p[7], p[10]
-    z1 = work[Y1_0, jj]
-    v1 = work[V1_0, jj]
-    z2 = work[Y2_0, jj]
-    v2 = work[V2_0, jj]
+    z1 = work[Y1 + src, jj]
+    v1 = work[V1 + src, jj]
+    z2 = work[Y2 + src, jj]
+    v2 = work[V2 + src, jj]
     g = lane_switches(z1, v1, z2, v2, rt[0], rt[1], tb, tc, gap, fsm, road)
     air = contact and g[0] >= 0.0  # the sides lane_mode counts
     reb = asym and rr != 1.0 and g[1] > 0.0
@@ -570,10 +592,10 @@ def locate_step(work, jj, rt, dt, flags):
             reb = not reb
         else:
             on = not on
-    work[Y1, jj] = z1
-    work[V1, jj] = v1
-    work[Y2, jj] = z2
-    work[V2, jj] = v2
+    work[Y1 + dst, jj] = z1
+    work[V1 + dst, jj] = v1
+    work[Y2 + dst, jj] = z2
+    work[V2 + dst, jj] = v2
     # the end sample will be counted by record: replace its count by the located times
     g = lane_switches(z1, v1, z2, v2, rt[4], rt[5], tb, tc, gap, fsm, road)
     work[AIR, jj] += t_air / dt - (1.0 if g[0] >= 0.0 else 0.0)
@@ -582,16 +604,17 @@ def locate_step(work, jj, rt, dt, flags):
 
 
 @njit(forceinline=True, **NUMBA_OPTS)
-def locate_block(work, o, rt, dt, flags):
+def locate_block(work, o, rt, dt, flags, src, dst):
     """Take again, switch-located, the steps of the lanes o .. o + BLOCK - 1 that switched
-    (row SWITCHED); a vectorised sum first, so a block without a switch pays one pass."""
+    (row SWITCHED), from rows src + (Y1 ..) to dst + (Y1 ..); a vectorised sum first, so a block
+    without a switch pays one pass."""
     total = 0.0
     for j in range(BLOCK):
         total += work[SWITCHED, o + j]
     if total > 0.0:
         for j in range(BLOCK):
             if work[SWITCHED, o + j] > 0.0:
-                locate_step(work, o + j, rt, dt, flags)
+                locate_step(work, o + j, rt, dt, flags, src, dst)
 
 
 @functools.cache
@@ -647,7 +670,8 @@ def sweep_kernel(
             Overwritten in place, rows as in metrics.KERNEL_ROWS.
     """
     flags = (contact, asym, stop, road, iso)
-    n_rows = N_WORK_LOCATED if located else N_WORK
+    if located:
+        return _located_sweep(flags)
 
     @njit(parallel=True, **NUMBA_OPTS)
     def sweep(ms, mu, k1, k2, b1, b2, h, rr, gap, kstop, rw, rv, wk, dt, hdt, sdt, n_steps, settling_band, g, out):
@@ -657,34 +681,106 @@ def sweep_kernel(
               wk[11], wk[12], wk[13], wk[14], wk[15], wk[16], wk[17], wk[18], wk[19], wk[20], wk[21])  # fmt: skip
         for blk in prange(ms.size // BLOCK):
             base = blk * BLOCK
-            work, o = block_work(n_rows, ms.dtype)
+            work, o = block_work(N_WORK, ms.dtype)
             init_block(work, o, base, ms, mu, k1, k2, b1, b2, h, rr, gap, kstop, settling_band, g)
             w1 = d1 = w2 = d2 = w4 = d4 = zero
             if flags[3]:
                 w1, d1, w2, d2, w4, d4 = rw[0], rv[0], rw[1], rv[1], rw[2], rv[2]
             for j in range(BLOCK):  # step 1 starts at t = 0+, which is not a sample
-                advance_rk4(
-                    work, o + j, 0.0, w1, d1, w2, d2, w4, d4, dt, hdt, sdt, one, zero, flags, wq, False, True, located
-                )
-            if located:
-                locate_block(work, o, (w1, d1, w2, d2, w4, d4), dt, flags)
+                advance_rk4(work, o + j, 0.0, w1, d1, w2, d2, w4, d4, dt, hdt, sdt, one, zero, flags, wq, False, True)
             for k in range(1, n_steps):
                 fk = float(k)
                 if flags[3]:
                     w1, d1, w2, d2 = rw[2 * k], rv[2 * k], rw[2 * k + 1], rv[2 * k + 1]
                     w4, d4 = rw[2 * k + 2], rv[2 * k + 2]
                 for j in range(BLOCK):  # innermost: LLVM vectorises across the lanes
-                    advance_rk4(
-                        work, o + j, fk, w1, d1, w2, d2, w4, d4, dt, hdt, sdt, one, zero, flags, wq, True, True, located
-                    )
-                if located:  # the few lanes that switched, one by one
-                    locate_block(work, o, (w1, d1, w2, d2, w4, d4), dt, flags)
+                    advance_rk4(work, o + j, fk, w1, d1, w2, d2, w4, d4, dt, hdt, sdt, one, zero, flags, wq, True, True)
             if flags[3]:
                 w1, d1 = rw[2 * n_steps], rv[2 * n_steps]
             for j in range(BLOCK):  # the last sample: record only
                 advance_rk4(
                     work, o + j, float(n_steps), w1, d1, w1, d1, w1, d1, dt, hdt, sdt, one, zero, flags, wq, True, False
                 )
+            finish_block(work, o, base, ms, mu, h, n_steps, g, out, not flags[3], flags[0], flags[4])
+
+    return sweep
+
+
+@njit(inline="always", **NUMBA_OPTS)
+def located_block_step(work, o, k, rw, rv, dt, hdt, sdt, one, zero, flags, wq, with_record, src, dst):
+    """Step k of a block in the located kernel: every lane's RK4 step from rows src to rows dst
+    (vectorised), recording sample k when with_record, then the lanes that switched again."""
+    w1 = d1 = w2 = d2 = w4 = d4 = zero
+    if flags[3]:
+        w1, d1, w2, d2 = rw[2 * k], rv[2 * k], rw[2 * k + 1], rv[2 * k + 1]
+        w4, d4 = rw[2 * k + 2], rv[2 * k + 2]
+    fk = float(k)
+    for j in range(BLOCK):  # innermost: LLVM vectorises across the lanes
+        advance_rk4(
+            work,
+            o + j,
+            fk,
+            w1,
+            d1,
+            w2,
+            d2,
+            w4,
+            d4,
+            dt,
+            hdt,
+            sdt,
+            one,
+            zero,
+            flags,
+            wq,
+            with_record,
+            True,
+            True,
+            src,
+            dst,
+        )
+    locate_block(work, o, (w1, d1, w2, d2, w4, d4), dt, flags, src, dst)  # the few lanes that switched
+
+
+def _located_sweep(flags: tuple[bool, ...]):
+    """``sweep_kernel(..., located=True)``: the same entry point, switch-located (float64).
+
+    The two state copies alternate (A: rows Y1 .. V2, B: rows B ..): step 0 and every even step
+    read A and write B, odd steps read B and write A, so the loop runs two steps at a time, each
+    with its rows as constants (LLVM then proves they do not overlap and vectorises, as in the
+    plain kernel)."""
+
+    @njit(parallel=True, **NUMBA_OPTS)
+    def sweep(ms, mu, k1, k2, b1, b2, h, rr, gap, kstop, rw, rv, wk, dt, hdt, sdt, n_steps, settling_band, g, out):
+        zero = hdt - hdt
+        one = dt / dt
+        wq = (wk[0], wk[1], wk[2], wk[3], wk[4], wk[5], wk[6], wk[7], wk[8], wk[9], wk[10],
+              wk[11], wk[12], wk[13], wk[14], wk[15], wk[16], wk[17], wk[18], wk[19], wk[20], wk[21])  # fmt: skip
+        for blk in prange(ms.size // BLOCK):
+            base = blk * BLOCK
+            work, o = block_work(N_WORK_LOCATED, ms.dtype)
+            init_block(work, o, base, ms, mu, k1, k2, b1, b2, h, rr, gap, kstop, settling_band, g)
+            # step 0 (from t = 0+, not a sample) A -> B; then odd steps B -> A, even steps A -> B
+            located_block_step(work, o, 0, rw, rv, dt, hdt, sdt, one, zero, flags, wq, False, 0, B)
+            k = 1
+            while k + 1 < n_steps:
+                located_block_step(work, o, k, rw, rv, dt, hdt, sdt, one, zero, flags, wq, True, B, 0)
+                located_block_step(work, o, k + 1, rw, rv, dt, hdt, sdt, one, zero, flags, wq, True, 0, B)
+                k += 2
+            if k < n_steps:
+                located_block_step(work, o, k, rw, rv, dt, hdt, sdt, one, zero, flags, wq, True, B, 0)
+            w1 = d1 = zero
+            if flags[3]:
+                w1, d1 = rw[2 * n_steps], rv[2 * n_steps]
+            fn = float(n_steps)
+            if n_steps % 2 == 0:  # the last sample, in A (n even) or B: record only
+                for j in range(BLOCK):
+                    advance_rk4(work, o + j, fn, w1, d1, w1, d1, w1, d1, dt, hdt, sdt, one, zero, flags, wq, True,
+                                False, False, 0, 0)  # fmt: skip
+            else:
+                for j in range(BLOCK):
+                    advance_rk4(work, o + j, fn, w1, d1, w1, d1, w1, d1, dt, hdt, sdt, one, zero, flags, wq, True,
+                                False, False, B, B)  # fmt: skip
             finish_block(work, o, base, ms, mu, h, n_steps, g, out, not flags[3], flags[0], flags[4])
 
     return sweep
@@ -867,9 +963,29 @@ def trajectory_kernel(
             out[k, 7] = comp
             if k < n_steps:
                 advance_rk4(
-                    work, o, float(k), w1, d1, w2, d2, w4, d4, dt, hdt, sdt, 1.0, 0.0, flags, NO_WK, False, True, located
+                    work,
+                    o,
+                    float(k),
+                    w1,
+                    d1,
+                    w2,
+                    d2,
+                    w4,
+                    d4,
+                    dt,
+                    hdt,
+                    sdt,
+                    1.0,
+                    0.0,
+                    flags,
+                    NO_WK,
+                    False,
+                    True,
+                    located,
                 )
                 if located and work[SWITCHED, o] > 0.0:
-                    locate_step(work, o, (w1, d1, w2, d2, w4, d4), dt, flags)
+                    for q in range(4):  # the step's start state, for locate_step (one lane: no alternation)
+                        work[B + q, o] = out[k, q]
+                    locate_step(work, o, (w1, d1, w2, d2, w4, d4), dt, flags, B, 0)
 
     return trajectory
