@@ -71,6 +71,34 @@ class ReferenceSolution:
     events: list[tuple[float, str]] = field(default_factory=list)  # (time [s], which switch flipped)
     n_segments: int = 0
     n_rhs: int = 0
+    pieces: list[tuple[float, float, object]] = field(default_factory=list)  # (t0, t1, dense output)
+    switch_values: object = None  # (t, y) -> dict of the switching functions (tire [N], damper, stop)
+    breakpoints: np.ndarray = field(default_factory=lambda: np.zeros(0))  # the road's [s]
+
+    def state_at(self, t: np.ndarray) -> np.ndarray:
+        """States (x1, v1, x2, v2), shape (len(t), 4), at times 0 < t <= t_end from the pieces' dense outputs."""
+        t = np.asarray(t, dtype=np.float64)
+        out = np.empty((t.size, 4))
+        starts = np.array([a for a, _, _ in self.pieces])
+        for i, ti in enumerate(t):
+            j = max(int(np.searchsorted(starts, ti, side="left")) - 1, 0)
+            out[i] = self.pieces[j][2](ti)
+        return out
+
+    def located_time(self, name: str) -> float:
+        """Time [s] over (0, t_end] spent airborne (name "tire": F <= 0) or on the stop ("stop"),
+        from the located switch instants: the side is constant between consecutive events (and
+        road breakpoints), and read at each interval's midpoint."""
+        t_end = self.t[-1]
+        edges = np.unique(np.concatenate([[0.0, t_end], [te for te, _ in self.events], self.breakpoints]))
+        edges = edges[(edges >= 0.0) & (edges <= t_end)]
+        mids = 0.5 * (edges[:-1] + edges[1:])
+        total = 0.0
+        for (a, b), tm, y in zip(zip(edges[:-1], edges[1:], strict=True), mids, self.state_at(mids), strict=True):
+            value = self.switch_values(tm, y)[name]
+            if (value <= 0.0) if name == "tire" else (value > 0.0):
+                total += b - a
+        return total
 
 
 def reference(
@@ -305,16 +333,27 @@ def reference(
         events=events,
         n_segments=len(pieces),
         n_rhs=n_rhs,
+        pieces=pieces,
+        switch_values=lambda tt, yy: values(tt, yy, *_piece_of(tt, edges)),
+        breakpoints=np.asarray(edges[1:-1], dtype=np.float64),
     )
 
 
-def reference_metrics(sol: ReferenceSolution, road: Road) -> dict[str, float]:
+def _piece_of(t: float, edges: np.ndarray) -> tuple[float, float]:
+    """The road piece [lo, hi] between breakpoints that holds t."""
+    i = min(max(int(np.searchsorted(edges, t, side="right")) - 1, 0), len(edges) - 2)
+    return float(edges[i]), float(edges[i + 1])
+
+
+def reference_metrics(sol: ReferenceSolution, road: Road, timing: str = "samples") -> dict[str, float]:
     """The README's metrics (and issue 8's new ones) from the samples k = 1..N, by their definitions.
 
     ``body_overshoot`` = max(x1)/h - 1 and ``settling_time`` (first sample time from which
     |x1 - h| <= 0.02*h holds to the end; NaN if never) are defined for a step road only and are
     NaN otherwise.  ``airborne_time`` and ``stop_contact_time`` [s] are the sample counts with
-    F <= 0 and with -s > gap, times dt; ``lifts_off`` is airborne_time > 0.
+    F <= 0 and with -s > gap, times dt (``timing="samples"``, the rk4 methods' definition) or the
+    time between the located switch instants (``timing="located"``, rk4-located's, with the
+    contact tire; ``ReferenceSolution.located_time``); ``lifts_off`` is airborne_time > 0.
     """
     k = slice(1, None)
     x1, x2 = sol.x1[k], sol.x2[k]
@@ -336,6 +375,12 @@ def reference_metrics(sol: ReferenceSolution, road: Road) -> dict[str, float]:
         "airborne_time": float(np.count_nonzero(sol.airborne[k]) * dt),
         "stop_contact_time": float(np.count_nonzero(sol.stop_contact[k]) * dt),
     }
+    if timing == "located":  # only switches have located instants: the contact tire's, the stop's
+        fired = {name for _, name in sol.events}
+        if "tire" in fired:
+            out["airborne_time"] = sol.located_time("tire")
+        if "stop" in fired:
+            out["stop_contact_time"] = sol.located_time("stop")
     out["lifts_off"] = bool(out["airborne_time"] > 0)
     if isinstance(road, StepRoad):
         h = float(road.step_height)

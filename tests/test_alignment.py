@@ -103,9 +103,11 @@ def test_row_length_is_a_multiple_of_64_bytes_and_leaves_room() -> None:
 # kernel.  Each RK4 combination of laws is the same source with other compile-time constants.
 ALL_ON = (True, True, True, True, True)  # contact, asymmetric damper, stop, road, ISO 2631-1 weighting
 DEFAULT = (False, False, False, False, False)
+LOCATED = (*ALL_ON, True)  # the same, switch-located (rk4-located)
 CASES = [("sweep_kernel", DEFAULT, np.float64), ("sweep_kernel", DEFAULT, np.float32),
-         ("sweep_kernel", ALL_ON, np.float64), ("sweep_linear", None, np.float64)]  # fmt: skip
-IDS = ["rk4-f64", "rk4-f32", "rk4-all-laws-road-wk", "linear"]
+         ("sweep_kernel", ALL_ON, np.float64), ("sweep_linear", None, np.float64),
+         ("sweep_kernel", LOCATED, np.float64)]  # fmt: skip
+IDS = ["rk4-f64", "rk4-f32", "rk4-all-laws-road-wk", "linear", "rk4-located-all-laws-road-wk"]
 
 
 def _kernel(kernel: str, flags: tuple[bool, ...] | None):

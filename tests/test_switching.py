@@ -1,0 +1,203 @@
+"""Switch-located RK4 (``--method rk4-located``) against the event-located reference.
+
+The reference (tests/reference.py) restarts DOP853 at every switch, located by scipy's event
+finder; here the kernels' samples and metrics are held to it: the fitted order of convergence
+from dt = 4 to 0.5 ms across the contact tire's lift-off and landing (the paper's 27 cases and a
+pothole), every metric at dt = 1 ms within 1e-6 relative, and the airborne and stop times from
+the located switch instants within 0.1 sample.  Plain rk4 is the contrast (order 1-2.6 there).
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+
+import numpy as np
+import pytest
+from reference import reference, reference_metrics
+
+from qcar_fast import engine
+from qcar_fast.engine import Physics, SolverConfig
+from qcar_fast.kernels import cpu
+from qcar_fast.laws import ForceLaws
+from qcar_fast.metrics import BASIC, STEP_ONLY
+from qcar_fast.model import PAPER_AXES, PAPER_PARAMS, G
+from qcar_fast.road import BumpRoad, Road, SineRoad, StepRoad
+
+PAPER_CASES = [
+    dict(zip(PAPER_PARAMS, row, strict=True))
+    for row in itertools.product(
+        *[np.linspace(v[0], v[-1], 3) if len(v) > 1 else v for v in (PAPER_AXES[p] for p in PAPER_PARAMS)]
+    )
+]
+CASE_IDS = [f"k1={c['k1']:.0f},b1={c['b1']:.0f},mu={c['mu']:.0f}" for c in PAPER_CASES]
+MIDDLE = dict(ms=255.0, mu=40.0, k1=20000.0, k2=170000.0, b1=1400.0, b2=0.0)
+# A 5 cm deep, 0.5 m long pothole at 12.5 m/s: the wheel leaves the ground twice.  Its ends (0.1 s
+# and 0.14 s) are sample times at every dt of the order test: the located kernel does not split
+# at road breakpoints (w'' jumps there), see docs/switching.md.
+POTHOLE = BumpRoad(-0.05, 0.5, 12.5, 0.1)
+DTS = (4e-3, 2e-3, 1e-3, 5e-4)
+T_ORDER = 1.5  # [s] lift-off and landing of every paper case happen well before
+
+
+def physics_of(road: Road, laws: ForceLaws) -> Physics:
+    return Physics(road=road.kind, tire=laws.tire, asym=laws.rebound_ratio != 1.0, stop=laws.has_stop)
+
+
+def trajectory(params: dict, road: Road, laws: ForceLaws, dt: float, n: int, located: bool) -> np.ndarray:
+    """States (x1, v1, x2, v2) at t_k = k*dt, k = 0..n, absolute coordinates, from the trajectory kernel."""
+    phys = physics_of(road, laws)
+    kernel = cpu.trajectory_kernel(*phys.flags, located)
+    gap, k_stop = laws.stop_terms()
+    h = road.step_height if isinstance(road, StepRoad) else 0.0
+    lane = [params[k] for k in ("ms", "mu", "k1", "k2", "b1", "b2")] + [h, laws.rebound_ratio, gap, k_stop]
+    rw, rv = road.stage_table(dt, n) if phys.flags[3] else (np.zeros(1), np.zeros(1))
+    out = np.empty((n + 1, 8))
+    kernel(np.array(lane), rw, rv, dt, n, G, out)
+    states = out[:, :4].copy()
+    states[:, [0, 2]] += h
+    return states
+
+
+def sample_errors(params: dict, road: Road, laws: ForceLaws, located: bool) -> np.ndarray:
+    """Max relative state error at the samples t = 4 ms * j, for each dt of DTS."""
+    coarse = DTS[0]
+    n = round(T_ORDER / coarse)
+    sol = reference(**params, road=road, dt=coarse, n_steps=n, laws=laws)
+    assert any(name == "tire" for _, name in sol.events)  # it does lift off
+    ref = np.column_stack([sol.x1, sol.v1, sol.x2, sol.v2])
+    errors = []
+    for dt in DTS:
+        every = round(coarse / dt)
+        got = trajectory(params, road, laws, dt, n * every, located)[::every]
+        errors.append((np.abs(got - ref).max(axis=0) / np.abs(ref).max(axis=0)).max())
+    return np.array(errors)
+
+
+def fitted_order(errors: np.ndarray) -> float:
+    """Least-squares slope of log(error) against log(dt)."""
+    return float(np.polyfit(np.log(DTS), np.log(errors), 1)[0])
+
+
+@pytest.mark.parametrize("params", [*PAPER_CASES, MIDDLE], ids=[*CASE_IDS, "pothole"])
+def test_order_four_across_lift_off(params: dict) -> None:
+    road, params = (POTHOLE, MIDDLE) if params is MIDDLE else (StepRoad(params.pop("step_height", 0.1)), params)
+    params = {k: v for k, v in params.items() if k != "step_height"}
+    laws = ForceLaws(tire="contact")
+    located = sample_errors(params, road, laws, located=True)
+    assert fitted_order(located) >= 3.5, located  # measured 3.9-4.1
+    assert located[2] < 2e-6, located  # dt = 1 ms
+
+
+def test_plain_rk4_loses_its_order_across_lift_off() -> None:
+    # the contrast, and a check that the order test can fail: plain RK4 across the kink
+    params = {k: v for k, v in PAPER_CASES[13].items() if k != "step_height"}
+    plain = sample_errors(params, StepRoad(0.1), ForceLaws(tire="contact"), located=False)
+    assert fitted_order(plain) < 3.0, plain
+
+
+SWITCHING = [
+    ("contact", StepRoad(0.1), ForceLaws(tire="contact"), 0.0),
+    ("contact+r3+stop", StepRoad(0.1), ForceLaws(tire="contact", rebound_ratio=3.0, stop_gap=0.03, stop_k=2e5), 100.0),
+    ("linear+r2.5+stop", StepRoad(0.08), ForceLaws(rebound_ratio=2.5, stop_gap=0.02, stop_k=1e5), 300.0),
+    ("pothole+r2.5", POTHOLE, ForceLaws(tire="contact", rebound_ratio=2.5), 0.0),
+    ("sine+all", SineRoad(0.02, 8.0), ForceLaws(tire="contact", rebound_ratio=2.0, stop_gap=0.01, stop_k=1e5), 50.0),
+]
+
+
+def run_metrics(params: dict, road: Road, laws: ForceLaws, dt: float, t_end: float, method: str) -> dict:
+    gap, k_stop = laws.stop_terms()
+    cols = {k: np.array([v]) for k, v in params.items()}
+    cols |= {"rebound_ratio": np.array([laws.rebound_ratio]), "stop_gap": np.array([gap]), "stop_k": np.array([k_stop])}
+    for name, value in road.describe().items():
+        if name != "kind":
+            cols[name] = np.array([value])
+    if isinstance(road, StepRoad):
+        cols["step_height"] = np.array([road.step_height])
+    out = engine.compute_metrics(cols, SolverConfig(dt=dt, t_end=t_end, method=method), physics_of(road, laws))
+    return {k: float(v[0]) for k, v in out.items()}
+
+
+@pytest.mark.parametrize(("name", "road", "laws", "b2"), SWITCHING, ids=[s[0] for s in SWITCHING])
+def test_every_metric_within_1e6_at_1ms(name: str, road: Road, laws: ForceLaws, b2: float) -> None:
+    params = {**MIDDLE, "b2": b2}
+    dt, t_end = 1e-3, 2.0
+    sol = reference(**params, road=road, dt=dt, n_steps=round(t_end / dt), laws=laws)
+    ref = reference_metrics(sol, road, timing="located")
+    got = run_metrics(params, road, laws, dt, t_end, "rk4-located")
+    for metric in BASIC:
+        r, g = ref[metric], got[metric]
+        if metric in ("airborne_time", "stop_contact_time"):
+            assert abs(g - r) <= 0.1 * dt * 1e-3, (metric, g, r)  # 0.1 sample asked; measured <= 2e-8 s
+        elif metric == "settling_time":
+            assert g == r or (math.isnan(g) and math.isnan(r)), (metric, g, r)  # a sample time
+        elif isinstance(r, bool):
+            assert bool(g) == r, metric
+        elif math.isnan(r) or (metric in STEP_ONLY and not isinstance(road, StepRoad)):
+            assert math.isnan(g), metric
+        else:
+            assert g == pytest.approx(r, rel=1e-6, abs=1e-12), metric  # measured <= 5.3e-7
+
+
+def test_located_times_are_the_reference_measure() -> None:
+    # the reference's own check: the located time differs from the sample count by less than one
+    # sample per switch, and both agree with the switch instants themselves
+    params = {**MIDDLE, "b2": 100.0}
+    laws = ForceLaws(tire="contact", rebound_ratio=3.0, stop_gap=0.03, stop_k=2e5)
+    sol = reference(**params, road=StepRoad(0.1), dt=1e-3, n_steps=2000, laws=laws)
+    located, sampled = reference_metrics(sol, StepRoad(0.1), "located"), reference_metrics(sol, StepRoad(0.1))
+    for metric, switch in (("airborne_time", "tire"), ("stop_contact_time", "stop")):
+        instants = [t for t, name in sol.events if name == switch]
+        assert len(instants) % 2 == 0 and instants  # on and off again
+        assert located[metric] == pytest.approx(sum(np.diff(instants)[::2]), rel=1e-12)
+        assert abs(located[metric] - sampled[metric]) <= len(instants) * 1e-3
+
+
+@pytest.mark.parametrize("laws", [ForceLaws(), ForceLaws(tire="contact")], ids=["linear", "contact-no-lift"])
+def test_located_equals_rk4_where_nothing_switches(laws: ForceLaws) -> None:
+    # no lane crosses a switch (a 2 cm step keeps every wheel down): the located kernel takes the
+    # plain kernel's steps, bit for bit
+    for params in PAPER_CASES[::5]:
+        p = {k: v for k, v in params.items() if k != "step_height"}
+        a = run_metrics(p, StepRoad(0.02), laws, 1e-3, 1.0, "rk4")
+        b = run_metrics(p, StepRoad(0.02), laws, 1e-3, 1.0, "rk4-located")
+        assert a == b or all(a[k] == b[k] or (math.isnan(a[k]) and math.isnan(b[k])) for k in a)
+
+
+def test_road_inside_is_exact_for_quintics() -> None:
+    coef = np.array([0.3, -1.1, 0.7, 2.0, -0.4, 0.05])  # w(t) = sum c_i (t/dt)^i on one step
+    dt = 1e-3
+
+    def w(u: float) -> tuple[float, float]:
+        return float(np.polyval(coef[::-1], u)), float(np.polyval(np.polyder(coef[::-1]), u)) / dt
+
+    rt = (*w(0.0), *w(0.5), *w(1.0))
+    for u in (0.0, 0.13, 0.5, 0.77, 1.0):
+        got = cpu.road_inside.py_func(u, rt, dt)
+        assert got == pytest.approx(w(u), rel=1e-12, abs=1e-12)
+
+
+def test_many_lanes_of_a_block_switching_at_once() -> None:
+    # 64 combinations (two blocks) of mixed laws, switching at different steps: each lane's
+    # metrics equal the same combination run alone (lanes do not disturb each other)
+    rng = np.random.default_rng(19)
+    n = 64
+    cols = {
+        "ms": rng.uniform(200, 400, n),
+        "mu": rng.uniform(30, 50, n),
+        "k1": rng.uniform(15000, 30000, n),
+        "k2": rng.uniform(150000, 250000, n),
+        "b1": rng.uniform(800, 2500, n),
+        "b2": rng.uniform(0, 300, n),
+        "step_height": rng.uniform(0.05, 0.12, n),
+        "rebound_ratio": rng.uniform(1.0, 3.0, n),
+        "stop_gap": rng.uniform(0.01, 0.04, n),
+        "stop_k": rng.uniform(5e4, 2e5, n),
+    }
+    solver = SolverConfig(dt=1e-3, t_end=1.0, method="rk4-located")
+    phys = Physics(tire="contact", asym=True, stop=True)
+    together = engine.compute_metrics(cols, solver, phys)
+    for i in (0, 17, 40, 63):
+        alone = engine.compute_metrics({k: v[i : i + 1] for k, v in cols.items()}, solver, phys)
+        for metric in BASIC:
+            np.testing.assert_array_equal(together[metric][i], alone[metric][0], err_msg=metric)
