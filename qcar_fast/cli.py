@@ -426,7 +426,7 @@ def grid(
     method: Annotated[
         Method,  # type: ignore[valid-type]
         typer.Option(help="; ".join(f"{k}: {m.description}" for k, m in engine.METHODS.items()) + "."),
-    ] = Method.rk4,  # type: ignore[attr-defined]
+    ] = Method.auto,  # type: ignore[attr-defined]
     metrics: Annotated[
         str,
         typer.Option(

@@ -163,6 +163,10 @@ class Method:
     stability: bool
     located: bool = False
 
+    def resolve(self, physics: Physics, weighted: bool = False) -> Method:
+        """The method that actually runs for this physics: itself (``AutoMethod`` chooses)."""
+        return self
+
     def check(self, physics: Physics, weighted: bool = False) -> None:
         """Refuse physics (or weighted metrics) this method cannot simulate, with the reason."""
         if self.general:
@@ -201,6 +205,32 @@ class Method:
         sweep(*args, rw, rv, wk, *dts, n_steps, t(SETTLING_BAND), t(G), out)
 
 
+@dataclass(frozen=True)
+class AutoMethod(Method):
+    """The fastest method at least as accurate as RK4 for the laws and road (issue 19, part 3).
+
+    Linear laws on the step road: ``exact`` (no truncation error at the samples, and the fastest);
+    linear laws otherwise, or with the weighted metrics (which the step-matrix kernel does not
+    compute): ``rk4`` (no step-matrix form for a road input yet); any switching law (contact
+    tire, rebound ratio, bump stop): ``rk4-located`` (order 4 across the switches, where plain RK4
+    drops to 1-2.6).  Files record the method that ran (``resolve``).
+    """
+
+    def resolve(self, physics: Physics, weighted: bool = False) -> Method:
+        if not physics.linear:
+            return METHODS["rk4-located"]
+        if physics.step and not weighted:
+            return METHODS["exact"]
+        return METHODS["rk4"]
+
+    def check(self, physics: Physics, weighted: bool = False) -> None:
+        self.resolve(physics, weighted).check(physics, weighted)
+
+    def run(self, cols: Mapping[str, np.ndarray], tables: tuple[np.ndarray, np.ndarray] | None, solver: SolverConfig,
+            physics: Physics, out: np.ndarray, kernel: Callable[..., None] | None = None) -> None:  # fmt: skip
+        self.resolve(physics, solver.weighted).run(cols, tables, solver, physics, out, kernel)
+
+
 @functools.lru_cache(maxsize=4)
 def _wk_coefficients(dt: float) -> np.ndarray:
     """The kernels' Wk tuple for step dt: ``iso2631.wk_sos`` as (b0, b1, b2, a1, a2) per
@@ -214,10 +244,19 @@ def _wk_coefficients(dt: float) -> np.ndarray:
     return out
 
 
-# Integration methods: name -> Method.  "rk4" is the default and the reference method.
+# Integration methods: name -> Method.  "auto" is the CLI's default (it picks one of the others,
+# ``AutoMethod``); "rk4" is the library's default and the reference method.
 METHODS: dict[str, Method] = {
     m.name: m
     for m in (
+        AutoMethod(
+            "auto",
+            "the fastest method at least as accurate as rk4: exact for linear laws on the step road, rk4-located "
+            "for switching laws (contact tire, rebound ratio, bump stop), rk4 otherwise; files record the one used",
+            np.float64,
+            True,
+            True,
+        ),
         Method("rk4", "classical RK4, four stages per step, float64", np.float64, True, True),
         Method(
             "rk4-f32",
@@ -277,7 +316,7 @@ def check(
     roads : callable, optional
         Gives the sweep's distinct roads, each checked to cover t_end (a measured profile).
     """
-    m = method(solver.method)
+    m = method(solver.method).resolve(physics, solver.weighted)
     m.check(physics, solver.weighted)
     unknown = [name for name in solver.metrics if name not in metrics.METRICS]
     if unknown:
@@ -380,7 +419,7 @@ def compute_metrics(
     the sweep entry point (benchmarks pass a freshly compiled copy).
     """
     physics = physics or Physics()
-    m = method(solver.method)
+    m = method(solver.method).resolve(physics, solver.weighted)
     n = len(params["ms"])
     out_all = np.empty((metrics.N_OUT, n))
     segments = [(0, n)] if physics.step else _segments(params, ROAD_AXES[physics.road])

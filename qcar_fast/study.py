@@ -80,7 +80,7 @@ COMMANDS: dict[str, Command] = {
     "frequency": Command("frequency", "iso8608", tuple(k for k in TOP_KEYS if k != "road_seed"), False),
 }
 DEFAULTS: dict[str, Any] = {"n": 3, "tire": "linear", "solver.dt": PAPER_DT, "solver.t_end": PAPER_T_END}
-DEFAULTS |= {"solver.method": "rk4", "solver.metrics": "basic"}
+DEFAULTS |= {"solver.method": "auto", "solver.metrics": "basic"}
 
 
 def _command(name: str) -> Command:

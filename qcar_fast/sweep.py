@@ -94,14 +94,15 @@ def run_description(
     """What a file's metadata records about the run that made it (no timestamps, so the same
     command gives the same file); ``study`` (``study.Study.record``: the settings as TOML, for
     ``grid --from-file``) under the key ``study`` when given."""
-    m = engine.method(solver.method)
     physics = spec.physics
+    m = engine.method(solver.method).resolve(physics, solver.weighted)  # the method that runs (auto chooses)
     run = {
         "format_version": store.FORMAT_VERSION,
         "package": "qcar-fast",
         "version": __version__,
         "solver": {
-            "method": solver.method,
+            "method": m.name,
+            **({"method_requested": solver.method} if solver.method != m.name else {}),
             "dt_s": solver.dt,
             "t_end_s": solver.t_end,
             "n_steps": solver.n_steps,
@@ -272,6 +273,6 @@ def _write_grid(
         lifts_off=lifts_off,
         file_bytes=path.stat().st_size,
         threads=threads,
-        method=solver.method,
+        method=engine.method(solver.method).resolve(spec.physics, solver.weighted).name,
         tire=spec.physics.tire,
     )

@@ -17,7 +17,7 @@ def test_grid_writes_the_papers_27_cases(tmp_path: Path) -> None:
     out = tmp_path / "p.parquet"
     result = runner.invoke(app, ["grid", "--n", "3", "--out", str(out)])
     assert result.exit_code == 0, result.output
-    assert "27 combinations x 5,000 rk4 steps" in result.output
+    assert "27 combinations x 5,000 exact steps" in result.output  # --method auto: linear laws, step road
     assert f"wrote {out}" in result.output
     assert "WARNING: 27 of 27 combinations (100.0 %) lift the wheel off" in result.output
     df = pd.read_parquet(out)
@@ -72,7 +72,8 @@ def test_grid_axes_threads_and_progress(tmp_path: Path) -> None:
         (["--ms", "-255"], "ms = -255 kg: masses and stiffnesses must be > 0"),
         (["--b1", "-1:10"], "damping must be >= 0"),
         (["--step-height", "0"], "step height must be > 0"),
-        (["--dt", "0.05"], "RK4 is unstable"),
+        (["--dt", "0.05", "--method", "rk4"], "RK4 is unstable"),
+        (["--dt", "0.05"], "needs 20 steps per period"),  # --method auto: exact here, no stability limit
         (["--dt", "0.01"], "steps per period"),
         (["--dt", "0"], "dt = 0.0 s: must be a finite number > 0"),
         (["--t-end", "1e-4"], "shorter than one step"),

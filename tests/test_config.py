@@ -142,7 +142,7 @@ BAD = {
     "seed": ('road = "iso8608"\nroad_seed = -1', "road_seed: -1 must be an integer >= 0"),
     "dt": ("[solver]\ndt = 0", "solver.dt: 0 s: must be a finite number > 0"),
     "t_end type": ('[solver]\nt_end = "5 s"', "solver.t_end: must be a number of seconds, not a string"),
-    "method": ('[solver]\nmethod = "euler"', "solver.method: 'euler' is not one of rk4"),
+    "method": ('[solver]\nmethod = "euler"', "solver.method: 'euler' is not one of auto, rk4"),
     "metrics": ('[solver]\nmetrics = ["body_acc_rms", "comfort"]', "solver.metrics: unknown metric 'comfort'"),
     "table not a table": ("axes = 3", "axes: must be a table ([axes]), not an integer"),
     "empty out": ('out = ""', "out: must name a file, not be empty"),
