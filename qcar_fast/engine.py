@@ -154,6 +154,8 @@ class Method:
         RK4's stability region limits dt (not so for the exact exponential).
     located : bool
         RK4 with every switch of the force laws located inside its step (``kernels.cpu.locate_step``).
+    any_road : bool
+        A step-matrix method (not ``general``) that also takes roads other than the step.
     """
 
     name: str
@@ -162,6 +164,7 @@ class Method:
     general: bool
     stability: bool
     located: bool = False
+    any_road: bool = False
 
     def resolve(self, physics: Physics, weighted: bool = False) -> Method:
         """The method that actually runs for this physics: itself (``AutoMethod`` chooses)."""
@@ -175,7 +178,7 @@ class Method:
             raise ParameterError(
                 f"--method {self.name} computes the basic metrics only; use rk4 or rk4-f32 for --metrics iso2631"
             )
-        if not physics.step:
+        if not physics.step and not self.any_road:
             raise ParameterError(
                 f"--method {self.name} integrates the step road only (its step matrix is exact for a constant "
                 f"road); use rk4 or rk4-f32 for the {physics.road} road"
@@ -194,7 +197,10 @@ class Method:
         if not self.general:
             exact = self.name == "exact"
             args = [cols[name] for name in (*VEHICLE_AXES, "step_height")]
-            cpu.sweep_linear(*args, solver.dt, exact, n_steps, SETTLING_BAND, G, out)
+            if tables is None:
+                cpu.sweep_linear(*args, solver.dt, exact, n_steps, SETTLING_BAND, G, out)
+            else:  # any_road: RK4's matrix form with the road's stage tables as input
+                cpu.sweep_linear_road(*args, *tables, solver.dt, n_steps, SETTLING_BAND, G, out)
             return
         t = self.dtype
         rw, rv = tables if tables is not None else (np.zeros(1, t), np.zeros(1, t))
@@ -210,18 +216,18 @@ class AutoMethod(Method):
     """The fastest method at least as accurate as RK4 for the laws and road (issue 19, part 3).
 
     Linear laws on the step road: ``exact`` (no truncation error at the samples, and the fastest);
-    linear laws otherwise, or with the weighted metrics (which the step-matrix kernel does not
-    compute): ``rk4`` (no step-matrix form for a road input yet); any switching law (contact
-    tire, rebound ratio, bump stop): ``rk4-located`` (order 4 across the switches, where plain RK4
-    drops to 1-2.6).  Files record the method that ran (``resolve``).
+    linear laws on another road: ``rk4-matrix`` (RK4's numbers to rounding, in matrix form); with
+    the weighted metrics, which the step-matrix kernels do not compute, ``rk4``; any switching law
+    (contact tire, rebound ratio, bump stop): ``rk4-located`` (order 4 across the switches, where
+    plain RK4 drops to 1-2.7).  Files record the method that ran (``resolve``).
     """
 
     def resolve(self, physics: Physics, weighted: bool = False) -> Method:
         if not physics.linear:
             return METHODS["rk4-located"]
-        if physics.step and not weighted:
-            return METHODS["exact"]
-        return METHODS["rk4"]
+        if weighted:
+            return METHODS["rk4"]
+        return METHODS["exact"] if physics.step else METHODS["rk4-matrix"]
 
     def check(self, physics: Physics, weighted: bool = False) -> None:
         self.resolve(physics, weighted).check(physics, weighted)
@@ -251,8 +257,9 @@ METHODS: dict[str, Method] = {
     for m in (
         AutoMethod(
             "auto",
-            "the fastest method at least as accurate as rk4: exact for linear laws on the step road, rk4-located "
-            "for switching laws (contact tire, rebound ratio, bump stop), rk4 otherwise; files record the one used",
+            "the fastest method at least as accurate as rk4: exact for linear laws on the step road, rk4-matrix "
+            "on other roads, rk4-located for switching laws (contact tire, rebound ratio, bump stop), rk4 for "
+            "--metrics iso2631 with linear laws; files record the one used",
             np.float64,
             True,
             True,
@@ -277,10 +284,11 @@ METHODS: dict[str, Method] = {
         Method(
             "rk4-matrix",
             "RK4 as its exact step matrix R(A*dt) per combination, float64 (same method, 16 FMAs a step; "
-            "step road, linear laws)",
+            "on other roads 40, with the road's stage values as input; linear laws)",
             np.float64,
             False,
             True,
+            any_road=True,
         ),
         Method(
             "exact",

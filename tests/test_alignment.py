@@ -106,12 +106,12 @@ DEFAULT = (False, False, False, False, False)
 LOCATED = (*ALL_ON, True)  # the same, switch-located (rk4-located)
 CASES = [("sweep_kernel", DEFAULT, np.float64), ("sweep_kernel", DEFAULT, np.float32),
          ("sweep_kernel", ALL_ON, np.float64), ("sweep_linear", None, np.float64),
-         ("sweep_kernel", LOCATED, np.float64)]  # fmt: skip
-IDS = ["rk4-f64", "rk4-f32", "rk4-all-laws-road-wk", "linear", "rk4-located-all-laws-road-wk"]
+         ("sweep_kernel", LOCATED, np.float64), ("sweep_linear_road", None, np.float64)]  # fmt: skip
+IDS = ["rk4-f64", "rk4-f32", "rk4-all-laws-road-wk", "linear", "rk4-located-all-laws-road-wk", "linear-road"]
 
 
 def _kernel(kernel: str, flags: tuple[bool, ...] | None):
-    return kernels.sweep_kernel(*flags) if kernel == "sweep_kernel" else kernels.sweep_linear
+    return kernels.sweep_kernel(*flags) if kernel == "sweep_kernel" else getattr(kernels, kernel)
 
 
 def _args(kernel: str, flags: tuple[bool, ...] | None, dtype: type) -> tuple:
@@ -126,6 +126,9 @@ def _args(kernel: str, flags: tuple[bool, ...] | None, dtype: type) -> tuple:
         road = [np.linspace(0, 0.01, 25).astype(dtype), np.full(25, 0.1, dtype)]
         wk = engine._wk_coefficients(dt).astype(dtype)
         return (*cols, *laws, *road, wk, t(dt), t(dt / 2), t(dt / 6), 12, t(SETTLING_BAND), t(G), out)
+    if kernel == "sweep_linear_road":
+        road = [np.linspace(0, 0.01, 25), np.full(25, 0.1)]
+        return (*cols, *road, dt, 12, SETTLING_BAND, G, out)
     return (*cols, dt, False, 12, SETTLING_BAND, G, out)
 
 
@@ -164,7 +167,11 @@ def test_sweep_kernels_take_their_working_array_from_block_work(
 # Packed fused multiply-adds on 256- or 512-bit registers, e.g. "vfmadd231pd %zmm1, %zmm2, %zmm3".
 PACKED_FMA = re.compile(r"^\s*vfn?m(add|sub)\w*p[sd]\s.*%[yz]mm", re.MULTILINE)
 SCALAR_FMA = re.compile(r"^\s*vfn?m(add|sub)\w*s[sd]\s", re.MULTILINE)
-MIN_PACKED_FMA = {"sweep_kernel": 40, "sweep_linear": 12}  # measured: 110-146 and 16; 0 when not vectorised
+MIN_PACKED_FMA = {
+    "sweep_kernel": 40,
+    "sweep_linear": 12,
+    "sweep_linear_road": 12,
+}  # measured: 110-146 and 16; 0 when not vectorised
 
 
 def _cpu_features() -> set[str]:
@@ -199,7 +206,7 @@ def test_jitted_sweep_kernels_vectorise(kernel: str, flags: tuple[bool, ...] | N
 ALLOWED_CALL = re.compile(r"llvm\.|NRT_")
 # Per-block set-up calls made before the time loop starts (sweep_linear builds each lane's step
 # matrix once): allowed, by their unmangled name.
-SETUP_CALLS = {"sweep_linear": ("step_matrix",)}
+SETUP_CALLS = {"sweep_linear": ("step_matrix",), "sweep_linear_road": ("road_step_matrices",)}
 
 
 def _function_body(ir: str, prefix: str) -> str:

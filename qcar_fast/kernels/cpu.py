@@ -84,6 +84,9 @@ N_WORK = 42
 N_WK = 22  # the Wk tuple: 4 sections x (b0, b1, b2, a1, a2), then alpha = exp(-dt/tau), 1 - alpha
 P0 = N_WORK  # sweep_linear: rows P0 .. P0 + 15 hold the lane's step matrix, row-major
 N_WORK_LINEAR = N_WORK + 16
+# sweep_linear_road: rows P0 .. P0 + 39 hold the lane's [R | G0 | G1 | G2], shape (4, 10) row-major
+N_ROAD_COLS = 10  # 4 state columns, then (w, w') at t_k, t_k + dt/2, t_k + dt
+N_WORK_LINEAR_ROAD = N_WORK + 4 * N_ROAD_COLS
 # The switch-located kernels (``located``) keep two copies of the state, rows Y1 .. V2 (A) and
 # B = N_WORK .. N_WORK + 3 in the same order, and alternate: a step reads one and writes the other,
 # so the state a step started from is still there if the step must be taken again, at no extra
@@ -905,6 +908,124 @@ def sweep_linear(ms, mu, k1, k2, b1, b2, h, dt, exact, n_steps, settling_band, g
             for j in range(BLOCK):
                 advance_linear(work, o + j, fk)
         finish_block(work, o, base, ms, mu, h, n_steps, g, out, True, False, False)
+
+
+@njit(**NUMBA_OPTS)
+def road_step_matrices(ms, mu, k1, k2, b1, b2, dt, scratch):
+    """One combination's RK4 step in matrix form with a road input, written to scratch[:, :10]:
+    y_(k+1) = R y_k + G0 u(t_k) + G1 u(t_k + dt/2) + G2 u(t_k + dt), u = (w, w'), columns
+    [R | G0 | G1 | G2].  RK4 on x' = A x + B u is linear in (y, u0, u1, u2), so each column is one
+    RK4 step of a unit vector (model.state_matrix's A; B puts k2/mu*w + b2/mu*w' on x2'').
+
+    scratch : ndarray, shape (4, 10)
+        Overwritten.
+    """
+    a = np.zeros((4, 4))
+    a[0, 1] = 1.0
+    a[1, 0] = -k1 / ms
+    a[1, 1] = -b1 / ms
+    a[1, 2] = k1 / ms
+    a[1, 3] = b1 / ms
+    a[2, 3] = 1.0
+    a[3, 0] = k1 / mu
+    a[3, 1] = b1 / mu
+    a[3, 2] = -(k1 + k2) / mu
+    a[3, 3] = -(b1 + b2) / mu
+    bw = k2 / mu  # x2'' gains k2/mu*w + b2/mu*w'
+    bd = b2 / mu
+    hdt = 0.5 * dt
+    y = np.empty(4)
+    st = np.empty(4)
+    k = np.empty((4, 4))
+    for col in range(N_ROAD_COLS):
+        y[:] = 0.0
+        u = np.zeros(6)  # (w, w') at the three stage times
+        if col < 4:
+            y[col] = 1.0
+        else:
+            u[col - 4] = 1.0
+        for stage in range(4):  # 1. start, 2. and 3. midpoint, 4. end
+            c = 0.0 if stage == 0 else (hdt if stage < 3 else dt)
+            for r in range(4):
+                st[r] = y[r] + (c * k[stage - 1, r] if stage > 0 else 0.0)
+            iu = 0 if stage == 0 else (2 if stage < 3 else 4)
+            for r in range(4):
+                acc = 0.0
+                for m in range(4):
+                    acc += a[r, m] * st[m]
+                k[stage, r] = acc
+            k[stage, 3] += bw * u[iu] + bd * u[iu + 1]
+        for r in range(4):
+            scratch[r, col] = y[r] + dt / 6.0 * (k[0, r] + 2.0 * k[1, r] + 2.0 * k[2, r] + k[3, r])
+
+
+@njit(inline="always", **NUMBA_OPTS)
+def road_row(work, jj, q, y1, v1, y2, v2, w0, d0, w1, d1, w2, d2):
+    """One row of [R | G0 | G1 | G2] (starting at row q of the working array) times (y, u0, u1, u2)."""
+    return (
+        work[q, jj] * y1 + work[q + 1, jj] * v1 + work[q + 2, jj] * y2 + work[q + 3, jj] * v2
+        + work[q + 4, jj] * w0 + work[q + 5, jj] * d0 + work[q + 6, jj] * w1 + work[q + 7, jj] * d1
+        + work[q + 8, jj] * w2 + work[q + 9, jj] * d2
+    )  # fmt: skip
+
+
+@njit(inline="always", **NUMBA_OPTS)
+def advance_linear_road(work, jj, k, w0, d0, w1, d1, w2, d2):
+    """Lane jj: state <- R state + G0 u0 + G1 u1 + G2 u2 (rows P0 ..), then record sample k with
+    the road (w2, d2) at t_k."""
+    y1 = work[Y1, jj]
+    v1 = work[V1, jj]
+    y2 = work[Y2, jj]
+    v2 = work[V2, jj]
+    n1 = road_row(work, jj, P0, y1, v1, y2, v2, w0, d0, w1, d1, w2, d2)
+    n2 = road_row(work, jj, P0 + N_ROAD_COLS, y1, v1, y2, v2, w0, d0, w1, d1, w2, d2)
+    n3 = road_row(work, jj, P0 + 2 * N_ROAD_COLS, y1, v1, y2, v2, w0, d0, w1, d1, w2, d2)
+    n4 = road_row(work, jj, P0 + 3 * N_ROAD_COLS, y1, v1, y2, v2, w0, d0, w1, d1, w2, d2)
+    work[Y1, jj] = n1
+    work[V1, jj] = n2
+    work[Y2, jj] = n3
+    work[V2, jj] = n4
+    acc = -work[KA, jj] * (n1 - n3) - work[CA, jj] * (n2 - n4)  # body acceleration x1''
+    defl = n3 - w2  # tire deflection x2 - w
+    unload = work[TB, jj] * defl + work[TC, jj] * (n4 - d2)  # (Fs - F)/mu, (L2)
+    record(work, jj, k, n1, n1 - n3, defl, acc, unload, 0.0, 1.0, 0.0, False, False, False, NO_WK)
+
+
+@njit(parallel=True, **NUMBA_OPTS)
+def sweep_linear_road(ms, mu, k1, k2, b1, b2, h, rw, rv, dt, n_steps, settling_band, g, out):
+    """Linear laws on a road given by stage tables: RK4 in matrix form, each combination's own
+    [R | G0 | G1 | G2] (``road_step_matrices``); RK4's numbers up to rounding.  Metrics only.
+
+    Parameters
+    ----------
+    rw, rv : ndarray, shape (2*n_steps + 1,)
+        Road height [m] and rate [m/s] at t_j = j*dt/2 (``Road.stage_table``), float64.
+    ms, mu, k1, k2, b1, b2, h, dt, n_steps, settling_band, g, out
+        As for ``sweep_kernel``'s entry point (h: zeros, the frame's shift of a road); float64 only.
+    """
+    for blk in prange(ms.size // BLOCK):
+        base = blk * BLOCK
+        work, o = block_work(N_WORK_LINEAR_ROAD, ms.dtype)
+        scratch = np.empty((4, N_ROAD_COLS))
+        init_block(work, o, base, ms, mu, k1, k2, b1, b2, h, ms, ms, ms, settling_band, g)
+        for j in range(BLOCK):
+            i = base + j
+            jj = o + j
+            work[RR, jj] = 1.0
+            work[GAP, jj] = NO_STOP_GAP
+            work[KSA, jj] = 0.0
+            work[KSB, jj] = 0.0
+            road_step_matrices(ms[i], mu[i], k1[i], k2[i], b1[i], b2[i], dt, scratch)
+            for e in range(4 * N_ROAD_COLS):
+                work[P0 + e, jj] = scratch[e // N_ROAD_COLS, e % N_ROAD_COLS]
+        for k in range(n_steps):
+            w0, d0 = rw[2 * k], rv[2 * k]
+            w1, d1 = rw[2 * k + 1], rv[2 * k + 1]
+            w2, d2 = rw[2 * k + 2], rv[2 * k + 2]
+            fk = float(k + 1)
+            for j in range(BLOCK):
+                advance_linear_road(work, o + j, fk, w0, d0, w1, d1, w2, d2)
+        finish_block(work, o, base, ms, mu, h, n_steps, g, out, False, False, False)
 
 
 TRAJECTORY_COLUMNS = ("z1", "v1", "z2", "v2", "body_acc", "unload", "tire_defl", "stop_compression")
