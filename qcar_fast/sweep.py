@@ -177,7 +177,8 @@ def warm_up(spec: GridSpec, solver: SolverConfig) -> float:
     return seconds taken."""
     t0 = time.perf_counter()
     first = spec.columns(0, 1)
-    engine.compute_metrics(first, SolverConfig(dt=solver.dt, t_end=solver.dt, method=solver.method), spec.physics)
+    warm = SolverConfig(dt=solver.dt, t_end=solver.dt, method=solver.method, metrics=solver.metrics)  # the same kernel
+    engine.compute_metrics(first, warm, spec.physics)
     return time.perf_counter() - t0
 
 
