@@ -86,7 +86,7 @@ def test_lift_off_warning_says_how_to_rerun(tmp_path: Path) -> None:
         (["--stop-gap", "0.02"], "a bump stop needs both --stop-gap [m] and --stop-k [N/m]"),
         (["--rebound-ratio", "0"], "rebound_ratio = 0 1: rebound_ratio must be > 0"),
         (["--road", "bump", "--bump-height", "0"], "bump_height = 0 m: must be non-zero"),
-        (["--road", "sine", "--method", "rk4-matrix"], "integrates the step road only"),
+        (["--road", "sine", "--method", "exact"], "integrates the step road only"),  # rk4-matrix takes roads
         (["--tire", "contact", "--method", "exact"], "needs linear laws"),
         (["--tire", "bouncy"], "Invalid value for '--tire'"),
         (["--stop-gap", "0.02", "--stop-k", "1e9"], "stop_k=1e+09"),

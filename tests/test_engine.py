@@ -185,7 +185,7 @@ def test_rows_sharing_a_road_are_grouped_and_order_is_kept() -> None:
 @pytest.mark.parametrize(
     ("physics", "texts", "method", "words"),
     [
-        (Physics(road="sine"), {}, "rk4-matrix", "integrates the step road only"),
+        (Physics(road="sine"), {}, "exact", "integrates the step road only"),  # rk4-matrix takes roads (issue 19)
         (Physics(tire="contact"), {}, "exact", "needs linear laws"),
         (Physics(), {"rebound_ratio": "2"}, "rk4-matrix", "needs linear laws"),
         (Physics(), {"stop_gap": "0.02", "stop_k": "1e5"}, "exact", "needs linear laws"),

@@ -68,7 +68,7 @@ def test_describe_a_grid_file_keeps_its_solver(tmp_path: Path) -> None:
     path = tmp_path / "g.parquet"
     assert _run("grid", "--n", "2", "--road", "iso8608", "--road-class", "B", "--t-end", "1", "-o", str(path))[0] == 0
     code, out, _ = _run("describe", str(path))
-    assert code == 0 and "solver: rk4, dt = 0.001 s, t_end = 1.0 s, float64" in out
+    assert code == 0 and "solver: rk4-matrix, dt = 0.001 s, t_end = 1.0 s, float64" in out
     assert "road: kind = iso8608, road_seed = 0, road_class = B" in out  # a realisation: its seed matters
     assert "lift-off: 8 of 8 rows" in out or "lift-off: 0 of 8 rows" in out
 

@@ -620,7 +620,6 @@ def locate_block(work, o, rt, dt, flags, src, dst):
                 locate_step(work, o + j, rt, dt, flags, src, dst)
 
 
-@functools.cache
 def sweep_kernel(
     contact: bool = False,
     asym: bool = False,
@@ -672,6 +671,13 @@ def sweep_kernel(
         out : ndarray, shape (N_OUT, n), float64
             Overwritten in place, rows as in metrics.KERNEL_ROWS.
     """
+    return _sweep_kernel(bool(contact), bool(asym), bool(stop), bool(road), bool(iso), bool(located))
+
+
+@functools.cache
+def _sweep_kernel(contact: bool, asym: bool, stop: bool, road: bool, iso: bool, located: bool):
+    """``sweep_kernel``'s entry point, one per combination of flags however they were passed
+    (one dispatcher, so a process loads each kernel from numba's cache once)."""
     flags = (contact, asym, stop, road, iso)
     if located:
         return _located_sweep(flags)
