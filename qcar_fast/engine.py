@@ -160,6 +160,10 @@ class Method:
         step-matrix method needs a linear, autonomous system).
     stability : bool
         RK4's stability region limits dt (not so for the exact exponential).
+    located : bool
+        RK4 with every switch of the force laws located inside its step (``kernels.cpu.locate_step``).
+    any_road : bool
+        A step-matrix method (not ``general``) that also takes roads other than the step.
     """
 
     name: str
@@ -167,6 +171,12 @@ class Method:
     dtype: type
     general: bool
     stability: bool
+    located: bool = False
+    any_road: bool = False
+
+    def resolve(self, physics: Physics, weighted: bool = False) -> Method:
+        """The method that actually runs for this physics: itself (``AutoMethod`` chooses)."""
+        return self
 
     def check(self, physics: Physics, weighted: bool = False) -> None:
         """Refuse physics (or weighted metrics) this method cannot simulate, with the reason."""
@@ -176,7 +186,7 @@ class Method:
             raise ParameterError(
                 f"--method {self.name} computes the basic metrics only; use rk4 or rk4-f32 for --metrics iso2631"
             )
-        if not physics.step:
+        if not physics.step and not self.any_road:
             raise ParameterError(
                 f"--method {self.name} integrates the step road only (its step matrix is exact for a constant "
                 f"road); use rk4 or rk4-f32 for the {physics.road} road"
@@ -195,16 +205,46 @@ class Method:
         if not self.general:
             exact = self.name == "exact"
             args = [cols[name] for name in (*VEHICLE_AXES, "step_height")]
-            _cpu().sweep_linear(*args, solver.dt, exact, n_steps, SETTLING_BAND, G, out)
+            cpu = _cpu()
+            if tables is None:
+                cpu.sweep_linear(*args, solver.dt, exact, n_steps, SETTLING_BAND, G, out)
+            else:  # any_road: RK4's matrix form with the road's stage tables as input
+                cpu.sweep_linear_road(*args, *tables, solver.dt, n_steps, SETTLING_BAND, G, out)
             return
         t = self.dtype
         rw, rv = tables if tables is not None else (np.zeros(1, t), np.zeros(1, t))
         cpu = _cpu()
-        sweep = kernel or cpu.sweep_kernel(*physics.flags, solver.weighted)
+        sweep = kernel or cpu.sweep_kernel(*physics.flags, solver.weighted, self.located)
         args = [np.ascontiguousarray(cols[name], dtype=t) for name in KERNEL_AXES]
         wk = _wk_coefficients(solver.dt).astype(t) if solver.weighted else np.zeros(cpu.N_WK, t)
         dts = (t(solver.dt), t(solver.dt / 2), t(solver.dt / 6))
         sweep(*args, rw, rv, wk, *dts, n_steps, t(SETTLING_BAND), t(G), out)
+
+
+@dataclass(frozen=True)
+class AutoMethod(Method):
+    """The fastest method at least as accurate as RK4 for the laws and road (issue 19, part 3).
+
+    Linear laws on the step road: ``exact`` (no truncation error at the samples, and the fastest);
+    linear laws on another road: ``rk4-matrix`` (RK4's numbers to rounding, in matrix form); with
+    the weighted metrics, which the step-matrix kernels do not compute, ``rk4``; any switching law
+    (contact tire, rebound ratio, bump stop): ``rk4-located`` (order 4 across the switches, where
+    plain RK4 drops to 1-2.7).  Files record the method that ran (``resolve``).
+    """
+
+    def resolve(self, physics: Physics, weighted: bool = False) -> Method:
+        if not physics.linear:
+            return METHODS["rk4-located"]
+        if weighted:
+            return METHODS["rk4"]
+        return METHODS["exact"] if physics.step else METHODS["rk4-matrix"]
+
+    def check(self, physics: Physics, weighted: bool = False) -> None:
+        self.resolve(physics, weighted).check(physics, weighted)
+
+    def run(self, cols: Mapping[str, np.ndarray], tables: tuple[np.ndarray, np.ndarray] | None, solver: SolverConfig,
+            physics: Physics, out: np.ndarray, kernel: Callable[..., None] | None = None) -> None:  # fmt: skip
+        self.resolve(physics, solver.weighted).run(cols, tables, solver, physics, out, kernel)
 
 
 @functools.lru_cache(maxsize=4)
@@ -220,10 +260,20 @@ def _wk_coefficients(dt: float) -> np.ndarray:
     return out
 
 
-# Integration methods: name -> Method.  "rk4" is the default and the reference method.
+# Integration methods: name -> Method.  "auto" is the CLI's default (it picks one of the others,
+# ``AutoMethod``); "rk4" is the library's default and the reference method.
 METHODS: dict[str, Method] = {
     m.name: m
     for m in (
+        AutoMethod(
+            "auto",
+            "the fastest method at least as accurate as rk4: exact for linear laws on the step road, rk4-matrix "
+            "on other roads, rk4-located for switching laws (contact tire, rebound ratio, bump stop), rk4 for "
+            "--metrics iso2631 with linear laws; files record the one used",
+            np.float64,
+            True,
+            True,
+        ),
         Method("rk4", "classical RK4, four stages per step, float64", np.float64, True, True),
         Method(
             "rk4-f32",
@@ -233,12 +283,22 @@ METHODS: dict[str, Method] = {
             True,
         ),
         Method(
+            "rk4-located",
+            "classical RK4, float64, each step split where a switch of the force laws (tire contact, rebound, "
+            "bump stop) falls inside it: order 4 across switches, airborne and stop times from the located instants",
+            np.float64,
+            True,
+            True,
+            located=True,
+        ),
+        Method(
             "rk4-matrix",
             "RK4 as its exact step matrix R(A*dt) per combination, float64 (same method, 16 FMAs a step; "
-            "step road, linear laws)",
+            "on other roads 40, with the road's stage values as input; linear laws)",
             np.float64,
             False,
             True,
+            any_road=True,
         ),
         Method(
             "exact",
@@ -274,7 +334,7 @@ def check(
     roads : callable, optional
         Gives the sweep's distinct roads, each checked to cover t_end (a measured profile).
     """
-    m = method(solver.method)
+    m = method(solver.method).resolve(physics, solver.weighted)
     m.check(physics, solver.weighted)
     unknown = [name for name in solver.metrics if name not in metrics.METRICS]
     if unknown:
@@ -378,7 +438,7 @@ def compute_metrics(
     the sweep entry point (benchmarks pass a freshly compiled copy).
     """
     physics = physics or Physics()
-    m = method(solver.method)
+    m = method(solver.method).resolve(physics, solver.weighted)
     n = len(params["ms"])
     out_all = np.empty((metrics.N_OUT, n))
     segments = [(0, n)] if physics.step else _segments(params, ROAD_AXES[physics.road])
