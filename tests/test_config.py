@@ -335,7 +335,7 @@ def test_road_class_and_gd0_the_later_layer_wins(tmp_path: Path) -> None:
 
 
 def test_the_readme_study_runs(tmp_path: Path) -> None:
-    readme = (Path(__file__).parents[1] / "README.md").read_text(encoding="utf-8")
+    readme = (Path(__file__).parents[1] / "docs" / "cli.md").read_text(encoding="utf-8")
     section = readme.split("### A study in a file", 1)[1]
     text = section.split("```toml\n", 1)[1].split("```", 1)[0]
     config = write(tmp_path / "study.toml", text)
