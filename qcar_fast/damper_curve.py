@@ -24,13 +24,12 @@ from __future__ import annotations
 
 import hashlib
 import math
-import os
-import stat
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from qcar_fast import untrusted
 from qcar_fast.model import ParameterError
 
 MAX_BYTES = 1 << 20  # [bytes] a curve file larger than this is refused unread (a curve is a few dozen rows)
@@ -92,25 +91,9 @@ class DamperCurve:
         UTF-8, a row that is not two numbers, and every check of the class."""
         path = Path(path)
         name = f"damper curve {path}"
-        try:
-            info = os.stat(path)  # follows a symlink: the target must be a regular file
-        except OSError as exc:
-            raise ParameterError(f"{name}: cannot be read ({exc.strerror or exc})") from None
-        if not stat.S_ISREG(info.st_mode):
-            raise ParameterError(f"{name}: not a regular file")
-        if info.st_size > MAX_BYTES:
-            raise ParameterError(f"{name}: {info.st_size:,} bytes; a curve file may have at most {MAX_BYTES:,}")
-        try:
-            with open(path, "rb") as fh:
-                data = fh.read(MAX_BYTES + 1)
-        except OSError as exc:
-            raise ParameterError(f"{name}: cannot be read ({exc.strerror or exc})") from None
-        if len(data) > MAX_BYTES:  # grew since the stat
-            raise ParameterError(f"{name}: more than {MAX_BYTES:,} bytes")
-        try:
-            text = data.decode("utf-8-sig")
-        except UnicodeDecodeError as exc:
-            raise ParameterError(f"{name}: not UTF-8 text (byte {exc.start})") from None
+        # the one reader of untrusted files: a regular file (a FIFO never blocks), bounded, UTF-8
+        data = untrusted.read_bytes(path, "damper curve", MAX_BYTES)
+        text = untrusted.decode(data, name)
         velocity: list[float] = []
         force: list[float] = []
         header_seen = False

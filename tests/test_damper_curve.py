@@ -81,11 +81,11 @@ def test_bad_curves_are_one_line_errors(tmp_path: Path, case: str) -> None:
 
 
 def test_untrusted_files_are_refused_before_reading(tmp_path: Path) -> None:
-    with pytest.raises(ParameterError, match="not a regular file"):
+    with pytest.raises(ParameterError, match="is a folder, not a file"):
         DamperCurve.from_csv(tmp_path)  # a directory
     fifo = tmp_path / "pipe.csv"
     os.mkfifo(fifo)
-    with pytest.raises(ParameterError, match="not a regular file"):  # would block if opened
+    with pytest.raises(ParameterError, match="is a FIFO \(named pipe\), not a file"):  # would block if opened
         DamperCurve.from_csv(fifo)
     with pytest.raises(ParameterError, match="cannot be read"):
         DamperCurve.from_csv(tmp_path / "missing.csv")
