@@ -87,7 +87,7 @@ def test_untrusted_files_are_refused_before_reading(tmp_path: Path) -> None:
     os.mkfifo(fifo)
     with pytest.raises(ParameterError, match="is a FIFO \(named pipe\), not a file"):  # would block if opened
         DamperCurve.from_csv(fifo)
-    with pytest.raises(ParameterError, match="cannot be read"):
+    with pytest.raises(ParameterError, match="missing.csv: no such file"):
         DamperCurve.from_csv(tmp_path / "missing.csv")
     big = write(tmp_path, b"0,0\n" * (MAX_BYTES // 4 + 1), "big.csv")
     with pytest.raises(ParameterError, match="a curve file may have at most"):
