@@ -85,14 +85,14 @@ def test_untrusted_files_are_refused_before_reading(tmp_path: Path) -> None:
         DamperCurve.from_csv(tmp_path)  # a directory
     fifo = tmp_path / "pipe.csv"
     os.mkfifo(fifo)
-    with pytest.raises(ParameterError, match="is a FIFO \(named pipe\), not a file"):  # would block if opened
+    with pytest.raises(ParameterError, match=r"is a FIFO \(named pipe\), not a file"):  # would block if opened
         DamperCurve.from_csv(fifo)
     with pytest.raises(ParameterError, match="missing.csv: no such file"):
         DamperCurve.from_csv(tmp_path / "missing.csv")
     big = write(tmp_path, b"0,0\n" * (MAX_BYTES // 4 + 1), "big.csv")
-    with pytest.raises(ParameterError, match="a curve file may have at most"):
+    with pytest.raises(ParameterError, match="is larger than the 1,048,576 bytes such a file may have"):
         DamperCurve.from_csv(big)
-    with pytest.raises(ParameterError, match=r"not UTF-8 text \(byte 2\)"):
+    with pytest.raises(ParameterError, match=r"not UTF-8 text \(byte 2 on line 1 is 0xff\)"):
         DamperCurve.from_csv(write(tmp_path, b"0,\xff\n1,1\n", "latin.csv"))
     many = "".join(f"{i},{i}\n" for i in range(MAX_KNOTS + 1))
     with pytest.raises(ParameterError, match=f"more than {MAX_KNOTS} knots"):
