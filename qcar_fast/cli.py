@@ -512,6 +512,7 @@ def grid(
         for flag, value in dataset_only.items():
             if value:
                 raise ParameterError(f"{flag} needs a dataset: give --out a folder, e.g. --out {path.stem}/")
+        _announce_long_run(spec, solver, threads)
         with _progress_bar(spec.size, show) as advance:
             summary = sweep.write_grid(
                 spec, path, solver, force=force, threads=threads, command=_command_line(), progress=advance,
@@ -542,6 +543,8 @@ def _grid_dataset(
         from qcar_fast import dask_backend
 
         runner = dask_backend.DaskPartitions(dask)
+    if dask is None or dask.strip().startswith("local:"):  # a remote cluster's speed is not known here
+        _announce_long_run(spec, solver, threads, "partitions finished before are not counted")
     _interrupted["note"] = f"the finished partitions of {path} are kept: finish with --resume"
     with _progress_bar(spec.size, show) as advance:
         summary = dataset.write_dataset(
@@ -555,6 +558,21 @@ def _grid_dataset(
         f"{summary.computed} computed now ({summary.backend}), "
         f"{summary.partitions - summary.computed} done before"
     )
+
+
+def _announce_long_run(
+    spec: grid_mod.GridSpec, solver: engine.SolverConfig, threads: int | None, note: str = ""
+) -> None:
+    """One line on stderr before a run estimated (``sweep.estimate_seconds``) to take longer
+    than ``sweep.LONG_RUN_S``; printed with --quiet too: it is a warning, not progress."""
+    seconds = sweep.estimate_seconds(spec, solver, threads)
+    if seconds > sweep.LONG_RUN_S:
+        typer.echo(
+            f"estimated time: about {sweep.duration_words(seconds)} for {spec.size:,} combinations x "
+            f"{solver.n_steps:,} {solver.method} steps on this machine{f' ({note})' if note else ''}; "
+            "Ctrl-C stops it",
+            err=True,
+        )
 
 
 PROGRESS_LINES = 10  # without a terminal: a plain line at every 10 % of the combinations

@@ -10,6 +10,7 @@ This module computes no metric itself (``engine.py``) and formats nothing for pe
 from __future__ import annotations
 
 import math
+import threading
 import time
 from collections.abc import Callable, Iterable, Iterator, Mapping
 from dataclasses import dataclass
@@ -24,10 +25,18 @@ from qcar_fast import engine, store
 from qcar_fast._version import __version__
 from qcar_fast.engine import SolverConfig
 from qcar_fast.grid import GridSpec
+from qcar_fast.kernels.cpu import BLOCK
 from qcar_fast.model import SETTLING_BAND, G, ParameterError
 
 CHUNK_ROWS = 1 << 16  # combinations per chunk and Parquet row group (a multiple of BLOCK)
 GRID_TABLE_MAX_ROWS = 20_000_000  # grid_table holds everything in memory; write_grid streams
+# combination-steps per kernel call and thread: about 0.1-0.4 s at this project's 5e7-2e8 a thread,
+# so that a sweep in the main thread checks for Ctrl-C/SIGTERM between calls (issue 16, item 6)
+SUB_CHUNK_STEPS = 20_000_000
+SIGNAL_POLL_S = 0.05  # [s] how often the main thread wakes while a kernel call runs in its worker
+CANCEL_WAIT_S = 0.5  # [s] how long an interrupted sweep waits for its worker's call to end
+CALIBRATION_STEPS = 4_000_000  # combination-steps a thread runs to measure this machine's rate (~50 ms)
+LONG_RUN_S = 60.0  # [s] runs estimated to take longer are announced before they start
 
 ProgressFn = Callable[[int], None]  # called with the number of rows finished
 
@@ -46,10 +55,102 @@ def check(spec: GridSpec, solver: SolverConfig, chunk_rows: int = CHUNK_ROWS) ->
 
 
 def chunk_table(spec: GridSpec, solver: SolverConfig, start: int, stop: int, schema: pa.Schema) -> pa.Table:
-    """Rows ``start <= i < stop`` of the grid: parameters and metrics, as a table of ``schema``."""
+    """Rows ``start <= i < stop`` of the grid: parameters and metrics, as a table of ``schema``.
+
+    In the main thread the kernel runs in a worker thread, in calls of about ``SUB_CHUNK_STEPS``
+    combination-steps a thread, while the main thread waits interruptibly: a signal is answered
+    within ``SIGNAL_POLL_S`` however long the chunk, and the worker stops at its next call (the
+    results do not depend on how rows are cut into calls)."""
     params = spec.columns(start, stop)
-    metrics = engine.compute_metrics(params, solver, spec.physics)
+    if threading.current_thread() is threading.main_thread():
+        metrics = _interruptible_metrics(params, solver, spec.physics)
+    else:  # a Dask task or a caller's thread: no signal arrives here
+        metrics = engine.compute_metrics(params, solver, spec.physics)
     return store.table({**params, **metrics}, schema)
+
+
+def sub_chunk_rows(n_steps: int, threads: int) -> int:
+    """Rows per kernel call: about ``SUB_CHUNK_STEPS`` combination-steps a thread, whole blocks,
+    at least one block a thread."""
+    rows = SUB_CHUNK_STEPS * threads // max(n_steps, 1)
+    return max(BLOCK * threads, rows // BLOCK * BLOCK)
+
+
+def _interruptible_metrics(
+    params: Mapping[str, np.ndarray], solver: SolverConfig, physics: engine.Physics
+) -> dict[str, np.ndarray]:
+    """``engine.compute_metrics`` of ``params`` in sub-chunks run by a worker thread; a
+    KeyboardInterrupt (Ctrl-C, or ``_entry``'s SIGTERM/SIGHUP) reaches the waiting main thread
+    at once, tells the worker to stop after its current call and waits ``CANCEL_WAIT_S`` for it."""
+    n = len(params["ms"])
+    threads = numba.get_num_threads()  # numba's thread count is per calling thread: hand it on
+    step = sub_chunk_rows(solver.n_steps, threads)
+    parts: list[dict[str, np.ndarray]] = []
+    failed: list[BaseException] = []
+    cancel = threading.Event()
+    done = threading.Event()
+
+    def work() -> None:
+        try:
+            numba.set_num_threads(threads)
+            for a in range(0, n, step):
+                if cancel.is_set():
+                    return
+                sub = {name: col[a : a + step] for name, col in params.items()}
+                parts.append(engine.compute_metrics(sub, solver, physics))
+        except BaseException as err:  # handed to the main thread
+            failed.append(err)
+        finally:
+            done.set()
+
+    worker = threading.Thread(target=work, name="qcar-fast-kernel", daemon=True)
+    worker.start()
+    try:
+        while not done.wait(SIGNAL_POLL_S):
+            pass
+    except BaseException:
+        cancel.set()
+        done.wait(CANCEL_WAIT_S)
+        raise
+    if failed:
+        raise failed[0]
+    if len(parts) == 1:
+        return parts[0]
+    return {name: np.concatenate([p[name] for p in parts]) for name in parts[0]}
+
+
+def estimate_seconds(
+    spec: GridSpec, solver: SolverConfig, threads: int | None = None, rows: int | None = None
+) -> float:
+    """Seconds ``rows`` (default: the whole grid) of ``spec`` are expected to take on this
+    machine with ``threads`` numba threads (default: all): the kernel is compiled or loaded,
+    then timed on the grid's first rows (``CALIBRATION_STEPS`` combination-steps a thread)."""
+    check(spec, solver)
+    threads = min(max(threads or numba.config.NUMBA_NUM_THREADS, 1), numba.config.NUMBA_NUM_THREADS)
+    before = numba.get_num_threads()
+    try:
+        numba.set_num_threads(threads)
+        warm_up(spec, solver)
+        budget = CALIBRATION_STEPS * threads
+        steps = max(1, min(solver.n_steps, budget // (BLOCK * threads)))
+        n = min(spec.size, max(BLOCK * threads, budget // steps // BLOCK * BLOCK))
+        short = SolverConfig(dt=solver.dt, t_end=steps * solver.dt, method=solver.method, metrics=solver.metrics)
+        first = spec.columns(0, n)
+        t0 = time.perf_counter()
+        engine.compute_metrics(first, short, spec.physics)
+        elapsed = max(time.perf_counter() - t0, 1e-6)
+    finally:
+        numba.set_num_threads(before)
+    rate = -(-n // BLOCK) * BLOCK * steps / elapsed  # combination-steps/s, padded blocks included
+    return (spec.size if rows is None else rows) * solver.n_steps / rate
+
+
+def duration_words(seconds: float) -> str:
+    """``seconds`` as a person reads a duration: 45 s, 3.5 minutes, 2.1 hours, 4 days, 3.2 years."""
+    for unit, size in (("years", 365.25 * 86400), ("days", 86400), ("hours", 3600), ("minutes", 60)):
+        if seconds >= 2 * size or (unit == "minutes" and seconds >= size):
+            return f"{seconds / size:.2g} {unit}" if seconds / size < 100 else f"{seconds / size:,.0f} {unit}"
+    return f"{seconds:.0f} s"
 
 
 def chunk_bounds(size: int, chunk_rows: int = CHUNK_ROWS) -> list[tuple[int, int]]:
