@@ -512,11 +512,10 @@ def grid(
         for flag, value in dataset_only.items():
             if value:
                 raise ParameterError(f"{flag} needs a dataset: give --out a folder, e.g. --out {path.stem}/")
-        _announce_long_run(spec, solver, threads)
         with _progress_bar(spec.size, show) as advance:
             summary = sweep.write_grid(
                 spec, path, solver, force=force, threads=threads, command=_command_line(), progress=advance,
-                study=record,
+                study=record, starting=_long_run_notice(spec, solver, threads),
             )  # fmt: skip
     _print_summary(summary)
 
@@ -543,13 +542,15 @@ def _grid_dataset(
         from qcar_fast import dask_backend
 
         runner = dask_backend.DaskPartitions(dask)
-    if dask is None or dask.strip().startswith("local:"):  # a remote cluster's speed is not known here
-        _announce_long_run(spec, solver, threads, "partitions finished before are not counted")
+    local = dask is None or dask.strip().startswith("local:")  # a remote cluster's speed is not known here
     _interrupted["note"] = f"the finished partitions of {path} are kept: finish with --resume"
+    if isinstance(path, str) and remote.Folder(path).in_memory:  # nothing outlives this process
+        _interrupted["note"] = dataset.resume_hint(remote.Folder(path))
     with _progress_bar(spec.size, show) as advance:
         summary = dataset.write_dataset(
             spec, path, solver, resume=resume, threads=threads, partition_rows=partition_rows,
             command=_command_line(), progress=advance, runner=runner, study=study,
+            starting=_long_run_notice(spec, solver, threads) if local else None,
         )  # fmt: skip
     _interrupted.pop("note", None)
     _print_summary(summary)
@@ -560,19 +561,23 @@ def _grid_dataset(
     )
 
 
-def _announce_long_run(
-    spec: grid_mod.GridSpec, solver: engine.SolverConfig, threads: int | None, note: str = ""
-) -> None:
-    """One line on stderr before a run estimated (``sweep.estimate_seconds``) to take longer
-    than ``sweep.LONG_RUN_S``; printed with --quiet too: it is a warning, not progress."""
-    seconds = sweep.estimate_seconds(spec, solver, threads)
-    if seconds > sweep.LONG_RUN_S:
-        typer.echo(
-            f"estimated time: about {sweep.duration_words(seconds)} for {spec.size:,} combinations x "
-            f"{solver.n_steps:,} {solver.method} steps on this machine{f' ({note})' if note else ''}; "
-            "Ctrl-C stops it",
-            err=True,
-        )
+def _long_run_notice(
+    spec: grid_mod.GridSpec, solver: engine.SolverConfig, threads: int | None
+) -> sweep.ProgressFn:
+    """The ``starting`` callback of a sweep: once every check has passed, one line on stderr if
+    the rows to compute are estimated (``sweep.estimate_seconds``) to take longer than
+    ``sweep.LONG_RUN_S``; printed with --quiet too: it is a warning, not progress."""
+
+    def notice(rows: int) -> None:
+        seconds = sweep.estimate_seconds(spec, solver, threads, rows)
+        if seconds > sweep.LONG_RUN_S:
+            typer.echo(
+                f"estimated time: about {sweep.duration_words(seconds)} for {rows:,} combinations x "
+                f"{solver.n_steps:,} {solver.method} steps on this machine; Ctrl-C stops it",
+                err=True,
+            )
+
+    return notice
 
 
 PROGRESS_LINES = 10  # without a terminal: a plain line at every 10 % of the combinations

@@ -21,12 +21,15 @@ from typing import Any
 
 import numba
 
-from qcar_fast import dataset, sweep
+from qcar_fast import dataset, resources, sweep
 from qcar_fast.model import ParameterError
 
 INSTALL_HINT = "pip install '.[dask]' in the qcar-fast clone"  # what the refusal without dask says to run
 _LOCAL = re.compile(r"local:(\d+)")  # --dask local:N
 _REMOTE = re.compile(r"(tcp|tls)://[^\s/:]+:\d+")  # --dask tcp://HOST:PORT
+# [bytes] memory of one local worker process once it has imported qcar-fast and run a task
+# (measured: 3.8 GB for 16 workers on a 27-row grid, ~237 MB each)
+WORKER_BYTES = 240e6
 
 
 def _distributed() -> Any:
@@ -86,8 +89,17 @@ class DaskPartitions:
             local = _LOCAL.fullmatch(text)
             if local:
                 self.n_local = int(local.group(1))
-                if not 1 <= self.n_local <= 256:
-                    raise ParameterError(f"--dask {text}: N must be between 1 and 256 worker processes")
+                cores = resources.available_cores()
+                if not 1 <= self.n_local <= cores:
+                    raise ParameterError(
+                        f"--dask {text}: N must be between 1 and {cores} worker processes (the cores of this "
+                        f"machine; more processes only share them), e.g. --dask local:{cores}"
+                    )
+                resources.check_memory(
+                    self.n_local * WORKER_BYTES,
+                    f"--dask {text}: {self.n_local} worker processes (~{WORKER_BYTES / 1e6:.0f} MB each)",
+                    "give fewer workers, or drop --dask (this process uses every core already)",
+                )
                 self.task_threads = max(1, numba.config.NUMBA_NUM_THREADS // self.n_local)
             elif not _REMOTE.fullmatch(text):
                 raise ParameterError(f"--dask {text!r}: give local:N (N worker processes) or tcp://HOST:PORT")

@@ -30,7 +30,7 @@ import pyarrow as pa
 import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
-from qcar_fast import remote, store, sweep, untrusted
+from qcar_fast import remote, resources, store, sweep, untrusted
 from qcar_fast.engine import SolverConfig
 from qcar_fast.grid import GridSpec
 from qcar_fast.model import ParameterError
@@ -400,6 +400,14 @@ def _comparable(run: Mapping[str, Any]) -> dict[str, Any]:
     return out
 
 
+def resume_hint(folder: Path | remote.Folder) -> str:
+    """What is left of an unfinished dataset and how to finish it: its published partitions and
+    --resume, except in memory (``memory://``), where nothing outlives the process."""
+    if isinstance(folder, remote.Folder) and folder.in_memory:
+        return f"{folder} was in this process's memory: nothing of it is kept (run the command again)"
+    return "the partitions done so far are kept, finish with --resume"
+
+
 def _check_disk(folder: Path, rows: int, row_bytes: int) -> None:
     try:
         stat = os.statvfs(folder)
@@ -429,6 +437,7 @@ def write_dataset(
     progress: sweep.ProgressFn | None = None,
     runner: PartitionRunner | None = None,
     study: Mapping[str, Any] | None = None,
+    starting: sweep.ProgressFn | None = None,
 ) -> DatasetSummary:
     """Sweep ``spec`` into the dataset folder ``folder``: the partitions not yet done, each
     published as soon as it is complete, the manifest updated after each.
@@ -454,6 +463,9 @@ def write_dataset(
     study : mapping, optional
         The study to store in the run description (``sweep.run_description``); a ``resume``
         compares its settings, not where they came from (config text, file names).
+    starting : callable, optional
+        Called with the number of rows still to compute once every check has passed, before
+        any work (``sweep.write_grid``'s).
     """
     solver = solver or SolverConfig()
     folder = _folder(folder)
@@ -475,8 +487,19 @@ def write_dataset(
     todo = [i for i in range(plan.partitions) if i not in results]
     rows_todo = sum(plan.bounds(i)[1] - plan.bounds(i)[0] for i in todo)
     local = folder if isinstance(folder, Path) else folder.local_path()
-    if local is not None:  # an object store has no free-space figure to check
-        _check_disk(local, rows_todo, store.bytes_per_row(spec.names, solver.metrics))
+    try:
+        if local is not None:  # an object store has no free-space figure to check
+            _check_disk(local, rows_todo, store.bytes_per_row(spec.names, solver.metrics))
+        elif isinstance(folder, remote.Folder) and folder.in_memory:  # held by this process: bounded by its memory
+            resources.check_memory(
+                rows_todo * store.bytes_per_row(spec.names, solver.metrics),
+                f"--out {folder}: {rows_todo:,} rows held in this process's memory",
+                "sweep fewer points or write to a folder (--out DIR/)",
+            )
+    except ParameterError:  # refused before any work: the same command can be rerun as it is
+        if created is not None and not manifest["done"]:
+            _discard(folder, created)
+        raise
     import numba
 
     threads_before = numba.get_num_threads()
@@ -484,6 +507,8 @@ def write_dataset(
     done_rows = sum(r.rows for r in results.values())
     t0 = time.perf_counter()
     try:
+        if starting is not None and rows_todo:
+            starting(rows_todo)
         compile_s = sweep.warm_up(spec, solver) if isinstance(runner, LocalPartitions) and todo else 0.0
         compile_s = getattr(runner, "compile_s", compile_s)
 
@@ -503,9 +528,7 @@ def write_dataset(
             _discard(folder, created)
         raise
     except OSError as err:  # disk full, folder removed, ...: name the folder; published partitions stay
-        raise sweep.OutputError(
-            f"writing {folder} failed: {err.strerror or err}; the partitions done so far are kept, finish with --resume"
-        ) from None
+        raise sweep.OutputError(f"writing {folder} failed: {err.strerror or err}; " + resume_hint(folder)) from None
     finally:
         numba.set_num_threads(threads_before)
     return DatasetSummary(

@@ -129,6 +129,13 @@ class Folder:
         protocols = {self.fs.protocol} if isinstance(self.fs.protocol, str) else set(self.fs.protocol)
         return Path(self.path("").rstrip("/")) if protocols & {"file", "local"} else None
 
+    @property
+    def in_memory(self) -> bool:
+        """The folder is in this process's memory (``memory://``): it ends with the process, so
+        nothing of it can be resumed, and its size is bounded by the memory, not a disk."""
+        protocols = {self.fs.protocol} if isinstance(self.fs.protocol, str) else set(self.fs.protocol)
+        return "memory" in protocols
+
     def exists(self, name: str) -> bool:
         return bool(self.fs.exists(self.path(name)))
 

@@ -290,6 +290,7 @@ def write_grid(
     progress: ProgressFn | None = None,
     compression: str = "snappy",
     study: Mapping[str, Any] | None = None,
+    starting: ProgressFn | None = None,
 ) -> GridSummary:
     """Sweep ``spec`` and stream the rows to the Parquet file ``path``.
 
@@ -303,6 +304,9 @@ def write_grid(
         Called with the number of rows finished after each chunk.
     study : mapping, optional
         The study to store in the metadata (``run_description``).
+    starting : callable, optional
+        Called with the number of rows to compute once every check has passed, before any work
+        (the CLI's estimate of a long run).
     """
     solver = solver or SolverConfig()
     path = Path(path)
@@ -313,6 +317,8 @@ def write_grid(
     threads_before = numba.get_num_threads()
     threads = set_threads(threads)
     try:
+        if starting is not None:
+            starting(spec.size)
         return _write_grid(spec, path, solver, threads, chunk_rows, command, progress, compression, force, study)
     except OSError as err:  # disk full, folder removed, ...: name the file; nothing was published
         raise OutputError(f"writing {path} failed: {err.strerror or err}; no file was written") from None

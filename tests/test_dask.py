@@ -114,7 +114,7 @@ def test_cli_dask_local_cluster(tmp_path: Path) -> None:
 @pytest.mark.parametrize(
     ("address", "words"),
     [
-        ("local:0", "between 1 and 256"),
+        ("local:0", "between 1 and"),
         ("local:x", "give local:N"),
         ("http://h:1", "give local:N"),
         ("tcp://nohost", "give local:N"),

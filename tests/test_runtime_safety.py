@@ -92,17 +92,14 @@ def test_a_long_run_is_announced_before_it_starts(tmp_path: Path, monkeypatch: p
     assert "days" in sweep.duration_words(seconds) or "years" in sweep.duration_words(seconds)
     assert sweep.estimate_seconds(grid_mod.GridSpec.paper(3), engine.SolverConfig()) < sweep.LONG_RUN_S
 
-    calls: list[int] = []
+    def stop_before_the_work(*args: object, **kwargs: object) -> None:  # the estimate comes first
+        raise sweep.ParameterError("stopped by the test")
 
-    def refuse_to_run(*args: object, **kwargs: object) -> None:  # the estimate must come first
-        calls.append(1)
-        raise KeyboardInterrupt
-
-    monkeypatch.setattr(sweep, "write_grid", refuse_to_run)
+    monkeypatch.setattr(sweep, "_write_grid", stop_before_the_work)
     args = ["grid", "--n", "200", "--t-end", "100000", "-q", "-o", str(tmp_path / "months.parquet")]
-    result = runner.invoke(app, args)
-    assert calls and "estimated time: about " in result.output
-    assert "8,000,000 combinations x 100,000,000 rk4 steps" in result.output
+    lines = runner.invoke(app, args).output.splitlines()
+    assert lines[0].startswith("estimated time: about ") and lines[1] == "Error: stopped by the test"
+    assert "8,000,000 combinations x 100,000,000 rk4 steps" in lines[0]
 
 
 def test_short_runs_print_no_estimate(tmp_path: Path) -> None:
@@ -116,3 +113,53 @@ def test_duration_words() -> None:
     assert sweep.duration_words(3 * 3600) == "3 hours"
     assert sweep.duration_words(5 * 86400) == "5 days"
     assert sweep.duration_words(1000 * 365.25 * 86400) == "1,000 years"
+
+
+# --- item 7: resource bombs refused before they start ----------------------------------------
+
+
+def test_dask_local_workers_above_the_cores_are_refused(monkeypatch: pytest.MonkeyPatch) -> None:
+    pytest.importorskip("distributed")
+    from qcar_fast import resources
+
+    cores = resources.available_cores()
+    line = refused(["grid", "--n", "2", "-o", "d/", "--dask", f"local:{cores + 1}"], "between 1 and", str(cores))
+    assert f"e.g. --dask local:{cores}" in line
+    refused(["grid", "--n", "2", "-o", "d/", "--dask", "local:256"], "cores")
+    monkeypatch.setattr(resources, "available_memory", lambda: 300 << 20)  # room for no worker at all
+    refused(["grid", "--n", "2", "-o", "d/", "--dask", "local:1"], "MB of memory", "MB are available")
+    assert not Path("d").exists()
+
+
+def test_a_memory_dataset_larger_than_the_memory_is_refused(monkeypatch: pytest.MonkeyPatch) -> None:
+    pytest.importorskip("fsspec")
+    from qcar_fast import resources
+
+    refused(["grid", "--n", "1500", "-o", "memory://qcar-big/"], "memory", "write to a folder")
+    monkeypatch.setattr(resources, "available_memory", lambda: 600 << 20)
+    refused(["grid", "--n", "300", "-o", "memory://qcar-big/"], "27,000,000 rows", "MB are available")
+
+
+def test_an_interrupted_memory_dataset_gives_no_resume_hint(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    pytest.importorskip("fsspec")
+    from qcar_fast import dataset
+    from qcar_fast.cli import main
+
+    def interrupted(*args: object, **kwargs: object) -> None:
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(dataset, "write_dataset", interrupted)
+    assert main(["grid", "--n", "2", "-o", "memory://qcar-interrupted/"]) == 130
+    err = capsys.readouterr().err
+    assert "--resume" not in err and "nothing of it is kept" in err
+    folder = dataset.remote.Folder("memory://qcar-interrupted/")
+    assert "--resume" not in dataset.resume_hint(folder)
+    assert "--resume" in dataset.resume_hint(Path("d"))
+
+
+def test_a_dataset_refused_for_its_size_leaves_no_folder(tmp_path: Path) -> None:
+    out = tmp_path / "huge"
+    refused(["grid", "--n", "1500", "-o", f"{out}/"], "MB")  # 3.4e9 rows: ~330 GB
+    assert not out.exists()
