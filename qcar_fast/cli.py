@@ -561,9 +561,7 @@ def _grid_dataset(
     )
 
 
-def _long_run_notice(
-    spec: grid_mod.GridSpec, solver: engine.SolverConfig, threads: int | None
-) -> sweep.ProgressFn:
+def _long_run_notice(spec: grid_mod.GridSpec, solver: engine.SolverConfig, threads: int | None) -> sweep.ProgressFn:
     """The ``starting`` callback of a sweep: once every check has passed, one line on stderr if
     the rows to compute are estimated (``sweep.estimate_seconds``) to take longer than
     ``sweep.LONG_RUN_S``; printed with --quiet too: it is a warning, not progress."""
