@@ -57,7 +57,22 @@ def run() -> None:
             raise
         sys.stderr.write(f"Error: {describe()} while starting; nothing was written\n")
         sys.exit(exit_code())
-    sys.exit(main())
+    code = main()
+    exit_now_if_a_kernel_runs(code)
+    sys.exit(code)
+
+
+def exit_now_if_a_kernel_runs(code: int) -> None:
+    """After a signal, end the process at once if a sweep's worker thread is still inside a
+    kernel call (a call of one block over 1e6 steps and more lasts seconds, and the interpreter's
+    shutdown would wait for it).  Everything that cleans up has run by now: ``main`` returned."""
+    sweep = sys.modules.get("qcar_fast.sweep")
+    if code >= 128 and sweep is not None and sweep.kernel_busy():
+        import os
+
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
 
 
 if __name__ == "__main__":  # pragma: no cover

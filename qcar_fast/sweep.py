@@ -30,11 +30,11 @@ from qcar_fast.model import SETTLING_BAND, G, ParameterError
 
 CHUNK_ROWS = 1 << 16  # combinations per chunk and Parquet row group (a multiple of BLOCK)
 GRID_TABLE_MAX_ROWS = 20_000_000  # grid_table holds everything in memory; write_grid streams
-# combination-steps per kernel call and thread: about 0.1-0.4 s at this project's 5e7-2e8 a thread,
+# combination-steps per kernel call and thread: about 0.05-0.2 s at this project's 5e7-2e8 a thread,
 # so that a sweep in the main thread checks for Ctrl-C/SIGTERM between calls (issue 16, item 6)
-SUB_CHUNK_STEPS = 20_000_000
+SUB_CHUNK_STEPS = 10_000_000
 SIGNAL_POLL_S = 0.05  # [s] how often the main thread wakes while a kernel call runs in its worker
-CANCEL_WAIT_S = 0.5  # [s] how long an interrupted sweep waits for its worker's call to end
+CANCEL_WAIT_S = 0.25  # [s] how long an interrupted sweep waits for its worker's call to end
 CALIBRATION_STEPS = 4_000_000  # combination-steps a thread runs to measure this machine's rate (~50 ms)
 LONG_RUN_S = 60.0  # [s] runs estimated to take longer are announced before they start
 
@@ -103,7 +103,7 @@ def _interruptible_metrics(
         finally:
             done.set()
 
-    worker = threading.Thread(target=work, name="qcar-fast-kernel", daemon=True)
+    worker = threading.Thread(target=work, name=KERNEL_THREAD, daemon=True)
     worker.start()
     try:
         while not done.wait(SIGNAL_POLL_S):
@@ -117,6 +117,15 @@ def _interruptible_metrics(
     if len(parts) == 1:
         return parts[0]
     return {name: np.concatenate([p[name] for p in parts]) for name in parts[0]}
+
+
+KERNEL_THREAD = "qcar-fast-kernel"  # the name of ``_interruptible_metrics``'s worker threads
+
+
+def kernel_busy() -> bool:
+    """Some interrupted sweep's worker is still inside a kernel call (it ends at the call's end;
+    the console script then exits without waiting for it, its temporary files already removed)."""
+    return any(t.name == KERNEL_THREAD and t.is_alive() for t in threading.enumerate())
 
 
 def estimate_seconds(
