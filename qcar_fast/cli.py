@@ -10,6 +10,7 @@ import dataclasses
 import io
 import json
 import math
+import re
 import shlex
 import signal
 import sys
@@ -25,6 +26,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 import typer
+from typer.core import TyperGroup
 
 from qcar_fast import _entry, analysis, dataset, engine, escape, remote, store, sweep
 from qcar_fast import grid as grid_mod
@@ -65,9 +67,24 @@ OUT_RULE = (
     "(table, csv, json) is what is printed when there is no -o. CSV headers carry units, body_acc_rms [m/s^2] "
     "(dimensionless columns bare); booleans are true/false."
 )
+
+
+class _CheckedGroup(TyperGroup):
+    """The top-level group: once it has split off the command's words, ``_check_command_line``
+    looks at them before the command parses them (click itself keeps a repeated option's last
+    value and words a bad number without its unit)."""
+
+    def parse_args(self, ctx: typer.Context, args: list[str]) -> list[str]:  # type: ignore[override]
+        rest = super().parse_args(ctx, args)
+        if not ctx.resilient_parsing:  # not while the shell completes a word
+            _check_command_line(self, [*ctx._protected_args, *ctx.args])
+        return rest
+
+
 APP_HELP = "Dense parameter sweeps of the 2-DOF quarter-car suspension: roads, tire and damper laws, metrics."
 app = typer.Typer(
     name="qcar-fast",
+    cls=_CheckedGroup,
     help=APP_HELP + "\n\n" + OUT_RULE,
     no_args_is_help=True,
     add_completion=True,  # --install-completion / --show-completion for bash, zsh, fish
@@ -107,10 +124,54 @@ def _version(value: bool) -> None:
 def _root(
     version: Annotated[
         bool,
-        typer.Option("--version", callback=_version, is_eager=True, help="Print the version and exit."),
+        typer.Option("-V", "--version", callback=_version, is_eager=True, help="Print the version and exit."),
     ] = False,
 ) -> None:
     """Dense parameter sweeps of the 2-DOF quarter-car suspension: roads, tire and damper laws, metrics."""
+
+
+UNIT_WORDS = {"s": "seconds", "Hz": "hertz"}  # how a number option's unit is named in its refusal
+PLAIN_INT = re.compile(r"[+-]?[0-9]+")
+
+
+def _check_command_line(group: object, args: list[str]) -> None:
+    """Refuse, before the command parses its options, what click would take silently or word
+    badly: a value option given twice (click keeps the last: ``--k1 16000:24000 --k1 20000``),
+    and a number option's value that is not a plain number (``--dt 1ms``: the refusal names the
+    unit, from the option's help ``[s]``).  Each: one line, exit 2."""
+    command, rest = group, list(args)
+    while hasattr(command, "commands") and rest and not rest[0].startswith("-"):
+        command = command.commands.get(rest.pop(0))  # type: ignore[attr-defined]
+    if command is None or hasattr(command, "commands"):
+        return  # an unknown command or a group's own options: click's message
+    options = {o: p for p in getattr(command, "params", []) if p.param_type_name == "option"
+               for o in (*p.opts, *p.secondary_opts)}  # fmt: skip
+    seen: dict[str, str] = {}
+    tokens = iter(rest)
+    for token in tokens:
+        if token == "--":
+            break
+        name, eq, value = token.partition("=") if token.startswith("--") else (token, "", "")
+        param = options.get(name)
+        if param is None or param.is_flag or param.count:
+            continue
+        if not eq:
+            value = next(tokens, None)
+            if value is None:
+                return  # click says the value is missing
+        if param.name in seen and not param.multiple:
+            _refuse_at_parse(
+                f"{name} given twice ({seen[param.name]!r}, then {value!r}): give it once; an option keeps one value"
+            )
+        seen[param.name] = value
+        kind = param.type_descriptor.annotation
+        if kind is float and not grid_mod.NUMBER.fullmatch(value.strip()):
+            unit = re.search(r"\[([^\]]+)\]\.?$", param.help or "")
+            words = f"in {UNIT_WORDS.get(unit.group(1), unit.group(1))} " if unit else ""
+            example = f" (e.g. {name} {param.default:g})" if isinstance(param.default, float) else ""
+            _refuse_at_parse(f"{name} {value!r} is not a number: give it {words}as a plain number{example}")
+        if kind is int and not PLAIN_INT.fullmatch(value.strip()):
+            _refuse_at_parse(f"{name} {value!r} is not a whole number: write it with the digits 0-9, e.g. {name} 3")
 
 
 # The integration methods the engine offers, as CLI choices (engine.METHODS is the one list).
@@ -185,7 +246,7 @@ K1Opt = Annotated[str | None, _range_option("k1")]
 K2Opt = Annotated[str | None, _range_option("k2")]
 B1Opt = Annotated[str | None, _range_option("b1")]
 B2Opt = Annotated[str | None, _range_option("b2")]
-RoadOpt = Annotated[Road, typer.Option(help="Road input: " + ", ".join(ROAD_AXES) + ".")]  # type: ignore[valid-type]
+RoadOpt = Annotated[Road, typer.Option(case_sensitive=False, help="Road input: " + ", ".join(ROAD_AXES) + ".")]  # type: ignore[valid-type]
 StepOpt = Annotated[str | None, _range_option("step_height", "Road step.")]
 BumpHOpt = Annotated[str | None, _range_option("bump_height", "Road bump.")]
 BumpLOpt = Annotated[str | None, _range_option("bump_length", "Road bump.")]
@@ -221,7 +282,10 @@ ClassOpt = Annotated[
 ]
 SeedOpt = Annotated[int | None, typer.Option(help="Seed of the ISO 8608 road's random phases [default: 0].")]
 FileOpt = Annotated[Path | None, typer.Option(help="Measured road profile, CSV of x [m], z [m]. Road profile.")]
-TireOpt = Annotated[Tire, typer.Option(help="Tire law: linear (glued, the paper's) or contact (can leave the ground).")]  # type: ignore[valid-type]
+TireOpt = Annotated[
+    Tire,
+    typer.Option(case_sensitive=False, help="Tire law: linear (glued, the paper's) or contact (can leave the ground)."),
+]  # type: ignore[valid-type]
 ReboundOpt = Annotated[str | None, _range_option("rebound_ratio")]
 GapOpt = Annotated[str | None, _range_option("stop_gap", "Needs --stop-k.", "no stop")]
 StopKOpt = Annotated[str | None, _range_option("stop_k", "Needs --stop-gap.", "no stop")]
@@ -428,7 +492,9 @@ def grid(
     dt: Annotated[float, typer.Option(help="Time step [s].")] = PAPER_DT,
     method: Annotated[
         Method,  # type: ignore[valid-type]
-        typer.Option(help="; ".join(f"{k}: {m.description}" for k, m in engine.METHODS.items()) + "."),
+        typer.Option(
+            case_sensitive=False, help="; ".join(f"{k}: {m.description}" for k, m in engine.METHODS.items()) + "."
+        ),
     ] = Method.auto,  # type: ignore[attr-defined]
     metrics: Annotated[
         str,
@@ -854,6 +920,7 @@ FormatOpt = Annotated[
     Format | None,
     typer.Option(
         "--format",
+        case_sensitive=False,
         help="What is printed: aligned table, CSV or JSON [default: table; with -o, the format its extension names].",
     ),
 ]
@@ -1135,6 +1202,11 @@ def _conflict_inputs(
 ) -> tuple[str, str, dict[str, float], Path]:
     """plot pareto's and plot carpet's inputs checked before any work: the two metrics of the
     file, the carpet's two parameters, --at, the figure and --data names; (a, b, at, figure)."""
+    if x == y:
+        raise ParameterError(
+            f"--x and --y are both {x!r}: comfort against road holding needs two different metrics, "
+            f"e.g. --x {analysis.PARETO_X} --y tire_defl_rms"
+        )
     analysis.require_metric(x, "--x", file)
     analysis.require_metric(y, "--y", file)
     a, b = _carpet_lines(lines)
@@ -1398,6 +1470,7 @@ def plot_transmissibility(
         middle = {p: repr(PAPER_MIDDLE[p]) for p in VEHICLE_AXES}
         texts = {p: v if v is not None else middle[p] for p, v in given.items()}
         spec = grid_mod.GridSpec.from_strings(texts, n, engine.Physics())
+        freq_mod.check_damping(spec)  # what frequency refuses is refused here too
         if spec.size > TRANSMISSIBILITY_MAX_CURVES:
             raise ParameterError(
                 f"{spec.size} combinations: plot transmissibility overlays at most {TRANSMISSIBILITY_MAX_CURVES}"
@@ -1675,7 +1748,10 @@ def frequency(
     b2: B2Opt = None,
     road: Annotated[
         Road,  # type: ignore[valid-type]
-        typer.Option(help="Road: iso8608 (default) adds the stationary RMS columns; any other, modes and peaks only."),
+        typer.Option(
+            case_sensitive=False,
+            help="Road: iso8608 (default) adds the stationary RMS columns; any other, modes and peaks only.",
+        ),
     ] = Road.iso8608,  # type: ignore[attr-defined]
     step_height: StepOpt = None,
     bump_height: BumpHOpt = None,
@@ -1866,7 +1942,9 @@ def main(argv: Sequence[str] | None = None) -> int:
 def run() -> None:
     """The ``qcar-fast`` console script (``_entry.run`` is the installed one: it sets the signal
     handlers before this module's imports)."""
-    sys.exit(main())
+    code = main()
+    _entry.exit_now_if_a_kernel_runs(code)
+    sys.exit(code)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -99,6 +99,9 @@ def wk_constants() -> tuple[np.ndarray, np.ndarray]:
     return poles, weights
 
 
+MIN_DAMPING_RATIO = 1e-6  # below this the transmissibility peaks exceed 5e5: no physical suspension
+
+
 def check(spec: GridSpec) -> None:
     """Refuse a grid the frequency domain cannot describe: nonlinear laws, with the reason."""
     physics = spec.physics
@@ -115,10 +118,28 @@ def check(spec: GridSpec) -> None:
         raise ParameterError(
             "a bump stop (stop_k > 0) is not linear, so it has no transfer function; use qcar-fast grid"
         )
-    if min(spec.axis("b1").values) == 0.0 and min(spec.axis("b2").values) == 0.0:
+    check_damping(spec)
+
+
+def check_damping(spec: GridSpec) -> None:
+    """Refuse a grid with a practically undamped corner: the least damping (b1 + b2 at their
+    smallest) over the stiffest, heaviest corner, as a damping ratio, below ``MIN_DAMPING_RATIO``
+    (exactly undamped: no stationary response at all; nearly: resonance peaks beyond any physical
+    meaning, and at b ~ 1e-50 a complex division by zero in the kernel).  The ratio is a lower
+    bound of both modes' damping ratios, so a refused grid is truly that lightly damped."""
+    lo, hi = spec.bounds()
+    b1, b2 = lo["b1"], lo["b2"]
+    if b1 == 0.0 and b2 == 0.0:
         raise ParameterError(
             "b1 = 0 and b2 = 0 N*s/m: an undamped quarter car has no stationary response (infinite resonance "
             "peaks and RMS); give some damping"
+        )
+    scale = 2.0 * math.sqrt((hi["k1"] + hi["k2"]) * (hi["ms"] + hi["mu"]))  # [N*s/m] critical damping
+    if (b1 + b2) / scale < MIN_DAMPING_RATIO:
+        raise ParameterError(
+            f"b1 = {b1:g} and b2 = {b2:g} N*s/m: practically undamped (damping ratio below {MIN_DAMPING_RATIO:g}: "
+            "resonance peaks and RMS beyond any physical meaning); give b1 + b2 >= "
+            f"{MIN_DAMPING_RATIO * scale:.2g} N*s/m"
         )
 
 

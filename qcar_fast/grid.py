@@ -31,7 +31,8 @@ MAX_ROWS = 10**10  # refuse grids beyond this many combinations outright
 MAX_AXIS_POINTS = 10**6  # points one axis may have (checked before its values are made)
 # A number as users type it: digits, optional point and exponent; no digit-group underscores
 # (Python's float() accepts "1_6000", which is almost always a typo for 16000 or 1.6000).
-NUMBER = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?|[+-]?(?:nan|inf|infinity)", re.IGNORECASE)
+# A plain decimal number: ASCII digits only (no fullwidth or other Unicode digits, no 1_000 groups)
+NUMBER = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?|[+-]?(?:nan|inf|infinity)", re.IGNORECASE | re.ASCII)
 
 
 @dataclass(frozen=True)
@@ -64,6 +65,8 @@ class Axis:
         numbers = [float(p) for p in parts] if all(NUMBER.fullmatch(p) for p in parts) else []
         is_range = ":" in text
         bad_count = len(numbers) == 3 and not (math.isfinite(numbers[2]) and numbers[2] == int(numbers[2]))
+        if not text.isascii():  # fullwidth or other Unicode digits: float() would read them, we do not
+            raise ParameterError(f"{name}: cannot read {text!r} [{unit}]: write numbers with ASCII digits 0-9")
         if not numbers or (is_range and (len(numbers) not in (2, 3) or bad_count)):
             raise ParameterError(
                 f"{name}: cannot read {text!r} [{unit}]; give a value (255), a range "

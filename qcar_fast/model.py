@@ -86,6 +86,8 @@ ROAD_DEFAULTS: dict[str, dict[str, tuple[float, ...]]] = {  # where a road's def
 }
 TIRE_LAWS = ("linear", "contact")  # laws.py (L2), (L3)
 STEP_TOLERANCE = 1e-6  # t_end/dt may differ from a whole number of steps by this fraction of a step
+MAX_STEPS = 100_000_000  # steps per run accepted (1e8: a day of kernel time for a large grid)
+MIN_DT = 1e-9  # [s] smallest step accepted: far below any mode of a road vehicle (kHz at most)
 
 
 def axis_names(road: str) -> tuple[str, ...]:
@@ -269,11 +271,19 @@ def check_solver(dt: float, t_end: float, bound: SpectrumBound, worst: str, stab
     for name, value in (("dt", dt), ("t_end", t_end)):
         if not math.isfinite(value) or value <= 0:
             raise ParameterError(f"{name} = {value} s: must be a finite number > 0")
+    if dt < MIN_DT:
+        raise ParameterError(
+            f"dt = {dt:g} s: below {MIN_DT:g} s, shorter than anything the model resolves (and t_k = k*dt loses "
+            "its digits); give dt in seconds, e.g. 0.001"
+        )
     if t_end < dt:
         raise ParameterError(f"t_end = {t_end:g} s is shorter than one step dt = {dt:g} s")
-    n_steps = round(t_end / dt)
-    if n_steps > 100_000_000:
-        raise ParameterError(f"t_end/dt = {n_steps:.3g} steps: more than 1e8 steps per run")
+    steps = t_end / dt  # may be inf (t_end = 1e308): compared before it is rounded
+    if not steps <= MAX_STEPS:
+        raise ParameterError(
+            f"t_end/dt = {steps:.3g} steps: more than 1e8 steps per run; shorten --t-end or lengthen --dt"
+        )
+    n_steps = round(steps)
     if stability and not bound.rk4_stable(dt):  # one check; the bisection only for the message
         dt_stab = bound.dt_stability()
         raise ParameterError(

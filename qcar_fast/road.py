@@ -39,6 +39,7 @@ WAVINESS = 2.0  # ISO 8608 waviness w in Gd(n) = Gd(n0)*(n/n0)^-w [1]
 ISO_N_MIN = 0.011  # lowest spatial frequency of the realisation [cycles/m] (ISO 8608's band)
 ISO_N_MAX = 2.83  # highest spatial frequency of the realisation [cycles/m]
 ISO_COMPONENTS = 256  # sinusoids in a realisation: one per log-spaced band, 2.2 % wide each
+MAX_PROFILE_RISE = 10_000.0  # [m] a measured profile's heights stay this close to its first (any road on land)
 ISO_PERIOD = 10_000.0  # frequencies are multiples of 1/ISO_PERIOD [cycles/m]: the road repeats every 10 km
 
 
@@ -455,6 +456,12 @@ class ProfileRoad(Road):
         bad = np.flatnonzero(~np.isfinite(z))
         if bad.size:
             raise ParameterError(f"{name}: z[{bad[0]}] = {z[bad[0]]} is not a finite number")
+        bad = np.flatnonzero(np.abs(z - z[0]) > MAX_PROFILE_RISE)
+        if bad.size:
+            raise ParameterError(
+                f"{name}: z[{bad[0]}] = {z[bad[0]]:g} m is {abs(z[bad[0]] - z[0]):g} m from z[0] = {z[0]:g} m; a road "
+                f"profile stays within {MAX_PROFILE_RISE:g} m of its start (are the units metres?)"
+            )
         bad = np.flatnonzero(np.diff(x) <= 0)
         if bad.size:
             i = bad[0] + 1
@@ -480,8 +487,12 @@ class ProfileRoad(Road):
         x, z = [], []
         for number, row in enumerate(rows, start=1):
             cells = row.split(",")
-            if len(cells) < 2 or not _is_number(cells[0]) or not _is_number(cells[1]):
-                raise ParameterError(f"profile {path}: data row {number} is not two numbers x, z: {row.strip()!r}")
+            if len(cells) != 2 or not _is_number(cells[0]) or not _is_number(cells[1]):
+                what = f"has {len(cells)} columns, not" if len(cells) > 2 else "is not"
+                raise ParameterError(
+                    f"profile {path}: data row {number} {what} two numbers x, z (plain decimals: ASCII digits, no "
+                    f"1_000 groups): {row.strip()[:80]!r}"
+                )
             x.append(float(cells[0]))
             z.append(float(cells[1]))
         return cls(x=np.array(x), z=np.array(z), speed=speed, source=str(path))
@@ -542,11 +553,10 @@ class ProfileRoad(Road):
 
 
 def _is_number(text: str) -> bool:
-    try:
-        float(text)
-    except ValueError:
-        return False
-    return True
+    """A plain decimal number as ``grid.NUMBER`` reads one (not float's 1_000 or fullwidth digits)."""
+    from qcar_fast.grid import NUMBER  # grid imports this module
+
+    return NUMBER.fullmatch(text.strip()) is not None
 
 
 ROADS: dict[str, type[Road]] = {

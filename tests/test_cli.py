@@ -97,7 +97,8 @@ def test_grid_bad_input_is_one_line_and_exit_2(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, args: list[str], words: str
 ) -> None:
     monkeypatch.chdir(tmp_path)
-    result = runner.invoke(app, ["grid", "--out", str(tmp_path / "x.parquet"), *args])
+    out = [] if "--out" in args else ["--out", str(tmp_path / "x.parquet")]  # an option is given once
+    result = runner.invoke(app, ["grid", *out, *args])
     assert result.exit_code == 2, result.output
     lines = result.output.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("Error: ") and words in lines[0], result.output
@@ -108,7 +109,7 @@ def test_grid_bad_input_is_one_line_and_exit_2(
     ("argv", "words"),
     [
         (["grid", "--bogus"], "No such option"),
-        (["grid", "--n", "abc"], "Invalid value for '-n' / '--n'"),
+        (["grid", "--n", "abc"], "--n 'abc' is not a whole number"),
         (["nosuchcommand"], "No such command"),
     ],
 )

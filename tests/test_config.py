@@ -77,6 +77,20 @@ SAME_OPTIONS = [
 ]  # fmt: skip
 
 
+def changed(options: list[str], *pairs: str) -> list[str]:
+    """``options`` with the values of ``pairs`` (option, value, ...) replaced or added: an option
+    may be given only once on a command line."""
+    out = list(options)
+    for name, value in zip(pairs[::2], pairs[1::2], strict=True):
+        names = {name, "--n"} if name in ("-n", "--n") else {name}
+        at = next((i for i, o in enumerate(out) if o in names), None)
+        if at is None:
+            out += [name, value]
+        else:
+            out[at + 1] = value
+    return out
+
+
 def test_config_alone_equals_the_same_options(tmp_path: Path) -> None:
     config = write(tmp_path / "study.toml", STUDY)
     from_config = tmp_path / "from_config.parquet"
@@ -103,7 +117,7 @@ def test_options_override_the_file(tmp_path: Path) -> None:
     assert sorted(set(table["b1"].to_pylist())) == [1000.0, 1800.0]  # the file's, not overridden
     assert "body_vdv" not in table.column_names
     reference = tmp_path / "r.parquet"
-    options = [*SAME_OPTIONS, "--k1", "20000", "-n", "3", "--metrics", "basic"]
+    options = changed(SAME_OPTIONS, "--k1", "20000", "-n", "3", "--metrics", "basic")
     run("grid", *options, "-q", "-o", reference)
     assert_same_columns(out, reference)
 
@@ -191,7 +205,7 @@ def test_from_file_with_overrides_equals_the_changed_command(tmp_path: Path) -> 
     old, new, reference = tmp_path / "old.parquet", tmp_path / "new.parquet", tmp_path / "ref.parquet"
     run("grid", *SAME_OPTIONS, "-q", "-o", old)
     run("grid", "--from-file", old, "-n", "3", "--b1", "1400", "--tire", "linear", "-q", "-o", new)
-    run("grid", *SAME_OPTIONS, "-n", "3", "--b1", "1400", "--tire", "linear", "-q", "-o", reference)
+    run("grid", *changed(SAME_OPTIONS, "-n", "3", "--b1", "1400", "--tire", "linear"), "-q", "-o", reference)
     assert_same_columns(new, reference)
     assert set(pq.read_table(new)["b1"].to_pylist()) == {1400.0}
 
@@ -203,7 +217,7 @@ def test_config_and_from_file_together_layer_file_then_config_then_options(tmp_p
     run("grid", *SAME_OPTIONS, "-q", "-o", old)
     config = write(tmp_path / "change.toml", '[axes]\nb1 = 1200\nk1 = "18000:22000:2"\n')
     run("grid", "--from-file", old, "--config", config, "--k1", "21000", "-q", "-o", new)
-    run("grid", *SAME_OPTIONS, "--b1", "1200", "--k1", "21000", "-q", "-o", reference)
+    run("grid", *changed(SAME_OPTIONS, "--b1", "1200", "--k1", "21000"), "-q", "-o", reference)
     assert_same_columns(new, reference)
     record = store.read_run(new)["study"]
     assert record["from_file"] == str(old) and record["config_file"] == str(config)

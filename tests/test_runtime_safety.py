@@ -20,7 +20,6 @@ from qcar_fast import grid as grid_mod
 from qcar_fast.cli import app
 
 runner = CliRunner()
-MAIN = "import sys; from qcar_fast.cli import main; sys.exit(main(sys.argv[1:]))"
 
 
 def refused(args: list[str], *words: str) -> str:
@@ -38,15 +37,18 @@ def refused(args: list[str], *words: str) -> str:
 # --- item 6: a signal answered within about a second while one long chunk runs -----------------
 
 
-def test_sigint_is_answered_within_a_second_during_a_long_chunk(tmp_path: Path) -> None:
+@pytest.mark.parametrize(
+    ("signum", "words"), [(signal.SIGINT, "interrupted"), (signal.SIGTERM, "terminated by SIGTERM")]
+)
+def test_sigint_is_answered_within_a_second_during_a_long_chunk(tmp_path: Path, signum: int, words: str) -> None:
     # one chunk of 68,921 combinations x 1e6 steps: many minutes inside one chunk
     out = tmp_path / "long.parquet"
     proc = subprocess.Popen(
-        [sys.executable, "-c", MAIN, "grid", "--n", "41", "--t-end", "1000", "-o", str(out)],
+        [sys.executable, "-m", "qcar_fast._entry", "grid", "--n", "41", "--t-end", "1000", "-o", str(out)],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
-        cwd=tmp_path,  # python -c puts the working folder first on sys.path
+        cwd=tmp_path,  # not the repository's folder: the installed package or PYTHONPATH's is imported
         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
     try:
@@ -55,21 +57,21 @@ def test_sigint_is_answered_within_a_second_during_a_long_chunk(tmp_path: Path) 
             time.sleep(0.05)  # the run is writing: its first chunk is in the kernel
         time.sleep(1.0)
         sent = time.perf_counter()
-        os.kill(proc.pid, signal.SIGINT)
+        os.kill(proc.pid, signum)
         try:
             _, err = proc.communicate(timeout=10)
         except subprocess.TimeoutExpired:
-            pytest.fail("still running 10 s after SIGINT")
+            pytest.fail(f"still running 10 s after {signal.Signals(signum).name}")
         latency = time.perf_counter() - sent
     finally:
         if proc.poll() is None:
             proc.kill()
             proc.communicate()
-    assert proc.returncode == 130, err
-    assert latency < 1.5, latency
+    assert proc.returncode == 128 + signum, err
+    assert latency < 2.0, latency  # 0.3-0.5 s measured (2 cores, load 4.7); still running after 20 s before
     lines = err.strip().splitlines()
     assert lines[0].startswith("estimated time: about ") and "Ctrl-C stops it" in lines[0]
-    assert lines[-1] == "Error: interrupted; no output file was written or changed"
+    assert lines[-1] == f"Error: {words}; no output file was written or changed"
     assert list(tmp_path.iterdir()) == []
 
 
@@ -163,3 +165,140 @@ def test_a_dataset_refused_for_its_size_leaves_no_folder(tmp_path: Path) -> None
     out = tmp_path / "huge"
     refused(["grid", "--n", "1500", "-o", f"{out}/"], "MB")  # 3.4e9 rows: ~330 GB
     assert not out.exists()
+
+
+# --- item 9: plain inputs that overflowed: one line, exit 2 ----------------------------------
+
+
+def test_t_end_that_overflows_the_step_count(tmp_path: Path) -> None:
+    refused(["grid", "--t-end", "1e308", "-o", str(tmp_path / "g.parquet")], "more than 1e8 steps", "--t-end")
+    refused(["simulate", "--t-end", "1e308", "-o", str(tmp_path / "h.csv")], "more than 1e8 steps")
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize(
+    ("b1", "b2", "words"), [("1e-50", "0", "practically undamped"), ("0", "1e-50", "practically undamped")]
+)
+def test_frequency_of_a_practically_undamped_car(tmp_path: Path, b1: str, b2: str, words: str) -> None:
+    line = refused(["frequency", "--b1", b1, "--b2", b2, "-o", str(tmp_path / "f.parquet")], words)
+    assert "give b1 + b2 >=" in line
+    assert list(tmp_path.iterdir()) == []
+
+
+def _nested_toml(path: Path, depth: int = 5000) -> Path:
+    path.write_text("[axes]\nk1 = " + "[" * depth + "]" * depth + "\n")
+    return path
+
+
+def test_toml_nested_thousands_deep(tmp_path: Path) -> None:
+    config = _nested_toml(tmp_path / "deep.toml")
+    refused(["grid", "--config", str(config), "-o", str(tmp_path / "g.parquet")], "nested")
+    refused(["frequency", "--config", str(config), "-o", str(tmp_path / "f.parquet")], "nested")
+
+
+def test_a_stored_study_nested_thousands_deep(tmp_path: Path) -> None:
+    import json
+
+    import pyarrow.parquet as pq
+
+    from qcar_fast import store
+
+    good = tmp_path / "good.parquet"
+    assert runner.invoke(app, ["grid", "--n", "2", "--t-end", "0.1", "-q", "-o", str(good)]).exit_code == 0
+    table = pq.read_table(good)
+    run = json.loads(table.schema.metadata[store.METADATA_KEY])
+    run["study"]["toml"] = _nested_toml(tmp_path / "deep.toml").read_text()
+    meta = {**table.schema.metadata, store.METADATA_KEY: json.dumps(run).encode()}
+    crafted = tmp_path / "crafted.parquet"
+    pq.write_table(table.replace_schema_metadata(meta), crafted)
+    refused(["grid", "--from-file", str(crafted), "-o", str(tmp_path / "new.parquet")], "nested")
+    assert not (tmp_path / "new.parquet").exists()
+
+
+def _profile(tmp_path: Path, text: bytes | str) -> Path:
+    path = tmp_path / "road.csv"
+    path.write_bytes(text.encode() if isinstance(text, str) else text)
+    return path
+
+
+PROFILE = ["grid", "--road", "profile", "--t-end", "1", "--speed", "10", "--n", "2"]
+
+
+def test_a_road_file_that_is_not_utf8(tmp_path: Path) -> None:
+    road = _profile(tmp_path, b"x,z\n0,0\n100,\xff\n")
+    refused([*PROFILE, "--road-file", str(road), "-o", str(tmp_path / "g.parquet")], "not UTF-8")
+
+
+# --- item 10: nonsense accepted before: refused with the reason ------------------------------
+
+
+@pytest.mark.parametrize(
+    ("text", "words"),
+    [
+        ("x,z\n0,0\n100,1e300\n", "stays within 10000 m"),
+        ("x,z\n0,0\n100,-2e4\n", "stays within 10000 m"),
+        ("x,z\n0,0,1\n100,0,1\n", "has 3 columns"),
+        ("x,z\n0,0\n1_00,0\n", "1_000 groups"),
+        ("x,z\n0,0\n\uff11\uff10\uff10,0\n", "ASCII digits"),
+    ],
+)
+def test_road_profiles_that_are_refused(tmp_path: Path, text: str, words: str) -> None:
+    road = _profile(tmp_path, text)
+    refused([*PROFILE, "--road-file", str(road), "-o", str(tmp_path / "g.parquet")], words)
+    assert not (tmp_path / "g.parquet").exists()
+
+
+def test_a_subnormal_step(tmp_path: Path) -> None:
+    refused(["grid", "--dt", "5e-324", "--t-end", "1e-320", "-o", str(tmp_path / "g.parquet")], "below 1e-09 s")
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        ["grid", "--k1", "\uff11\uff16\uff10\uff10\uff10"],
+        ["grid", "--k1", "16000:\uff12\uff14\uff10\uff10\uff10"],
+        ["grid", "-n", "\uff13"],
+        ["grid", "--t-end", "\uff15"],
+        ["simulate", "--dt", "0.\uff10\uff10\uff11"],
+    ],
+)
+def test_fullwidth_digits_are_not_read(tmp_path: Path, args: list[str]) -> None:
+    refused([*args, "-o", str(tmp_path / "g.parquet")], "digits" if "-n" in args or "--k1" in args else "number")
+
+
+@pytest.mark.parametrize(
+    ("args", "words"),
+    [
+        (["grid", "--k1", "16000:24000", "--k1", "20000"], "--k1 given twice ('16000:24000', then '20000')"),
+        (["grid", "-n", "3", "--n", "4"], "--n given twice"),
+        (["grid", "--t-end=1", "--t-end", "2"], "--t-end given twice"),
+        (["simulate", "--road", "bump", "--road", "sine"], "--road given twice"),
+        (["query", "x.parquet", "--where", "k1 > 1", "--where", "k1 < 2"], "--where given twice"),
+        (["plot", "pareto", "x.parquet", "--x", "a", "--x", "b"], "--x given twice"),
+    ],
+)
+def test_a_repeated_option_is_refused(tmp_path: Path, args: list[str], words: str) -> None:
+    refused(args, words, "give it once")
+
+
+def test_a_repeated_flag_and_a_value_that_looks_like_the_option_are_fine(tmp_path: Path) -> None:
+    out = tmp_path / "g.parquet"
+    result = runner.invoke(app, ["grid", "-q", "-q", "--t-end", "0.1", "--n", "2", "-o", str(out)])
+    assert result.exit_code == 0, result.output
+    result = runner.invoke(app, ["query", str(out), "--where", "k1 > 0", "--columns", "k1", "--format", "csv"])
+    assert result.exit_code == 0, result.output
+
+
+def test_pareto_of_one_metric_against_itself(tmp_path: Path) -> None:
+    out = tmp_path / "g.parquet"
+    assert runner.invoke(app, ["grid", "--t-end", "0.1", "-q", "-o", str(out)]).exit_code == 0
+    for command in ("pareto", "carpet"):
+        args = ["plot", command, str(out), "--x", "body_acc_rms", "--y", "body_acc_rms", "-o", str(tmp_path / "p.png")]
+        refused(args, "two different metrics")
+    assert not (tmp_path / "p.png").exists()
+
+
+def test_transmissibility_refuses_what_frequency_refuses(tmp_path: Path) -> None:
+    for b1 in ("0", "1e-50"):
+        refused(["plot", "transmissibility", "--b1", b1, "--b2", "0", "-o", str(tmp_path / "t.png")], "damp")
+    assert list(tmp_path.iterdir()) == []
