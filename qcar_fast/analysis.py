@@ -92,6 +92,14 @@ _CAST_TYPES = frozenset({"double", "float", "float8", "float4", "real", "boolean
 _DECIMAL = re.compile(r"-?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?")
 _SOURCE = "grid"  # the name the file's stream is registered under in the query engine
 _WHERE_PREFIX = "SELECT 1 WHERE "  # the text is parsed as the condition of this statement
+MAX_LIMIT = 2**63 - 1  # the largest --limit: DuckDB's LIMIT takes a BIGINT
+# literals DuckDB parses as a function call of its own: named for what the user typed
+_LITERALS = {
+    "struct_pack": "a struct literal ({'a': 1})",
+    "row": "a row or struct value (row(...), (a, b))",
+    "list_value": "a list literal ([1, 2])",
+    "map": "a map literal (map {...})",
+}
 _WHERE_ALLOWED = (
     "--where is one condition over the file's columns: comparisons, and/or/not, + - * / % **, "
     "between, in (...), is [not] null, case, casts to numbers, and functions such as abs, sqrt, ln"
@@ -201,7 +209,7 @@ def where_sql(con: Any, text: str, columns: Sequence[str]) -> tuple[str, set[str
         raise ParameterError(f"--where {_short(text)}: nested too deeply") from None
     if tree.get("error"):
         if tree.get("error_type") == "parser":
-            raise ParameterError(f"--where {_short(text)}: Parser Error: {tree.get('error_message', '')}")
+            raise ParameterError(f"--where {_short(text)}: {_parser_words(str(tree.get('error_message', '')))}")
         raise ParameterError(
             f"--where {_short(text)}: not one expression (statements are not allowed); {_WHERE_ALLOWED}"
         )
@@ -249,6 +257,19 @@ def constraint_sql(con: Any, text: str, columns: Sequence[str]) -> tuple[str, st
         return None
 
     return sql, violation(condition) or f"(CASE WHEN {sql} THEN 0.0 ELSE 1.0 END)"
+
+
+def _parser_words(message: str) -> str:
+    """DuckDB's parser message as words for a --where: what is wrong with the text, and what to
+    write instead (not a setting the user cannot change, nor the statement the text is put in)."""
+    if "expression depth" in message.lower():
+        return (
+            "nested too deeply (more than 1000 brackets, signs or operators inside one another); write the "
+            'condition flatter, e.g. "k1 > 20000 and (b1 < 1500 or mu > 40)"'
+        )
+    message = message.split("\n")[0].removeprefix("Parser Error: ")
+    message = message.replace('at or near "WHERE"', "at its start").replace("at end of input", "at its end")
+    return f'cannot read it ({message}); write one condition, e.g. "k1 > 20000 and not lifts_off"'
 
 
 class _Rebuild:
@@ -367,8 +388,25 @@ class _Rebuild:
             and not node.get("export_state")
         )
         arguments = node.get("arguments") or []
-        if not plain or any(not isinstance(a, dict) or a.get("name") for a in arguments):
-            raise self.refuse(f"{name}() with DISTINCT, FILTER, ORDER BY, named arguments or a schema")
+        if name in _LITERALS:
+            raise ParameterError(
+                f"--where: {_LITERALS[name]} is not allowed: a condition compares the file's numbers, e.g. "
+                '"k1 > 20000"; ' + _WHERE_ALLOWED
+            )
+        named = any(not isinstance(a, dict) or a.get("name") for a in arguments)
+        if not plain or named:
+            what = (
+                "DISTINCT" if node.get("distinct")
+                else "FILTER (...)" if node.get("filter") is not None
+                else "ORDER BY inside the call" if (node.get("order_bys") or {}).get("orders")
+                else "named arguments (a := 1)" if named
+                else "a schema or catalog (x.f(...))" if node.get("schema") or node.get("catalog")
+                else "an aggregate's state"
+            )  # fmt: skip
+            raise ParameterError(
+                f"--where: {name}() with {what} is not allowed: call a function on plain arguments, e.g. "
+                f"abs(b1 - 1400) < 200; {_WHERE_ALLOWED}"
+            )
         args = [self.expr(a.get("expression")) for a in arguments]
         if node.get("is_operator"):
             if name not in _ARITHMETIC or len(args) not in (1, 2) or (len(args) == 1 and name not in "+-"):
@@ -596,6 +634,10 @@ def query_batches(
         _known_columns(names, columns)
     if limit is not None and limit < 0:
         raise ParameterError(f"limit = {limit}: must be >= 0")
+    if limit is not None and limit > MAX_LIMIT:  # DuckDB's LIMIT is a BIGINT
+        raise ParameterError(
+            f"--limit {limit}: at most {MAX_LIMIT:,} rows (no file holds more); leave --limit out for every row"
+        )
     with _engine() as con:
         needed = set(columns) if columns else set(names)
         sql_where = None

@@ -46,10 +46,35 @@ def folder_url(url: str) -> str:
     return url.rstrip("/") + "/"
 
 
+# fsspec protocols that are a store a dataset can be written to (folders or object keys); the
+# others fsspec knows (dir://, zip://, reference://, http://, cache layers, ...) need arguments a URL
+# cannot carry or cannot hold a dataset, and fail inside fsspec with its own words
+STORES = (
+    "file", "local", "memory", "s3", "s3a", "gs", "gcs", "abfs", "abfss", "az", "adl", "oci", "oss",
+    "hdfs", "webhdfs", "sftp", "ssh", "r2",
+)  # fmt: skip
+
+
+def _registered_store(scheme: str) -> bool:
+    """A protocol registered at run time by a program (``fsspec.register_implementation``), not
+    one of fsspec's own built-in filesystems: the program vouches for it."""
+    try:
+        from fsspec.registry import known_implementations, registry
+    except ImportError:
+        return False
+    return scheme in registry and scheme not in known_implementations
+
+
 def filesystem(url: str) -> tuple[Any, str]:
     """The fsspec filesystem of ``url`` and the path inside it; one line naming the package
-    to install when fsspec or the protocol's package is missing."""
+    to install when fsspec or the protocol's package is missing, and one naming the stores
+    accepted (``STORES``) for any other scheme."""
     scheme = URL.match(url).group(1).lower()  # type: ignore[union-attr]
+    if scheme not in STORES and not _registered_store(scheme):
+        raise ParameterError(
+            f"--out {url}: {scheme}:// is not a store qcar-fast writes datasets to; give a folder (--out DIR/) or "
+            "a URL of one of " + ", ".join(f"{s}://" for s in STORES if s != "local")
+        )
     try:
         import fsspec
     except ImportError:
@@ -63,6 +88,9 @@ def filesystem(url: str) -> tuple[Any, str]:
         raise ParameterError(f"--out {url}: {str(err).splitlines()[0]}") from None
     except ValueError as err:  # unknown protocol
         raise ParameterError(f"--out {url}: {err}") from None
+    except Exception as err:  # noqa: BLE001 - a store's package refusing the URL (no bucket, bad host, ...)
+        words = str(err).splitlines()[0] if str(err) else type(err).__name__
+        raise ParameterError(f"--out {url}: {scheme}:// cannot open this URL: {words[:200]}") from None
     return fs, path.rstrip("/")
 
 

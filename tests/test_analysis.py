@@ -59,7 +59,7 @@ def test_query_best_with_constraint(grid_file: Path) -> None:
     ("kwargs", "words"),
     [
         ({"where": "nope > 1"}, 'column "nope" not found'),
-        ({"where": "k1 >> > 1"}, "Parser Error"),
+        ({"where": "k1 >> > 1"}, r"cannot read it \(syntax error"),
         ({"columns": ["k1", "zz"]}, "unknown column 'zz'"),
         ({"sort": "zz"}, "unknown column 'zz'"),
         ({"best": "k1", "sort": "k1"}, "not both"),

@@ -206,7 +206,7 @@ def one_line_error(args: list[str], words: str) -> None:
         (["query", "{text}"], "not a Parquet file"),
         (["query", "{foreign}"], "not a qcar-fast file"),
         (["query", "{grid}", "--columns", "k1,zz"], "unknown column 'zz'"),
-        (["query", "{grid}", "--where", "k1 >"], "Parser Error"),
+        (["query", "{grid}", "--where", "k1 >"], "cannot read it (syntax error"),
         (["query", "{grid}", "--where", "bogus < 1"], 'column "bogus" not found'),
         (["query", "{grid}", "--best", "body_acc_rms", "--where", "k1 < 0"], "no row satisfies"),
         (["sensitivity", "{grid}", "--metrics", "k1"], "'k1' is not a metric"),

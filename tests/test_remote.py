@@ -131,7 +131,7 @@ def test_refusals(memory_url: str, tmp_path: Path) -> None:
 
 @pytest.mark.parametrize(
     ("url", "words"),
-    [("nosuchprotocol://bucket/sweep/", "Protocol not known"), ("s3://bucket/sweep/", "s3fs")],
+    [("nosuchprotocol://bucket/sweep/", "nosuchprotocol:// is not a store"), ("s3://bucket/sweep/", "s3fs")],
 )
 def test_cli_unknown_or_uninstalled_protocol_is_one_line(url: str, words: str) -> None:
     try:

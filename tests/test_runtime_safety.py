@@ -302,3 +302,46 @@ def test_transmissibility_refuses_what_frequency_refuses(tmp_path: Path) -> None
     for b1 in ("0", "1e-50"):
         refused(["plot", "transmissibility", "--b1", b1, "--b2", "0", "-o", str(tmp_path / "t.png")], "damp")
     assert list(tmp_path.iterdir()) == []
+
+
+# --- item 13: errors say what was typed wrong and what to type instead ------------------------
+
+
+@pytest.mark.parametrize("url", ["dir://x/", "reference://x/", "zip://x/", "foo://bucket/x/", "http://localhost:1/x/"])
+def test_a_url_scheme_that_is_no_store(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, url: str) -> None:
+    pytest.importorskip("fsspec")
+    monkeypatch.chdir(tmp_path)
+    line = refused(["grid", "--n", "2", "-o", url], "is not a store qcar-fast writes datasets to", "s3://")
+    assert "AttributeError" not in line and "NoneType" not in line
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.fixture(scope="module")
+def small_grid(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("grid") / "g.parquet"
+    assert runner.invoke(app, ["grid", "--t-end", "0.1", "-q", "-o", str(out)]).exit_code == 0
+    return out
+
+
+@pytest.mark.parametrize(
+    ("where", "words", "not_words"),
+    [
+        ("k1 > " + "(" * 3000 + "1" + ")" * 3000, "nested too deeply", "SET max_expression_depth"),
+        ("- " * 1500 + "k1 > 0", "nested too deeply", "SET"),
+        ("{'a': 1}.a > 0", "a struct literal", "DISTINCT"),
+        ("struct_pack(a := 1).a > 0", "a struct literal", "DISTINCT"),
+        ("[1, 2] is not null", "a list literal", "list_value"),
+        ("abs(distinct k1) > 0", "abs() with DISTINCT is not allowed", "FILTER"),
+        ("k1 >", "cannot read it (syntax error", "Parser Error"),
+        ("k1 > 0 and", 'write one condition, e.g. "k1 > 20000', "WHERE"),
+    ],
+)
+def test_where_errors_say_what_to_write(small_grid: Path, where: str, words: str, not_words: str) -> None:
+    line = refused(["query", str(small_grid), "--where", where], words)
+    assert not_words not in line
+
+
+def test_a_limit_beyond_any_file(small_grid: Path) -> None:
+    line = refused(["query", str(small_grid), "--limit", "100000000000000000000"], "at most", "leave --limit out")
+    assert "INT128" not in line and "Conversion Error" not in line
+    refused(["query", str(small_grid), "--limit", "1e20"], "--limit '1e20' is not a whole number")
