@@ -80,6 +80,46 @@ class _CheckedGroup(TyperGroup):
             _check_command_line(self, [*ctx._protected_args, *ctx.args])
         return rest
 
+    def format_commands(self, ctx: typer.Context, formatter: object) -> None:  # type: ignore[override]
+        """The commands in ``COMMAND_GROUPS``' sections, each with the first sentence of its help
+        in full (click cuts it at 45 characters); a command in no group is listed under Other."""
+        names = [n for n in self.list_commands(ctx) if not getattr(self.get_command(ctx, n), "hidden", False)]
+        grouped = {title: [n for n in members if n in names] for title, members in COMMAND_GROUPS.items()}
+        grouped["Other"] = [n for n in names if not any(n in members for members in COMMAND_GROUPS.values())]
+        for title, members in grouped.items():
+            rows = []
+            for name in members:
+                command = self.get_command(ctx, name)
+                subcommands = getattr(command, "commands", {})  # plot: one row per figure
+                rows += [(f"{name} {n}", _first_sentence(c)) for n, c in subcommands.items()] or [
+                    (name, _first_sentence(command))
+                ]
+            if rows:
+                with formatter.section(title):  # type: ignore[attr-defined]
+                    formatter.write_dl(rows)  # type: ignore[attr-defined]
+
+
+# The top-level help's sections: what each command is for (a new command appears under Other).
+COMMAND_GROUPS = {
+    "Sweep": ("grid", "frequency", "simulate"),
+    "Analyse": ("query", "describe", "sensitivity", "report", "explore"),
+    "Figures": ("plot",),
+    "Reproduce": ("paper", "bench"),
+}
+
+
+def _first_sentence(command: object) -> str:
+    """The first sentence of a command's help, on one line."""
+    text = " ".join(((getattr(command, "help", None) or "").strip().split("\n\n") or [""])[0].split())
+    head, dot, _ = text.partition(". ")
+    sentence = head + "." if dot else text
+    if len(sentence) > SUMMARY_CHARS and ": " in sentence:  # "A Markdown report of ...: what ..., ..."
+        sentence = sentence.partition(": ")[0] + "."
+    return sentence
+
+
+SUMMARY_CHARS = 90  # a command's line in the top-level help: longer first sentences end at their colon
+
 
 APP_HELP = "Dense parameter sweeps of the 2-DOF quarter-car suspension: roads, tire and damper laws, metrics."
 app = typer.Typer(
@@ -741,6 +781,7 @@ class Format(str, Enum):
     table = "table"
     csv = "csv"
     json = "json"
+    ndjson = "ndjson"  # one JSON object per line (JSON Lines): jq, DuckDB's read_json, pandas lines=True
 
 
 class PlotlyMode(str, Enum):  # explore --plotly (explore.PLOTLY_MODES)
@@ -830,6 +871,7 @@ def _emit(
     fmt: Format,
     table_rows: int | None = None,
     units: Mapping[str, str] | None = None,
+    plain_header: bool = False,
 ) -> None:
     """Print rows batch by batch as they come, so memory does not grow with their number: CSV
     (units in the header, true/false, NaN as empty), JSON (one list of records written
@@ -839,8 +881,10 @@ def _emit(
     try:
         if fmt is Format.json:
             _emit_json(batches, names)
+        elif fmt is Format.ndjson:
+            _emit_ndjson(batches, names)
         elif fmt is Format.csv:
-            _emit_csv(batches, names, units)
+            _emit_csv(batches, names, units, plain_header)
         else:
             _emit_table(batches, names, table_rows, units)
     except BrokenPipeError:  # the reader went away (| head): stop quietly, as Unix tools do
@@ -865,10 +909,30 @@ def _emit_json(batches: Iterable[pa.RecordBatch], names: Sequence[str]) -> None:
     typer.echo("\n]" if opened else "[]")
 
 
-def _emit_csv(batches: Iterable[pa.RecordBatch], names: Sequence[str], units: Mapping[str, str] | None = None) -> None:
+def _emit_ndjson(batches: Iterable[pa.RecordBatch], names: Sequence[str]) -> None:
+    """JSON Lines: one object per row on its own line, values as ``_json_column`` writes them."""
+    keys = [json.dumps(name) + ": " for name in names]
+    for batch in _pieces(batches):
+        columns = [_json_column(c) for c in batch.columns]
+        rows = zip(*columns, strict=True)
+        typer.echo(
+            "".join("{" + ", ".join(k + v for k, v in zip(keys, row, strict=True)) + "}\n" for row in rows), nl=False
+        )
+
+
+def _emit_csv(
+    batches: Iterable[pa.RecordBatch],
+    names: Sequence[str],
+    units: Mapping[str, str] | None = None,
+    plain_header: bool = False,
+) -> None:
     """CSV: a header of names with units (``body_acc_rms [m/s^2]``; dimensionless and unit-less
-    columns bare, ``store.csv_header``), then the rows as ``_csv_column`` writes them."""
+    columns bare, ``store.csv_header``), or of the bare names with ``plain_header`` (for csvcut
+    -c k1 and the like; ``describe --format json`` gives the units), then the rows as
+    ``_csv_column`` writes them."""
     header = [store.csv_header(n, u) for n, u in zip(names, _units(names, units), strict=True)]
+    if plain_header:
+        header = list(names)
     typer.echo(",".join(_csv_text(h) for h in header))
     for batch in _pieces(batches):
         columns = [_csv_column(c) for c in batch.columns]
@@ -921,7 +985,16 @@ FormatOpt = Annotated[
     typer.Option(
         "--format",
         case_sensitive=False,
-        help="What is printed: aligned table, CSV or JSON [default: table; with -o, the format its extension names].",
+        help="What is printed: aligned table, CSV, JSON or ndjson (one JSON object per line) [default: table; "
+        "with -o, the format its extension names].",
+    ),
+]
+PlainHeaderOpt = Annotated[
+    bool,
+    typer.Option(
+        "--plain-header",
+        help="CSV header of bare column names (k1, body_acc_rms) instead of names with units "
+        "(body_acc_rms [m/s^2]), for tools that select columns by name; describe --format json lists the units.",
     ),
 ]
 
@@ -933,7 +1006,9 @@ def _out_format(out: Path | None, fmt: Format | None, suffixes: Sequence[str], w
     if out is None:
         return fmt or Format.table
     store.check_suffix(out, suffixes, what)
-    named = {".csv": Format.csv, ".json": Format.json}.get(out.suffix.lower())
+    named = {".csv": Format.csv, ".json": Format.json, ".ndjson": Format.ndjson, ".jsonl": Format.ndjson}.get(
+        out.suffix.lower()
+    )
     if fmt is not None and fmt is not named:
         raise ParameterError(
             f"--format {fmt.value} and -o {out.name} disagree: -o writes the format its extension names "
@@ -978,10 +1053,13 @@ def query(
     out: Annotated[
         Path | None,
         typer.Option(
-            "-o", "--out", help="Write the rows here instead of printing them, as .csv or .json (by extension)."
+            "-o",
+            "--out",
+            help="Write the rows here instead of printing them, as .csv, .json or .ndjson/.jsonl (by extension).",
         ),
     ] = None,
     force: Annotated[bool, typer.Option("-f", "--force", help="Overwrite --out if it exists.")] = False,
+    plain_header: PlainHeaderOpt = False,
 ) -> None:
     """Filter, sort and select rows of a grid file.
 
@@ -997,7 +1075,7 @@ def query(
       qcar-fast query g.parquet --where "b1 >= 1400" -o rows.csv
     """
     with user_errors():
-        chosen = _out_format(out, fmt, (".csv", ".json"), "query rows")  # checked before the query runs
+        chosen = _out_format(out, fmt, (".csv", ".json", ".ndjson", ".jsonl"), "query rows")  # before the query
         if out is not None:
             store.check_writable(out, force)
         with analysis.query_batches(file, where, _split(columns), sort, desc, limit, best, maximize) as result:
@@ -1007,10 +1085,10 @@ def query(
                 raise ParameterError(f"no row satisfies --where {where!r}")
             units = _file_units(file)
             if out is None:
-                _emit(_chain(first, batches), result.schema.names, chosen, TABLE_ROWS, units)
+                _emit(_chain(first, batches), result.schema.names, chosen, TABLE_ROWS, units, plain_header)
                 return
             with store.atomic_path(out, force) as tmp, open(tmp, "w") as handle, redirect_stdout(handle):
-                _emit(_chain(first, batches), result.schema.names, chosen, TABLE_ROWS, units)
+                _emit(_chain(first, batches), result.schema.names, chosen, TABLE_ROWS, units, plain_header)
     typer.echo(f"wrote {out}", err=True)
 
 
@@ -1038,6 +1116,7 @@ def sensitivity(
         str, typer.Option(help="anova (exact, grid files), sobol (SALib, evaluated Saltelli designs) or auto.")
     ] = "auto",
     second_order: Annotated[bool, typer.Option(help="--method sobol: second-order indices too.")] = False,
+    plain_header: PlainHeaderOpt = False,
 ) -> None:
     """How much each swept parameter matters, per metric.
 
@@ -1063,14 +1142,14 @@ def sensitivity(
         if table is None:
             table = analysis.main_effect_curves(file, chosen) if curves else analysis.sensitivity(file, chosen)
         if out is None:
-            _emit(table.to_batches(), table.column_names, fmt_out)
+            _emit(table.to_batches(), table.column_names, fmt_out, plain_header=plain_header)
             return
         with store.atomic_path(out, force) as tmp:
             if fmt_out is None:  # .parquet
                 pq.write_table(table, tmp)
             else:
                 with open(tmp, "w") as handle, redirect_stdout(handle):
-                    _emit(table.to_batches(), table.column_names, fmt_out)
+                    _emit(table.to_batches(), table.column_names, fmt_out, plain_header=plain_header)
     typer.echo(f"wrote {out}", err=True)
 
 
@@ -1682,7 +1761,19 @@ def _describe_study(file: Path, study: object) -> None:
 
 
 @app.command()
-def describe(file: FileArg) -> None:
+def describe(
+    file: FileArg,
+    fmt: Annotated[
+        Format,
+        typer.Option(
+            "--format",
+            case_sensitive=False,
+            help="table: the text for people; json: one object (rows, kind, version, command, solver, road, laws, "
+            "axes with units and levels, lift-off, columns with units and descriptions, study), for jq and scripts; "
+            "ndjson: that object on one line; csv: the columns, their units and descriptions.",
+        ),
+    ] = Format.table,
+) -> None:
     """What a grid file holds (or a frequency file, or simulate's histories): its columns with
     units, the swept axes and their levels, the solver, road and laws, the version and command
     that wrote it, its rows, and lift-off.
@@ -1691,6 +1782,7 @@ def describe(file: FileArg) -> None:
 
     
       qcar-fast describe qcar_grid_n100.parquet
+      qcar-fast describe g.parquet --format json | jq '.columns[] | [.name, .unit]'
       qcar-fast simulate -o h.parquet && qcar-fast describe h.parquet
     """
     with user_errors():
@@ -1703,6 +1795,15 @@ def describe(file: FileArg) -> None:
         for batch in store.iter_batches(file, [flag]) if flag else ():
             lifts += int(np.count_nonzero(batch.column(0).to_numpy(zero_copy_only=False)))
     axes = run["axes"]
+    if fmt is not Format.table:
+        doc = _description(file, run, schema, rows, flag, lifts)
+        if fmt is Format.csv:  # a file's text through the CSV sink's escaping (_csv_column)
+            names = ["name", "unit", "description"]
+            table = pa.table({n: [c[n] for c in doc["columns"]] for n in names})  # type: ignore[index]
+            _emit(table.to_batches(), names, fmt, plain_header=True)
+        else:
+            typer.echo(json.dumps(doc, indent=1 if fmt is Format.json else None, ensure_ascii=True))
+        return
     kind = f" ({run['kind']})" if isinstance(run.get("kind"), str) else ""  # frequency, histories (simulate)
     _say(f"{file}: {rows:,} rows{kind}, written by qcar-fast {run.get('version', '?')}")
     _say(f"command: {run.get('command') or '(library call)'}")
@@ -1734,6 +1835,46 @@ def describe(file: FileArg) -> None:
         text = meta.get(b"description", b"").decode("utf-8", "replace")
         _say(f"  {field.name.ljust(width)}  [{store.unit_label(unit)}]  {text}")
     _describe_study(file, run.get("study"))
+
+
+def _description(
+    file: Path, run: Mapping, schema: pa.Schema, rows: int, flag: str | None, lifts: int
+) -> dict[str, object]:
+    """``describe --format json``: what the text lists, as one JSON object (ASCII; a file's
+    strings escaped by json.dumps, so no control character reaches the terminal)."""
+    from qcar_fast import summary
+
+    def text(meta: Mapping[bytes, bytes], key: bytes) -> str:
+        return meta.get(key, b"").decode("utf-8", "replace")
+
+    axes = run["axes"]
+    study = run.get("study")
+    return {
+        "file": str(file),
+        "rows": rows,
+        "kind": run.get("kind") if isinstance(run.get("kind"), str) else "grid",
+        "version": run.get("version"),
+        "command": run.get("command"),
+        "solver": run.get("solver"),
+        "road": {"words": summary.road_words(run), **(run.get("road") if isinstance(run.get("road"), dict) else {})},
+        "laws": run.get("laws", {"tire": "linear", "damper": "symmetric", "bump_stop": "none"}),
+        "axes": {
+            name: {"unit": analysis.unit(name), "swept": len(axes[name]) > 1, "levels": list(axes[name])}
+            for name in store.axis_order(run)
+        },
+        "lift_off": {"column": flag, "rows": lifts if flag else None, "words": summary.gaussian_lift_off(file)}
+        if not flag
+        else {"column": flag, "rows": lifts},
+        "columns": [
+            {
+                "name": f.name,
+                "unit": text(f.metadata or {}, b"unit"),
+                "description": text(f.metadata or {}, b"description"),
+            }
+            for f in schema
+        ],
+        "study": study.get("toml") if isinstance(study, dict) and isinstance(study.get("toml"), str) else None,
+    }
 
 
 @app.command()

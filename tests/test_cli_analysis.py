@@ -334,7 +334,7 @@ def test_query_out_writes_the_rows_to_a_file(grid_file: Path, tmp_path: Path) ->
     for bad, words in (
         (["--format", "table", "-o", str(tmp_path / "t.csv")], "--format table and -o t.csv disagree"),
         (["--format", "json", "-o", str(tmp_path / "t.csv")], "--format json and -o t.csv disagree"),
-        (["-o", str(tmp_path / "t.txt")], "query rows are written as .csv or .json"),
+        (["-o", str(tmp_path / "t.txt")], "query rows are written as .csv, .json, .ndjson or .jsonl"),
     ):
         r = runner.invoke(app, ["query", str(grid_file), *bad])
         assert r.exit_code == 2 and words in r.output, r.output

@@ -122,8 +122,8 @@ def test_format_offers_the_same_choices_everywhere() -> None:
         for p in command.params:
             if "--format" in p.opts:
                 seen[" ".join(words)] = [m.value for m in p.type_descriptor.annotation]  # its Enum
-    assert {"query", "sensitivity"} <= set(seen)
-    assert all(choices == ["table", "csv", "json"] for choices in seen.values()), seen
+    assert {"query", "sensitivity", "describe"} <= set(seen)
+    assert all(choices == ["table", "csv", "json", "ndjson"] for choices in seen.values()), seen
 
 
 def test_the_out_rule_is_in_the_top_level_help() -> None:
@@ -146,7 +146,7 @@ def test_query_out_extension_picks_the_format(grid_file: Path, tmp_path: Path) -
     assert [r["body_acc_rms"] for r in rows] == want.body_acc_rms.tolist()
     line = one_line_error(["query", str(grid_file), "--format", "json", "-o", str(tmp_path / "x.csv")])
     assert "disagree" in line and not (tmp_path / "x.csv").exists()
-    assert ".csv or .json" in one_line_error(["query", str(grid_file), "-o", str(tmp_path / "x.txt")])
+    assert ".csv, .json, .ndjson or .jsonl" in one_line_error(["query", str(grid_file), "-o", str(tmp_path / "x.txt")])
     assert "exists" in one_line_error(["query", str(grid_file), "-o", str(tmp_path / "r.csv")])
     ok(["query", str(grid_file), "--limit", "1", "-o", str(tmp_path / "r.csv"), "-f"])
     assert len(pd.read_csv(tmp_path / "r.csv")) == 1

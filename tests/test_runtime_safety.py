@@ -345,3 +345,77 @@ def test_a_limit_beyond_any_file(small_grid: Path) -> None:
     line = refused(["query", str(small_grid), "--limit", "100000000000000000000"], "at most", "leave --limit out")
     assert "INT128" not in line and "Conversion Error" not in line
     refused(["query", str(small_grid), "--limit", "1e20"], "--limit '1e20' is not a whole number")
+
+
+# --- issue 20 §4: working with other tools -----------------------------------------------------
+
+
+def test_choices_in_any_case(tmp_path: Path) -> None:
+    out = tmp_path / "b.parquet"
+    args = ["grid", "--road", "Bump", "--tire", "CONTACT", "--method", "RK4", "-n", "2", "--t-end", "0.1", "-q"]
+    result = runner.invoke(app, [*args, "-o", str(out)])
+    assert result.exit_code == 0, result.output
+    assert runner.invoke(app, ["query", str(out), "--format", "CSV", "--limit", "1"]).exit_code == 0
+    assert runner.invoke(app, ["describe", str(out), "--format", "Json"]).exit_code == 0
+    assert runner.invoke(app, ["describe", str(out), "--format", "TABLE"]).exit_code == 0
+
+
+def test_short_version_flag() -> None:
+    from qcar_fast import __version__
+
+    for flag in ("-V", "--version"):
+        result = runner.invoke(app, [flag])
+        assert result.exit_code == 0 and result.output.strip() == f"qcar-fast {__version__}"
+
+
+def test_top_level_help_is_grouped_with_whole_sentences() -> None:
+    import typer.main
+
+    from qcar_fast import cli
+
+    text = runner.invoke(app, ["--help"]).output
+    sections = [line.rstrip(":") for line in text.splitlines() if line.endswith(":") and not line.startswith(" ")]
+    assert [s for s in sections if s in cli.COMMAND_GROUPS] == list(cli.COMMAND_GROUPS)
+    assert "..." not in text.split("Sweep:")[1]  # no summary cut at 45 characters
+    listed = set(text.split())
+    group = typer.main.get_command(app)
+    for name, command in group.commands.items():  # every command (and figure) is listed
+        for sub in getattr(command, "commands", None) or [name]:
+            assert sub in listed, sub
+    assert "plot pareto" in text and "Comfort vs road holding for every combination" in text
+
+
+def test_query_ndjson_and_plain_csv_header(small_grid: Path, tmp_path: Path) -> None:
+    import json
+
+    result = runner.invoke(app, ["query", str(small_grid), "--columns", "k1,body_acc_rms", "--format", "ndjson"])
+    assert result.exit_code == 0, result.output
+    records = [json.loads(line) for line in result.stdout.splitlines()]
+    assert len(records) == 27 and set(records[0]) == {"k1", "body_acc_rms"}
+    out = tmp_path / "rows.jsonl"
+    assert runner.invoke(app, ["query", str(small_grid), "--limit", "3", "-o", str(out)]).exit_code == 0
+    assert len([json.loads(line) for line in out.read_text().splitlines()]) == 3
+    csv = runner.invoke(app, ["query", str(small_grid), "--format", "csv", "--plain-header", "--limit", "1"])
+    assert csv.stdout.splitlines()[0].split(",")[:3] == ["ms", "mu", "k1"]
+    assert "[" not in csv.stdout.splitlines()[0]
+    with_units = runner.invoke(app, ["query", str(small_grid), "--format", "csv", "--limit", "1"])
+    assert "body_acc_rms [m/s^2]" in with_units.stdout.splitlines()[0]
+    table = runner.invoke(app, ["sensitivity", str(small_grid), "--format", "ndjson"])
+    assert table.exit_code == 0 and json.loads(table.stdout.splitlines()[0])["metric"]
+
+
+def test_describe_as_json(small_grid: Path) -> None:
+    import json
+
+    result = runner.invoke(app, ["describe", str(small_grid), "--format", "json"])
+    assert result.exit_code == 0, result.output
+    doc = json.loads(result.stdout)
+    assert doc["rows"] == 27 and doc["kind"] == "grid" and doc["solver"]["dt_s"] == 0.001
+    assert doc["axes"]["k1"] == {"unit": "N/m", "swept": True, "levels": [16000.0, 20000.0, 24000.0]}
+    units = {c["name"]: c["unit"] for c in doc["columns"]}
+    assert units["body_acc_rms"] == "m/s^2" and doc["lift_off"]["column"] == "lifts_off"
+    assert result.stdout.isascii()
+    line = runner.invoke(app, ["describe", str(small_grid), "--format", "ndjson"]).stdout
+    assert len(line.splitlines()) == 1 and json.loads(line) == doc
+    csv = runner.invoke(app, ["describe", str(small_grid), "--format", "csv"]).stdout.splitlines()
+    assert csv[0] == "name,unit,description" and any(r.startswith("body_acc_rms,m/s^2,") for r in csv)
