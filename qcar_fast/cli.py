@@ -134,6 +134,32 @@ app = typer.Typer(
 )
 
 
+_quiet: list[bool] = [False]  # this command's -q/--quiet (QuietOpt's callback sets it as the line is parsed)
+
+
+def _set_quiet(value: bool) -> bool:
+    _quiet[0] = bool(value)
+    return value
+
+
+QuietOpt = Annotated[
+    bool,
+    typer.Option(
+        "-q",
+        "--quiet",
+        callback=_set_quiet,
+        help="No notes or progress (wrote ..., row counts, snapped levels); what the command prints as its result, "
+        "warnings and errors stay.",
+    ),
+]
+
+
+def _note(message: str, err: bool = False) -> None:
+    """A line that says what happened (wrote FILE, N rows, a level snapped): left out with -q."""
+    if not _quiet[0]:
+        typer.echo(message, err=err)
+
+
 def _error(message: str) -> None:
     """The one error line; what it quotes from a file or a typed argument is shown with its
     control characters escaped (``escape.one_line``)."""
@@ -168,6 +194,7 @@ def _root(
     ] = False,
 ) -> None:
     """Dense parameter sweeps of the 2-DOF quarter-car suspension: roads, tire and damper laws, metrics."""
+    _quiet[0] = False  # a command's own -q sets it again
 
 
 UNIT_WORDS = {"s": "seconds", "Hz": "hertz"}  # how a number option's unit is named in its refusal
@@ -963,7 +990,7 @@ def _emit_table(
             f"... and {total - len(cells):,} more rows (the table shows the first {len(cells)}; "
             "--format csv or json prints every row, --limit fewer)"
         )
-    typer.echo(f"({total} rows)", err=True)
+    _note(f"({total} rows)", err=True)
 
 
 def _chain(first: pa.RecordBatch | None, rest: Iterator[pa.RecordBatch]) -> Iterator[pa.RecordBatch]:
@@ -1060,6 +1087,7 @@ def query(
     ] = None,
     force: Annotated[bool, typer.Option("-f", "--force", help="Overwrite --out if it exists.")] = False,
     plain_header: PlainHeaderOpt = False,
+    quiet: QuietOpt = False,
 ) -> None:
     """Filter, sort and select rows of a grid file.
 
@@ -1089,7 +1117,7 @@ def query(
                 return
             with store.atomic_path(out, force) as tmp, open(tmp, "w") as handle, redirect_stdout(handle):
                 _emit(_chain(first, batches), result.schema.names, chosen, TABLE_ROWS, units, plain_header)
-    typer.echo(f"wrote {out}", err=True)
+    _note(f"wrote {out}", err=True)
 
 
 @app.command()
@@ -1117,6 +1145,7 @@ def sensitivity(
     ] = "auto",
     second_order: Annotated[bool, typer.Option(help="--method sobol: second-order indices too.")] = False,
     plain_header: PlainHeaderOpt = False,
+    quiet: QuietOpt = False,
 ) -> None:
     """How much each swept parameter matters, per metric.
 
@@ -1150,7 +1179,7 @@ def sensitivity(
             else:
                 with open(tmp, "w") as handle, redirect_stdout(handle):
                     _emit(table.to_batches(), table.column_names, fmt_out, plain_header=plain_header)
-    typer.echo(f"wrote {out}", err=True)
+    _note(f"wrote {out}", err=True)
 
 
 plot_app = typer.Typer(
@@ -1196,7 +1225,7 @@ def _check_figure(out: Path, force: bool) -> None:
 
 def _finish_plot(fig: object, out: Path, force: bool) -> None:
     _plots().save(fig, out, force)
-    typer.echo(f"wrote {out}")
+    _note(f"wrote {out}")
 
 
 @plot_app.command("surface")
@@ -1210,6 +1239,7 @@ def plot_surface(
     ] = None,
     out: OutFig = None,
     force: ForceOpt = False,
+    quiet: QuietOpt = False,
 ) -> None:
     """Heat map and contours of a metric over two swept parameters, the others held fixed.
 
@@ -1245,7 +1275,7 @@ def plot_surface(
         fig = plots.surface(analysis.load_slice(file, x, y, [z, *lift], chosen), x, y, z, chosen, requested=wanted)
         _finish_plot(fig, path, force)
         if note:
-            typer.echo(note)
+            _note(note)
 
 
 @plot_app.command("effects")
@@ -1257,6 +1287,7 @@ def plot_effects(
     ] = None,
     out: OutFig = None,
     force: ForceOpt = False,
+    quiet: QuietOpt = False,
 ) -> None:
     """Main-effect curves: the mean of each metric at each level of each swept parameter.
 
@@ -1326,6 +1357,7 @@ def plot_pareto(
     out: OutFig = None,
     force: ForceOpt = False,
     data: DataOpt = None,
+    quiet: QuietOpt = False,
 ) -> None:
     """Comfort vs road holding for every combination (the paper's Figure 1 from data): a carpet
     of lines of constant k1 and constant b1 (the other swept parameters at their centre level,
@@ -1408,7 +1440,7 @@ def plot_pareto(
         if table is not None:
             _write_data(table, data, force)
         per_level = f", one front per level of {', '.join(operating)}" if fronts else ""
-        typer.echo(f"Pareto front: {on_front} of {among:,} combinations{per_level}")
+        _note(f"Pareto front: {on_front} of {among:,} combinations{per_level}")
         if carpet is not None:
             _echo_snapped(wanted, carpet.held)
 
@@ -1432,6 +1464,7 @@ def plot_carpet(
     out: OutFig = None,
     force: ForceOpt = False,
     data: DataOpt = None,
+    quiet: QuietOpt = False,
 ) -> None:
     """The conflict diagram as engineers draw it: comfort against road holding over two swept
     parameters, lines of constant k1 and of constant b1 through the points, each labelled with
@@ -1471,7 +1504,7 @@ def plot_carpet(
         _finish_plot(fig, path, force)
         if data is not None:
             _write_data(analysis.conflict_table(points, rows, front[present]), data, force)
-        typer.echo(f"Pareto front of the slice: {int(front.sum())} of {len(rows):,} points")
+        _note(f"Pareto front of the slice: {int(front.sum())} of {len(rows):,} points")
         _echo_snapped(wanted, carpet.held)
 
 
@@ -1500,13 +1533,13 @@ def _write_data(table: pa.Table, path: Path, force: bool) -> None:
             units = {f.name: (f.metadata or {}).get(b"unit", b"").decode() for f in table.schema}
             with open(tmp, "w") as handle, redirect_stdout(handle):
                 _emit_csv(table.to_batches(), table.column_names, units)
-    typer.echo(f"wrote {path}")
+    _note(f"wrote {path}")
 
 
 def _echo_snapped(wanted: dict[str, float], held: dict[str, float]) -> None:
     moved = [f"{p}={wanted[p]:g} -> {held[p]:g}" for p in wanted if wanted[p] != held[p]]
     if moved:
-        typer.echo("nearest grid level used: " + ", ".join(moved))
+        _note("nearest grid level used: " + ", ".join(moved))
 
 
 TRANSMISSIBILITY_MAX_CURVES = 16  # combinations plot transmissibility overlays at most
@@ -1525,6 +1558,7 @@ def plot_transmissibility(
     f_max: Annotated[float, typer.Option(help="Highest frequency [Hz].")] = 100.0,
     out: OutFig = None,
     force: ForceOpt = False,
+    quiet: QuietOpt = False,
 ) -> None:
     """Bode magnitudes of body acceleration, suspension travel and tire load per road
     displacement (linear model) for a few combinations overlaid, with the ISO 2631-1 Wk
@@ -1611,6 +1645,7 @@ def simulate(
     ] = None,
     plot: Annotated[Path | None, typer.Option(help="Figure of the histories (.png, .svg, .pdf).")] = None,
     force: Annotated[bool, typer.Option("-f", "--force", help="Overwrite --out and --plot if they exist.")] = False,
+    quiet: QuietOpt = False,
 ) -> None:
     """Full time histories of one or a few combinations, overlaid (the paper's Figures 6-11).
 
@@ -1645,7 +1680,7 @@ def simulate(
         t, runs = sim.simulate(spec, solver)
         if out is not None:
             sim.write_histories(sim.histories_table(t, runs, spec, solver, _command_line()), out, force)
-            typer.echo(f"wrote {out} ({len(runs)} runs x {len(t)} samples)")
+            _note(f"wrote {out} ({len(runs)} runs x {len(t)} samples)")
         if plot is not None:
             swept = spec.swept
             labels = [", ".join(f"{p} = {r[p]:g} {analysis.unit(p)}" for p in swept) or "run" for r in runs]
@@ -1664,6 +1699,7 @@ def paper(
         "paper_out"
     ),
     force: Annotated[bool, typer.Option("-f", "--force", help="Replace the folder if it exists.")] = False,
+    quiet: QuietOpt = False,
 ) -> None:
     """Reproduce the seed study in one command: the 27-case grid, time-history figures for the
     three values of each parameter, the metrics table, sensitivity indices and a Markdown report.
@@ -1679,7 +1715,7 @@ def paper(
     with user_errors():
         files = make_paper(out, force)
     for f in files:
-        typer.echo(f"wrote {f}")
+        _note(f"wrote {f}")
 
 
 @app.command()
@@ -1695,6 +1731,7 @@ def bench(
         bool,
         typer.Option(help="Exit 1 if engine-rk4 is below 5x numba-naive (median over the run's processes; CI)."),
     ] = False,
+    quiet: QuietOpt = False,
 ) -> None:
     """Benchmark the engine beside scipy, numpy and a naive numba kernel on this machine.
 
@@ -1719,13 +1756,13 @@ def bench(
             store.check_suffix(out, (".json",), "bench records")
         if json_path is not None:
             store.check_writable(json_path, force)
-        result = bench_mod.run_suite(quick, progress=lambda what: typer.echo(f"  {what}", err=True))
+        result = bench_mod.run_suite(quick, progress=lambda what: _note(f"  {what}", err=True))
         if json_path is not None:
             with store.atomic_path(json_path, force) as tmp:
                 tmp.write_text(json.dumps(bench_mod.to_records(result), indent=1) + "\n")
     typer.echo(bench_mod.format_table(result))
     if json_path is not None:
-        typer.echo(f"wrote {json_path}")
+        _note(f"wrote {json_path}")
     failure = bench_mod.ratio_failure(result)
     if check and failure:
         typer.echo(f"FAIL: {failure}", err=True)
@@ -1773,6 +1810,7 @@ def describe(
             "ndjson: that object on one line; csv: the columns, their units and descriptions.",
         ),
     ] = Format.table,
+    quiet: QuietOpt = False,
 ) -> None:
     """What a grid file holds (or a frequency file, or simulate's histories): its columns with
     units, the swept axes and their levels, the solver, road and laws, the version and command
@@ -1986,6 +2024,7 @@ def explore(
             "(a small page that needs the network when opened).",
         ),
     ] = PlotlyMode.inline,
+    quiet: QuietOpt = False,
 ) -> None:
     """An interactive explorer of a grid file in one HTML page (self-contained by default).
 
@@ -2009,7 +2048,7 @@ def explore(
         summary = explore_mod.write_explorer(file, out, max_points, force, plotly.value)
     kept = ", ".join(f"{p} {k} of {n}" for p, (k, n) in summary.kept.items())
     size = f"{summary.page_bytes / 1e6:.1f} MB" if summary.page_bytes >= 1e6 else f"{summary.page_bytes / 1e3:.0f} kB"
-    typer.echo(f"wrote {summary.path} ({size}; levels kept: {kept})")
+    _note(f"wrote {summary.path} ({size}; levels kept: {kept})")
 
 
 @app.command()
@@ -2022,6 +2061,7 @@ def report(
     force: Annotated[
         bool, typer.Option("-f", "--force", help="Replace the folder if an earlier report wrote it.")
     ] = False,
+    quiet: QuietOpt = False,
 ) -> None:
     """A Markdown report of a grid file or dataset: what was swept (with units), the row count,
     whether and where the wheel lifts off, the best combination for the main metrics, the
@@ -2040,7 +2080,7 @@ def report(
 
     with user_errors():
         folder = summary.make_report(file, out, force)
-    typer.echo(f"wrote {folder / summary.REPORT_NAME}")
+    _note(f"wrote {folder / summary.REPORT_NAME}")
 
 
 if __name__ != "__main__":  # python -m qcar_fast.cli: registered on the imported module, run below

@@ -419,3 +419,21 @@ def test_describe_as_json(small_grid: Path) -> None:
     assert len(line.splitlines()) == 1 and json.loads(line) == doc
     csv = runner.invoke(app, ["describe", str(small_grid), "--format", "csv"]).stdout.splitlines()
     assert csv[0] == "name,unit,description" and any(r.startswith("body_acc_rms,m/s^2,") for r in csv)
+
+
+def test_every_command_takes_quiet(small_grid: Path, tmp_path: Path) -> None:
+    import typer.main
+
+    group = typer.main.get_command(app)
+    for name, command in group.commands.items():
+        for sub_name, sub in (getattr(command, "commands", None) or {name: command}).items():
+            opts = {o for p in sub.params for o in p.opts}
+            assert {"-q", "--quiet"} <= opts, sub_name
+    loud = runner.invoke(app, ["query", str(small_grid), "--limit", "1", "-o", str(tmp_path / "a.csv")])
+    quiet = runner.invoke(app, ["query", str(small_grid), "--limit", "1", "-q", "-o", str(tmp_path / "b.csv")])
+    assert "wrote" in loud.output and quiet.exit_code == 0 and quiet.output == ""
+    assert (tmp_path / "a.csv").read_text() == (tmp_path / "b.csv").read_text()
+    figure = ["plot", "pareto", str(small_grid), "-o", str(tmp_path / "p.png")]
+    assert runner.invoke(app, [*figure, "-q"]).output == "" and (tmp_path / "p.png").exists()
+    table = runner.invoke(app, ["query", str(small_grid), "--limit", "2", "-q"])
+    assert table.exit_code == 0 and len(table.stdout.splitlines()) == 3 and "rows)" not in table.output
