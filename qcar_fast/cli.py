@@ -700,6 +700,8 @@ def _long_run_notice(spec: grid_mod.GridSpec, solver: engine.SolverConfig, threa
     ``sweep.LONG_RUN_S``; printed with --quiet too: it is a warning, not progress."""
 
     def notice(rows: int) -> None:
+        if not sweep.may_take_longer(rows, solver, sweep.LONG_RUN_S, threads):
+            return  # short at any machine's speed: not worth timing the kernel
         seconds = sweep.estimate_seconds(spec, solver, threads, rows)
         if seconds > sweep.LONG_RUN_S:
             typer.echo(

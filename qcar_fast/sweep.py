@@ -37,6 +37,9 @@ SIGNAL_POLL_S = 0.05  # [s] how often the main thread wakes while a kernel call 
 CANCEL_WAIT_S = 0.25  # [s] how long an interrupted sweep waits for its worker's call to end
 CALIBRATION_STEPS = 4_000_000  # combination-steps a thread runs to measure this machine's rate (~50 ms)
 LONG_RUN_S = 60.0  # [s] runs estimated to take longer are announced before they start
+# [combination-steps/s a thread] faster than any machine measured (6e7-2e8): below LONG_RUN_S at
+# this rate a run is not timed at all, so ordinary runs pay nothing for the estimate
+FASTEST_RATE = 5e8
 
 ProgressFn = Callable[[int], None]  # called with the number of rows finished
 
@@ -126,6 +129,13 @@ def kernel_busy() -> bool:
     """Some interrupted sweep's worker is still inside a kernel call (it ends at the call's end;
     the console script then exits without waiting for it, its temporary files already removed)."""
     return any(t.name == KERNEL_THREAD and t.is_alive() for t in threading.enumerate())
+
+
+def may_take_longer(rows: int, solver: SolverConfig, seconds: float, threads: int | None = None) -> bool:
+    """Whether ``rows`` could take longer than ``seconds`` even at ``FASTEST_RATE``: only then is
+    the run worth timing (``estimate_seconds``)."""
+    threads = min(max(threads or numba.config.NUMBA_NUM_THREADS, 1), numba.config.NUMBA_NUM_THREADS)
+    return rows * solver.n_steps > seconds * FASTEST_RATE * threads
 
 
 def estimate_seconds(

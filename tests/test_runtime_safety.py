@@ -437,3 +437,15 @@ def test_every_command_takes_quiet(small_grid: Path, tmp_path: Path) -> None:
     assert runner.invoke(app, [*figure, "-q"]).output == "" and (tmp_path / "p.png").exists()
     table = runner.invoke(app, ["query", str(small_grid), "--limit", "2", "-q"])
     assert table.exit_code == 0 and len(table.stdout.splitlines()) == 3 and "rows)" not in table.output
+
+
+def test_ordinary_runs_are_not_timed(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
+    solver = engine.SolverConfig()
+    assert not sweep.may_take_longer(100**3, solver, sweep.LONG_RUN_S, 2)  # grid --n 100 pays nothing
+    assert sweep.may_take_longer(41**3, engine.SolverConfig(t_end=1000.0), sweep.LONG_RUN_S, 2)
+
+    def no_timing(*args: object, **kwargs: object) -> float:
+        raise AssertionError("a short run was timed")
+
+    monkeypatch.setattr(sweep, "estimate_seconds", no_timing)
+    assert runner.invoke(app, ["grid", "-q", "-o", str(tmp_path / "g.parquet")]).exit_code == 0
