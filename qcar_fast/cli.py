@@ -219,6 +219,8 @@ def _check_command_line(group: object, args: list[str]) -> None:
         if token == "--":
             break
         name, eq, value = token.partition("=") if token.startswith("--") else (token, "", "")
+        if not token.startswith("--") and len(token) > 2 and token[:2] in options:  # -n3: a short option's value
+            name, eq, value = token[:2], "=", token[2:]
         param = options.get(name)
         if param is None or param.is_flag or param.count:
             continue

@@ -271,6 +271,7 @@ def test_fullwidth_digits_are_not_read(tmp_path: Path, args: list[str]) -> None:
     [
         (["grid", "--k1", "16000:24000", "--k1", "20000"], "--k1 given twice ('16000:24000', then '20000')"),
         (["grid", "-n", "3", "--n", "4"], "--n given twice"),
+        (["grid", "-n3", "-n", "4"], "-n given twice ('3', then '4')"),
         (["grid", "--t-end=1", "--t-end", "2"], "--t-end given twice"),
         (["simulate", "--road", "bump", "--road", "sine"], "--road given twice"),
         (["query", "x.parquet", "--where", "k1 > 1", "--where", "k1 < 2"], "--where given twice"),
