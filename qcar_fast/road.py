@@ -553,10 +553,16 @@ class ProfileRoad(Road):
 
 
 def _is_number(text: str) -> bool:
-    """A plain decimal number as ``grid.NUMBER`` reads one (not float's 1_000 or fullwidth digits)."""
-    from qcar_fast.grid import NUMBER  # grid imports this module
-
-    return NUMBER.fullmatch(text.strip()) is not None
+    """A plain decimal number: what float() reads, less its digit groups (1_000) and non-ASCII
+    digits (fullwidth 1); nan and inf are read, and refused as not finite with their row."""
+    text = text.strip()
+    if not text.isascii() or "_" in text:
+        return False
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
 
 
 ROADS: dict[str, type[Road]] = {

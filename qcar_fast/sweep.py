@@ -25,7 +25,6 @@ from qcar_fast import engine, store
 from qcar_fast._version import __version__
 from qcar_fast.engine import SolverConfig
 from qcar_fast.grid import GridSpec
-from qcar_fast.kernels.cpu import BLOCK
 from qcar_fast.model import SETTLING_BAND, G, ParameterError
 
 CHUNK_ROWS = 1 << 16  # combinations per chunk and Parquet row group (a multiple of BLOCK)
@@ -75,6 +74,8 @@ def chunk_table(spec: GridSpec, solver: SolverConfig, start: int, stop: int, sch
 def sub_chunk_rows(n_steps: int, threads: int) -> int:
     """Rows per kernel call: about ``SUB_CHUNK_STEPS`` combination-steps a thread, whole blocks,
     at least one block a thread."""
+    from qcar_fast.kernels.cpu import BLOCK
+
     rows = SUB_CHUNK_STEPS * threads // max(n_steps, 1)
     return max(BLOCK * threads, rows // BLOCK * BLOCK)
 
@@ -85,6 +86,8 @@ def _interruptible_metrics(
     """``engine.compute_metrics`` of ``params`` in sub-chunks run by a worker thread; a
     KeyboardInterrupt (Ctrl-C, or ``_entry``'s SIGTERM/SIGHUP) reaches the waiting main thread
     at once, tells the worker to stop after its current call and waits ``CANCEL_WAIT_S`` for it."""
+    import numba
+
     n = len(params["ms"])
     threads = numba.get_num_threads()  # numba's thread count is per calling thread: hand it on
     step = sub_chunk_rows(solver.n_steps, threads)
@@ -134,6 +137,8 @@ def kernel_busy() -> bool:
 def may_take_longer(rows: int, solver: SolverConfig, seconds: float, threads: int | None = None) -> bool:
     """Whether ``rows`` could take longer than ``seconds`` even at ``FASTEST_RATE``: only then is
     the run worth timing (``estimate_seconds``)."""
+    import numba
+
     threads = min(max(threads or numba.config.NUMBA_NUM_THREADS, 1), numba.config.NUMBA_NUM_THREADS)
     return rows * solver.n_steps > seconds * FASTEST_RATE * threads
 
@@ -144,6 +149,10 @@ def estimate_seconds(
     """Seconds ``rows`` (default: the whole grid) of ``spec`` are expected to take on this
     machine with ``threads`` numba threads (default: all): the kernel is compiled or loaded,
     then timed on the grid's first rows (``CALIBRATION_STEPS`` combination-steps a thread)."""
+    import numba
+
+    from qcar_fast.kernels.cpu import BLOCK
+
     check(spec, solver)
     threads = min(max(threads or numba.config.NUMBA_NUM_THREADS, 1), numba.config.NUMBA_NUM_THREADS)
     before = numba.get_num_threads()

@@ -81,7 +81,9 @@ def test_results_do_not_depend_on_the_sub_chunks(monkeypatch: pytest.MonkeyPatch
     schema = sweep.store.schema(spec.columns_order, {"axes": {}}, solver.metrics)
     whole = sweep.chunk_table(spec, solver, 0, spec.size, schema)
     monkeypatch.setattr(sweep, "SUB_CHUNK_STEPS", 1)  # one block a thread per kernel call
-    assert sweep.sub_chunk_rows(solver.n_steps, 2) == 2 * sweep.BLOCK
+    from qcar_fast.kernels.cpu import BLOCK
+
+    assert sweep.sub_chunk_rows(solver.n_steps, 2) == 2 * BLOCK
     cut = sweep.chunk_table(spec, solver, 0, spec.size, schema)
     for name in whole.column_names:
         assert np.array_equal(whole[name].to_numpy(), cut[name].to_numpy(), equal_nan=True), name
