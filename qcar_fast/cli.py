@@ -101,7 +101,7 @@ class _CheckedGroup(TyperGroup):
 
 # The top-level help's sections: what each command is for (a new command appears under Other).
 COMMAND_GROUPS = {
-    "Sweep": ("grid", "frequency", "simulate"),
+    "Sweep": ("grid", "frequency", "simulate", "sample", "evaluate", "optimize"),
     "Analyse": ("query", "describe", "sensitivity", "report", "explore"),
     "Figures": ("plot",),
     "Reproduce": ("paper", "bench"),

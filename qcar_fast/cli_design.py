@@ -258,6 +258,7 @@ def sample(
         "design.parquet"
     ),
     force: ForceOpt = False,
+    quiet: cli.QuietOpt = False,
 ) -> None:
     """Draw a design over the ranges given: a points file for qcar-fast evaluate.
 
@@ -284,8 +285,8 @@ def sample(
         for note in drawn.notes:
             typer.echo(note, err=True)
         design_mod.write_sample(drawn, out, force, cli._command_line())
-    typer.echo(f"{drawn.record['rows']:,} points of a {_value(design)} design over {', '.join(r.name for r in ranges)}")
-    typer.echo(f"wrote {out}")
+    cli._note(f"{drawn.record['rows']:,} points of a {_value(design)} design over {', '.join(r.name for r in ranges)}")
+    cli._note(f"wrote {out}")
 
 
 def optimize(
