@@ -706,9 +706,10 @@ def _long_run_notice(spec: grid_mod.GridSpec, solver: engine.SolverConfig, threa
             return  # short at any machine's speed: not worth timing the kernel
         seconds = sweep.estimate_seconds(spec, solver, threads, rows)
         if seconds > sweep.LONG_RUN_S:
+            method = engine.method(solver.method).resolve(spec.physics, solver.weighted).name  # auto's choice
             typer.echo(
                 f"estimated time: about {sweep.duration_words(seconds)} for {rows:,} combinations x "
-                f"{solver.n_steps:,} {solver.method} steps on this machine; Ctrl-C stops it",
+                f"{solver.n_steps:,} {method} steps on this machine; Ctrl-C stops it",
                 err=True,
             )
 

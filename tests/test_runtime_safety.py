@@ -103,7 +103,7 @@ def test_a_long_run_is_announced_before_it_starts(tmp_path: Path, monkeypatch: p
     args = ["grid", "--n", "200", "--t-end", "100000", "-q", "-o", str(tmp_path / "months.parquet")]
     lines = runner.invoke(app, args).output.splitlines()
     assert lines[0].startswith("estimated time: about ") and lines[1] == "Error: stopped by the test"
-    assert "8,000,000 combinations x 100,000,000 rk4 steps" in lines[0]
+    assert "8,000,000 combinations x 100,000,000 exact steps" in lines[0]  # --method auto's choice here
 
 
 def test_short_runs_print_no_estimate(tmp_path: Path) -> None:
