@@ -29,9 +29,9 @@ from qcar_fast.model import SETTLING_BAND, G, ParameterError
 
 CHUNK_ROWS = 1 << 16  # combinations per chunk and Parquet row group (a multiple of BLOCK)
 GRID_TABLE_MAX_ROWS = 20_000_000  # grid_table holds everything in memory; write_grid streams
-# combination-steps per kernel call and thread: about 0.05-0.2 s at this project's 5e7-2e8 a thread,
-# so that a sweep in the main thread checks for Ctrl-C/SIGTERM between calls (issue 16, item 6)
-SUB_CHUNK_STEPS = 10_000_000
+# combination-steps per kernel call and thread: about 0.2-0.7 s at this project's 6e7-2e8 a thread (fewer calls:
+# no cost measurable), the most an interrupted worker runs on; the main thread answers a signal at once
+SUB_CHUNK_STEPS = 40_000_000
 SIGNAL_POLL_S = 0.05  # [s] how often the main thread wakes while a kernel call runs in its worker
 CANCEL_WAIT_S = 0.25  # [s] how long an interrupted sweep waits for its worker's call to end
 CALIBRATION_STEPS = 4_000_000  # combination-steps a thread runs to measure this machine's rate (~50 ms)
