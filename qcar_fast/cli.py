@@ -10,6 +10,7 @@ import dataclasses
 import io
 import json
 import math
+import re
 import shlex
 import signal
 import sys
@@ -25,6 +26,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 import typer
+from typer.core import TyperGroup
 
 from qcar_fast import _entry, analysis, dataset, engine, escape, remote, store, sweep
 from qcar_fast import grid as grid_mod
@@ -65,9 +67,64 @@ OUT_RULE = (
     "(table, csv, json) is what is printed when there is no -o. CSV headers carry units, body_acc_rms [m/s^2] "
     "(dimensionless columns bare); booleans are true/false."
 )
+
+
+class _CheckedGroup(TyperGroup):
+    """The top-level group: once it has split off the command's words, ``_check_command_line``
+    looks at them before the command parses them (click itself keeps a repeated option's last
+    value and words a bad number without its unit)."""
+
+    def parse_args(self, ctx: typer.Context, args: list[str]) -> list[str]:  # type: ignore[override]
+        rest = super().parse_args(ctx, args)
+        if not ctx.resilient_parsing:  # not while the shell completes a word
+            _check_command_line(self, [*ctx._protected_args, *ctx.args])
+        return rest
+
+    def format_commands(self, ctx: typer.Context, formatter: object) -> None:  # type: ignore[override]
+        """The commands in ``COMMAND_GROUPS``' sections, each with the first sentence of its help
+        in full (click cuts it at 45 characters); a command in no group is listed under Other."""
+        names = [n for n in self.list_commands(ctx) if not getattr(self.get_command(ctx, n), "hidden", False)]
+        grouped = {title: [n for n in members if n in names] for title, members in COMMAND_GROUPS.items()}
+        grouped["Other"] = [n for n in names if not any(n in members for members in COMMAND_GROUPS.values())]
+        for title, members in grouped.items():
+            rows = []
+            for name in members:
+                command = self.get_command(ctx, name)
+                subcommands = getattr(command, "commands", {})  # plot: one row per figure
+                rows += [(f"{name} {n}", _first_sentence(c)) for n, c in subcommands.items()] or [
+                    (name, _first_sentence(command))
+                ]
+            if rows:
+                with formatter.section(title):  # type: ignore[attr-defined]
+                    formatter.write_dl(rows)  # type: ignore[attr-defined]
+
+
+# The top-level help's sections: what each command is for (a new command appears under Other).
+COMMAND_GROUPS = {
+    "Sweep": ("grid", "frequency", "simulate", "sample", "evaluate", "optimize"),
+    "Analyse": ("query", "describe", "sensitivity", "report", "explore"),
+    "Figures": ("plot",),
+    "Reproduce": ("paper", "bench"),
+}
+
+
+def _first_sentence(command: object) -> str:
+    """The first sentence of a command's help, on one line."""
+    text = " ".join(((getattr(command, "help", None) or "").strip().split("\n\n") or [""])[0].split())
+    head, dot, _ = text.partition(". ")
+    sentence = head + "." if dot else text
+    if len(sentence) > SUMMARY_CHARS and ": " in sentence:  # "A Markdown report of ...: what ..., ..."
+        sentence = sentence.partition(": ")[0] + "."
+    return sentence
+
+
+SUMMARY_CHARS = 90  # a command's line in the top-level help: longer first sentences end at their colon
+
+
 APP_HELP = "Dense parameter sweeps of the 2-DOF quarter-car suspension: roads, tire and damper laws, metrics."
 app = typer.Typer(
     name="qcar-fast",
+    cls=_CheckedGroup,
     help=APP_HELP + "\n\n" + OUT_RULE,
     no_args_is_help=True,
     add_completion=True,  # --install-completion / --show-completion for bash, zsh, fish
@@ -75,6 +132,32 @@ app = typer.Typer(
     pretty_exceptions_enable=False,
     rich_markup_mode=None,  # plain help: units like [kg] must not be read as rich markup
 )
+
+
+_quiet: list[bool] = [False]  # this command's -q/--quiet (QuietOpt's callback sets it as the line is parsed)
+
+
+def _set_quiet(value: bool) -> bool:
+    _quiet[0] = bool(value)
+    return value
+
+
+QuietOpt = Annotated[
+    bool,
+    typer.Option(
+        "-q",
+        "--quiet",
+        callback=_set_quiet,
+        help="No notes or progress (wrote ..., row counts, snapped levels); what the command prints as its result, "
+        "warnings and errors stay.",
+    ),
+]
+
+
+def _note(message: str, err: bool = False) -> None:
+    """A line that says what happened (wrote FILE, N rows, a level snapped): left out with -q."""
+    if not _quiet[0]:
+        typer.echo(message, err=err)
 
 
 def _error(message: str) -> None:
@@ -107,10 +190,57 @@ def _version(value: bool) -> None:
 def _root(
     version: Annotated[
         bool,
-        typer.Option("--version", callback=_version, is_eager=True, help="Print the version and exit."),
+        typer.Option("-V", "--version", callback=_version, is_eager=True, help="Print the version and exit."),
     ] = False,
 ) -> None:
     """Dense parameter sweeps of the 2-DOF quarter-car suspension: roads, tire and damper laws, metrics."""
+    _quiet[0] = False  # a command's own -q sets it again
+
+
+UNIT_WORDS = {"s": "seconds", "Hz": "hertz"}  # how a number option's unit is named in its refusal
+PLAIN_INT = re.compile(r"[+-]?[0-9]+")
+
+
+def _check_command_line(group: object, args: list[str]) -> None:
+    """Refuse, before the command parses its options, what click would take silently or word
+    badly: a value option given twice (click keeps the last: ``--k1 16000:24000 --k1 20000``),
+    and a number option's value that is not a plain number (``--dt 1ms``: the refusal names the
+    unit, from the option's help ``[s]``).  Each: one line, exit 2."""
+    command, rest = group, list(args)
+    while hasattr(command, "commands") and rest and not rest[0].startswith("-"):
+        command = command.commands.get(rest.pop(0))  # type: ignore[attr-defined]
+    if command is None or hasattr(command, "commands"):
+        return  # an unknown command or a group's own options: click's message
+    options = {o: p for p in getattr(command, "params", []) if p.param_type_name == "option"
+               for o in (*p.opts, *p.secondary_opts)}  # fmt: skip
+    seen: dict[str, str] = {}
+    tokens = iter(rest)
+    for token in tokens:
+        if token == "--":
+            break
+        name, eq, value = token.partition("=") if token.startswith("--") else (token, "", "")
+        if not token.startswith("--") and len(token) > 2 and token[:2] in options:  # -n3: a short option's value
+            name, eq, value = token[:2], "=", token[2:]
+        param = options.get(name)
+        if param is None or param.is_flag or param.count:
+            continue
+        if not eq:
+            value = next(tokens, None)
+            if value is None:
+                return  # click says the value is missing
+        if param.name in seen and not param.multiple:
+            _refuse_at_parse(
+                f"{name} given twice ({seen[param.name]!r}, then {value!r}): give it once; an option keeps one value"
+            )
+        seen[param.name] = value
+        kind = param.type_descriptor.annotation
+        if kind is float and not grid_mod.NUMBER.fullmatch(value.strip()):
+            unit = re.search(r"\[([^\]]+)\]\.?$", param.help or "")
+            words = f"in {UNIT_WORDS.get(unit.group(1), unit.group(1))} " if unit else ""
+            example = f" (e.g. {name} {param.default:g})" if isinstance(param.default, float) else ""
+            _refuse_at_parse(f"{name} {value!r} is not a number: give it {words}as a plain number{example}")
+        if kind is int and not PLAIN_INT.fullmatch(value.strip()):
+            _refuse_at_parse(f"{name} {value!r} is not a whole number: write it with the digits 0-9, e.g. {name} 3")
 
 
 # The integration methods the engine offers, as CLI choices (engine.METHODS is the one list).
@@ -185,7 +315,7 @@ K1Opt = Annotated[str | None, _range_option("k1")]
 K2Opt = Annotated[str | None, _range_option("k2")]
 B1Opt = Annotated[str | None, _range_option("b1")]
 B2Opt = Annotated[str | None, _range_option("b2")]
-RoadOpt = Annotated[Road, typer.Option(help="Road input: " + ", ".join(ROAD_AXES) + ".")]  # type: ignore[valid-type]
+RoadOpt = Annotated[Road, typer.Option(case_sensitive=False, help="Road input: " + ", ".join(ROAD_AXES) + ".")]  # type: ignore[valid-type]
 StepOpt = Annotated[str | None, _range_option("step_height", "Road step.")]
 BumpHOpt = Annotated[str | None, _range_option("bump_height", "Road bump.")]
 BumpLOpt = Annotated[str | None, _range_option("bump_length", "Road bump.")]
@@ -221,7 +351,10 @@ ClassOpt = Annotated[
 ]
 SeedOpt = Annotated[int | None, typer.Option(help="Seed of the ISO 8608 road's random phases [default: 0].")]
 FileOpt = Annotated[Path | None, typer.Option(help="Measured road profile, CSV of x [m], z [m]. Road profile.")]
-TireOpt = Annotated[Tire, typer.Option(help="Tire law: linear (glued, the paper's) or contact (can leave the ground).")]  # type: ignore[valid-type]
+TireOpt = Annotated[
+    Tire,
+    typer.Option(case_sensitive=False, help="Tire law: linear (glued, the paper's) or contact (can leave the ground)."),
+]  # type: ignore[valid-type]
 ReboundOpt = Annotated[str | None, _range_option("rebound_ratio")]
 GapOpt = Annotated[str | None, _range_option("stop_gap", "Needs --stop-k.", "no stop")]
 StopKOpt = Annotated[str | None, _range_option("stop_k", "Needs --stop-gap.", "no stop")]
@@ -428,7 +561,9 @@ def grid(
     dt: Annotated[float, typer.Option(help="Time step [s].")] = PAPER_DT,
     method: Annotated[
         Method,  # type: ignore[valid-type]
-        typer.Option(help="; ".join(f"{k}: {m.description}" for k, m in engine.METHODS.items()) + "."),
+        typer.Option(
+            case_sensitive=False, help="; ".join(f"{k}: {m.description}" for k, m in engine.METHODS.items()) + "."
+        ),
     ] = Method.auto,  # type: ignore[attr-defined]
     metrics: Annotated[
         str,
@@ -515,7 +650,7 @@ def grid(
         with _progress_bar(spec.size, show) as advance:
             summary = sweep.write_grid(
                 spec, path, solver, force=force, threads=threads, command=_command_line(), progress=advance,
-                study=record,
+                study=record, starting=_long_run_notice(spec, solver, threads),
             )  # fmt: skip
     _print_summary(summary)
 
@@ -542,11 +677,15 @@ def _grid_dataset(
         from qcar_fast import dask_backend
 
         runner = dask_backend.DaskPartitions(dask)
+    local = dask is None or dask.strip().startswith("local:")  # a remote cluster's speed is not known here
     _interrupted["note"] = f"the finished partitions of {path} are kept: finish with --resume"
+    if isinstance(path, str) and remote.Folder(path).in_memory:  # nothing outlives this process
+        _interrupted["note"] = dataset.resume_hint(remote.Folder(path))
     with _progress_bar(spec.size, show) as advance:
         summary = dataset.write_dataset(
             spec, path, solver, resume=resume, threads=threads, partition_rows=partition_rows,
             command=_command_line(), progress=advance, runner=runner, study=study,
+            starting=_long_run_notice(spec, solver, threads) if local else None,
         )  # fmt: skip
     _interrupted.pop("note", None)
     _print_summary(summary)
@@ -555,6 +694,26 @@ def _grid_dataset(
         f"{summary.computed} computed now ({summary.backend}), "
         f"{summary.partitions - summary.computed} done before"
     )
+
+
+def _long_run_notice(spec: grid_mod.GridSpec, solver: engine.SolverConfig, threads: int | None) -> sweep.ProgressFn:
+    """The ``starting`` callback of a sweep: once every check has passed, one line on stderr if
+    the rows to compute are estimated (``sweep.estimate_seconds``) to take longer than
+    ``sweep.LONG_RUN_S``; printed with --quiet too: it is a warning, not progress."""
+
+    def notice(rows: int) -> None:
+        if not sweep.may_take_longer(rows, solver, sweep.LONG_RUN_S, threads):
+            return  # short at any machine's speed: not worth timing the kernel
+        seconds = sweep.estimate_seconds(spec, solver, threads, rows)
+        if seconds > sweep.LONG_RUN_S:
+            method = engine.method(solver.method).resolve(spec.physics, solver.weighted).name  # auto's choice
+            typer.echo(
+                f"estimated time: about {sweep.duration_words(seconds)} for {rows:,} combinations x "
+                f"{solver.n_steps:,} {method} steps on this machine; Ctrl-C stops it",
+                err=True,
+            )
+
+    return notice
 
 
 PROGRESS_LINES = 10  # without a terminal: a plain line at every 10 % of the combinations
@@ -654,6 +813,7 @@ class Format(str, Enum):
     table = "table"
     csv = "csv"
     json = "json"
+    ndjson = "ndjson"  # one JSON object per line (JSON Lines): jq, DuckDB's read_json, pandas lines=True
 
 
 class PlotlyMode(str, Enum):  # explore --plotly (explore.PLOTLY_MODES)
@@ -743,6 +903,7 @@ def _emit(
     fmt: Format,
     table_rows: int | None = None,
     units: Mapping[str, str] | None = None,
+    plain_header: bool = False,
 ) -> None:
     """Print rows batch by batch as they come, so memory does not grow with their number: CSV
     (units in the header, true/false, NaN as empty), JSON (one list of records written
@@ -752,8 +913,10 @@ def _emit(
     try:
         if fmt is Format.json:
             _emit_json(batches, names)
+        elif fmt is Format.ndjson:
+            _emit_ndjson(batches, names)
         elif fmt is Format.csv:
-            _emit_csv(batches, names, units)
+            _emit_csv(batches, names, units, plain_header)
         else:
             _emit_table(batches, names, table_rows, units)
     except BrokenPipeError:  # the reader went away (| head): stop quietly, as Unix tools do
@@ -778,10 +941,30 @@ def _emit_json(batches: Iterable[pa.RecordBatch], names: Sequence[str]) -> None:
     typer.echo("\n]" if opened else "[]")
 
 
-def _emit_csv(batches: Iterable[pa.RecordBatch], names: Sequence[str], units: Mapping[str, str] | None = None) -> None:
+def _emit_ndjson(batches: Iterable[pa.RecordBatch], names: Sequence[str]) -> None:
+    """JSON Lines: one object per row on its own line, values as ``_json_column`` writes them."""
+    keys = [json.dumps(name) + ": " for name in names]
+    for batch in _pieces(batches):
+        columns = [_json_column(c) for c in batch.columns]
+        rows = zip(*columns, strict=True)
+        typer.echo(
+            "".join("{" + ", ".join(k + v for k, v in zip(keys, row, strict=True)) + "}\n" for row in rows), nl=False
+        )
+
+
+def _emit_csv(
+    batches: Iterable[pa.RecordBatch],
+    names: Sequence[str],
+    units: Mapping[str, str] | None = None,
+    plain_header: bool = False,
+) -> None:
     """CSV: a header of names with units (``body_acc_rms [m/s^2]``; dimensionless and unit-less
-    columns bare, ``store.csv_header``), then the rows as ``_csv_column`` writes them."""
+    columns bare, ``store.csv_header``), or of the bare names with ``plain_header`` (for csvcut
+    -c k1 and the like; ``describe --format json`` gives the units), then the rows as
+    ``_csv_column`` writes them."""
     header = [store.csv_header(n, u) for n, u in zip(names, _units(names, units), strict=True)]
+    if plain_header:
+        header = list(names)
     typer.echo(",".join(_csv_text(h) for h in header))
     for batch in _pieces(batches):
         columns = [_csv_column(c) for c in batch.columns]
@@ -812,7 +995,7 @@ def _emit_table(
             f"... and {total - len(cells):,} more rows (the table shows the first {len(cells)}; "
             "--format csv or json prints every row, --limit fewer)"
         )
-    typer.echo(f"({total} rows)", err=True)
+    _note(f"({total} rows)", err=True)
 
 
 def _chain(first: pa.RecordBatch | None, rest: Iterator[pa.RecordBatch]) -> Iterator[pa.RecordBatch]:
@@ -833,7 +1016,17 @@ FormatOpt = Annotated[
     Format | None,
     typer.Option(
         "--format",
-        help="What is printed: aligned table, CSV or JSON [default: table; with -o, the format its extension names].",
+        case_sensitive=False,
+        help="What is printed: aligned table, CSV, JSON or ndjson (one JSON object per line) [default: table; "
+        "with -o, the format its extension names].",
+    ),
+]
+PlainHeaderOpt = Annotated[
+    bool,
+    typer.Option(
+        "--plain-header",
+        help="CSV header of bare column names (k1, body_acc_rms) instead of names with units "
+        "(body_acc_rms [m/s^2]), for tools that select columns by name; describe --format json lists the units.",
     ),
 ]
 
@@ -845,7 +1038,9 @@ def _out_format(out: Path | None, fmt: Format | None, suffixes: Sequence[str], w
     if out is None:
         return fmt or Format.table
     store.check_suffix(out, suffixes, what)
-    named = {".csv": Format.csv, ".json": Format.json}.get(out.suffix.lower())
+    named = {".csv": Format.csv, ".json": Format.json, ".ndjson": Format.ndjson, ".jsonl": Format.ndjson}.get(
+        out.suffix.lower()
+    )
     if fmt is not None and fmt is not named:
         raise ParameterError(
             f"--format {fmt.value} and -o {out.name} disagree: -o writes the format its extension names "
@@ -890,10 +1085,14 @@ def query(
     out: Annotated[
         Path | None,
         typer.Option(
-            "-o", "--out", help="Write the rows here instead of printing them, as .csv or .json (by extension)."
+            "-o",
+            "--out",
+            help="Write the rows here instead of printing them, as .csv, .json or .ndjson/.jsonl (by extension).",
         ),
     ] = None,
     force: Annotated[bool, typer.Option("-f", "--force", help="Overwrite --out if it exists.")] = False,
+    plain_header: PlainHeaderOpt = False,
+    quiet: QuietOpt = False,
 ) -> None:
     """Filter, sort and select rows of a grid file.
 
@@ -909,7 +1108,7 @@ def query(
       qcar-fast query g.parquet --where "b1 >= 1400" -o rows.csv
     """
     with user_errors():
-        chosen = _out_format(out, fmt, (".csv", ".json"), "query rows")  # checked before the query runs
+        chosen = _out_format(out, fmt, (".csv", ".json", ".ndjson", ".jsonl"), "query rows")  # before the query
         if out is not None:
             store.check_writable(out, force)
         with analysis.query_batches(file, where, _split(columns), sort, desc, limit, best, maximize) as result:
@@ -919,11 +1118,11 @@ def query(
                 raise ParameterError(f"no row satisfies --where {where!r}")
             units = _file_units(file)
             if out is None:
-                _emit(_chain(first, batches), result.schema.names, chosen, TABLE_ROWS, units)
+                _emit(_chain(first, batches), result.schema.names, chosen, TABLE_ROWS, units, plain_header)
                 return
             with store.atomic_path(out, force) as tmp, open(tmp, "w") as handle, redirect_stdout(handle):
-                _emit(_chain(first, batches), result.schema.names, chosen, TABLE_ROWS, units)
-    typer.echo(f"wrote {out}", err=True)
+                _emit(_chain(first, batches), result.schema.names, chosen, TABLE_ROWS, units, plain_header)
+    _note(f"wrote {out}", err=True)
 
 
 @app.command()
@@ -950,6 +1149,8 @@ def sensitivity(
         str, typer.Option(help="anova (exact, grid files), sobol (SALib, evaluated Saltelli designs) or auto.")
     ] = "auto",
     second_order: Annotated[bool, typer.Option(help="--method sobol: second-order indices too.")] = False,
+    plain_header: PlainHeaderOpt = False,
+    quiet: QuietOpt = False,
 ) -> None:
     """How much each swept parameter matters, per metric.
 
@@ -975,15 +1176,15 @@ def sensitivity(
         if table is None:
             table = analysis.main_effect_curves(file, chosen) if curves else analysis.sensitivity(file, chosen)
         if out is None:
-            _emit(table.to_batches(), table.column_names, fmt_out)
+            _emit(table.to_batches(), table.column_names, fmt_out, plain_header=plain_header)
             return
         with store.atomic_path(out, force) as tmp:
             if fmt_out is None:  # .parquet
                 pq.write_table(table, tmp)
             else:
                 with open(tmp, "w") as handle, redirect_stdout(handle):
-                    _emit(table.to_batches(), table.column_names, fmt_out)
-    typer.echo(f"wrote {out}", err=True)
+                    _emit(table.to_batches(), table.column_names, fmt_out, plain_header=plain_header)
+    _note(f"wrote {out}", err=True)
 
 
 plot_app = typer.Typer(
@@ -1029,7 +1230,7 @@ def _check_figure(out: Path, force: bool) -> None:
 
 def _finish_plot(fig: object, out: Path, force: bool) -> None:
     _plots().save(fig, out, force)
-    typer.echo(f"wrote {out}")
+    _note(f"wrote {out}")
 
 
 @plot_app.command("surface")
@@ -1043,6 +1244,7 @@ def plot_surface(
     ] = None,
     out: OutFig = None,
     force: ForceOpt = False,
+    quiet: QuietOpt = False,
 ) -> None:
     """Heat map and contours of a metric over two swept parameters, the others held fixed.
 
@@ -1078,7 +1280,7 @@ def plot_surface(
         fig = plots.surface(analysis.load_slice(file, x, y, [z, *lift], chosen), x, y, z, chosen, requested=wanted)
         _finish_plot(fig, path, force)
         if note:
-            typer.echo(note)
+            _note(note)
 
 
 @plot_app.command("effects")
@@ -1090,6 +1292,7 @@ def plot_effects(
     ] = None,
     out: OutFig = None,
     force: ForceOpt = False,
+    quiet: QuietOpt = False,
 ) -> None:
     """Main-effect curves: the mean of each metric at each level of each swept parameter.
 
@@ -1114,6 +1317,11 @@ def _conflict_inputs(
 ) -> tuple[str, str, dict[str, float], Path]:
     """plot pareto's and plot carpet's inputs checked before any work: the two metrics of the
     file, the carpet's two parameters, --at, the figure and --data names; (a, b, at, figure)."""
+    if x == y:
+        raise ParameterError(
+            f"--x and --y are both {x!r}: comfort against road holding needs two different metrics, "
+            f"e.g. --x {analysis.PARETO_X} --y tire_defl_rms"
+        )
     analysis.require_metric(x, "--x", file)
     analysis.require_metric(y, "--y", file)
     a, b = _carpet_lines(lines)
@@ -1154,6 +1362,7 @@ def plot_pareto(
     out: OutFig = None,
     force: ForceOpt = False,
     data: DataOpt = None,
+    quiet: QuietOpt = False,
 ) -> None:
     """Comfort vs road holding for every combination (the paper's Figure 1 from data): a carpet
     of lines of constant k1 and constant b1 (the other swept parameters at their centre level,
@@ -1236,7 +1445,7 @@ def plot_pareto(
         if table is not None:
             _write_data(table, data, force)
         per_level = f", one front per level of {', '.join(operating)}" if fronts else ""
-        typer.echo(f"Pareto front: {on_front} of {among:,} combinations{per_level}")
+        _note(f"Pareto front: {on_front} of {among:,} combinations{per_level}")
         if carpet is not None:
             _echo_snapped(wanted, carpet.held)
 
@@ -1260,6 +1469,7 @@ def plot_carpet(
     out: OutFig = None,
     force: ForceOpt = False,
     data: DataOpt = None,
+    quiet: QuietOpt = False,
 ) -> None:
     """The conflict diagram as engineers draw it: comfort against road holding over two swept
     parameters, lines of constant k1 and of constant b1 through the points, each labelled with
@@ -1299,7 +1509,7 @@ def plot_carpet(
         _finish_plot(fig, path, force)
         if data is not None:
             _write_data(analysis.conflict_table(points, rows, front[present]), data, force)
-        typer.echo(f"Pareto front of the slice: {int(front.sum())} of {len(rows):,} points")
+        _note(f"Pareto front of the slice: {int(front.sum())} of {len(rows):,} points")
         _echo_snapped(wanted, carpet.held)
 
 
@@ -1328,13 +1538,13 @@ def _write_data(table: pa.Table, path: Path, force: bool) -> None:
             units = {f.name: (f.metadata or {}).get(b"unit", b"").decode() for f in table.schema}
             with open(tmp, "w") as handle, redirect_stdout(handle):
                 _emit_csv(table.to_batches(), table.column_names, units)
-    typer.echo(f"wrote {path}")
+    _note(f"wrote {path}")
 
 
 def _echo_snapped(wanted: dict[str, float], held: dict[str, float]) -> None:
     moved = [f"{p}={wanted[p]:g} -> {held[p]:g}" for p in wanted if wanted[p] != held[p]]
     if moved:
-        typer.echo("nearest grid level used: " + ", ".join(moved))
+        _note("nearest grid level used: " + ", ".join(moved))
 
 
 TRANSMISSIBILITY_MAX_CURVES = 16  # combinations plot transmissibility overlays at most
@@ -1353,6 +1563,7 @@ def plot_transmissibility(
     f_max: Annotated[float, typer.Option(help="Highest frequency [Hz].")] = 100.0,
     out: OutFig = None,
     force: ForceOpt = False,
+    quiet: QuietOpt = False,
 ) -> None:
     """Bode magnitudes of body acceleration, suspension travel and tire load per road
     displacement (linear model) for a few combinations overlaid, with the ISO 2631-1 Wk
@@ -1377,6 +1588,7 @@ def plot_transmissibility(
         middle = {p: repr(PAPER_MIDDLE[p]) for p in VEHICLE_AXES}
         texts = {p: v if v is not None else middle[p] for p, v in given.items()}
         spec = grid_mod.GridSpec.from_strings(texts, n, engine.Physics())
+        freq_mod.check_damping(spec)  # what frequency refuses is refused here too
         if spec.size > TRANSMISSIBILITY_MAX_CURVES:
             raise ParameterError(
                 f"{spec.size} combinations: plot transmissibility overlays at most {TRANSMISSIBILITY_MAX_CURVES}"
@@ -1438,6 +1650,7 @@ def simulate(
     ] = None,
     plot: Annotated[Path | None, typer.Option(help="Figure of the histories (.png, .svg, .pdf).")] = None,
     force: Annotated[bool, typer.Option("-f", "--force", help="Overwrite --out and --plot if they exist.")] = False,
+    quiet: QuietOpt = False,
 ) -> None:
     """Full time histories of one or a few combinations, overlaid (the paper's Figures 6-11).
 
@@ -1472,7 +1685,7 @@ def simulate(
         t, runs = sim.simulate(spec, solver)
         if out is not None:
             sim.write_histories(sim.histories_table(t, runs, spec, solver, _command_line()), out, force)
-            typer.echo(f"wrote {out} ({len(runs)} runs x {len(t)} samples)")
+            _note(f"wrote {out} ({len(runs)} runs x {len(t)} samples)")
         if plot is not None:
             swept = spec.swept
             labels = [", ".join(f"{p} = {r[p]:g} {analysis.unit(p)}" for p in swept) or "run" for r in runs]
@@ -1491,6 +1704,7 @@ def paper(
         "paper_out"
     ),
     force: Annotated[bool, typer.Option("-f", "--force", help="Replace the folder if it exists.")] = False,
+    quiet: QuietOpt = False,
 ) -> None:
     """Reproduce the seed study in one command: the 27-case grid, time-history figures for the
     three values of each parameter, the metrics table, sensitivity indices and a Markdown report.
@@ -1506,7 +1720,7 @@ def paper(
     with user_errors():
         files = make_paper(out, force)
     for f in files:
-        typer.echo(f"wrote {f}")
+        _note(f"wrote {f}")
 
 
 @app.command()
@@ -1522,6 +1736,7 @@ def bench(
         bool,
         typer.Option(help="Exit 1 if engine-rk4 is below 5x numba-naive (median over the run's processes; CI)."),
     ] = False,
+    quiet: QuietOpt = False,
 ) -> None:
     """Benchmark the engine beside scipy, numpy and a naive numba kernel on this machine.
 
@@ -1546,13 +1761,13 @@ def bench(
             store.check_suffix(out, (".json",), "bench records")
         if json_path is not None:
             store.check_writable(json_path, force)
-        result = bench_mod.run_suite(quick, progress=lambda what: typer.echo(f"  {what}", err=True))
+        result = bench_mod.run_suite(quick, progress=lambda what: _note(f"  {what}", err=True))
         if json_path is not None:
             with store.atomic_path(json_path, force) as tmp:
                 tmp.write_text(json.dumps(bench_mod.to_records(result), indent=1) + "\n")
     typer.echo(bench_mod.format_table(result))
     if json_path is not None:
-        typer.echo(f"wrote {json_path}")
+        _note(f"wrote {json_path}")
     failure = bench_mod.ratio_failure(result)
     if check and failure:
         typer.echo(f"FAIL: {failure}", err=True)
@@ -1588,7 +1803,20 @@ def _describe_study(file: Path, study: object) -> None:
 
 
 @app.command()
-def describe(file: FileArg) -> None:
+def describe(
+    file: FileArg,
+    fmt: Annotated[
+        Format,
+        typer.Option(
+            "--format",
+            case_sensitive=False,
+            help="table: the text for people; json: one object (rows, kind, version, command, solver, road, laws, "
+            "axes with units and levels, lift-off, columns with units and descriptions, study), for jq and scripts; "
+            "ndjson: that object on one line; csv: the columns, their units and descriptions.",
+        ),
+    ] = Format.table,
+    quiet: QuietOpt = False,
+) -> None:
     """What a grid file holds (or a frequency file, or simulate's histories): its columns with
     units, the swept axes and their levels, the solver, road and laws, the version and command
     that wrote it, its rows, and lift-off.
@@ -1597,6 +1825,7 @@ def describe(file: FileArg) -> None:
 
     
       qcar-fast describe qcar_grid_n100.parquet
+      qcar-fast describe g.parquet --format json | jq '.columns[] | [.name, .unit]'
       qcar-fast simulate -o h.parquet && qcar-fast describe h.parquet
     """
     with user_errors():
@@ -1609,6 +1838,15 @@ def describe(file: FileArg) -> None:
         for batch in store.iter_batches(file, [flag]) if flag else ():
             lifts += int(np.count_nonzero(batch.column(0).to_numpy(zero_copy_only=False)))
     axes = run["axes"]
+    if fmt is not Format.table:
+        doc = _description(file, run, schema, rows, flag, lifts)
+        if fmt is Format.csv:  # a file's text through the CSV sink's escaping (_csv_column)
+            names = ["name", "unit", "description"]
+            table = pa.table({n: [c[n] for c in doc["columns"]] for n in names})  # type: ignore[index]
+            _emit(table.to_batches(), names, fmt, plain_header=True)
+        else:
+            typer.echo(json.dumps(doc, indent=1 if fmt is Format.json else None, ensure_ascii=True))
+        return
     kind = f" ({run['kind']})" if isinstance(run.get("kind"), str) else ""  # frequency, histories (simulate)
     _say(f"{file}: {rows:,} rows{kind}, written by qcar-fast {run.get('version', '?')}")
     _say(f"command: {run.get('command') or '(library call)'}")
@@ -1642,6 +1880,46 @@ def describe(file: FileArg) -> None:
     _describe_study(file, run.get("study"))
 
 
+def _description(
+    file: Path, run: Mapping, schema: pa.Schema, rows: int, flag: str | None, lifts: int
+) -> dict[str, object]:
+    """``describe --format json``: what the text lists, as one JSON object (ASCII; a file's
+    strings escaped by json.dumps, so no control character reaches the terminal)."""
+    from qcar_fast import summary
+
+    def text(meta: Mapping[bytes, bytes], key: bytes) -> str:
+        return meta.get(key, b"").decode("utf-8", "replace")
+
+    axes = run["axes"]
+    study = run.get("study")
+    return {
+        "file": str(file),
+        "rows": rows,
+        "kind": run.get("kind") if isinstance(run.get("kind"), str) else "grid",
+        "version": run.get("version"),
+        "command": run.get("command"),
+        "solver": run.get("solver"),
+        "road": {"words": summary.road_words(run), **(run.get("road") if isinstance(run.get("road"), dict) else {})},
+        "laws": run.get("laws", {"tire": "linear", "damper": "symmetric", "bump_stop": "none"}),
+        "axes": {
+            name: {"unit": analysis.unit(name), "swept": len(axes[name]) > 1, "levels": list(axes[name])}
+            for name in store.axis_order(run)
+        },
+        "lift_off": {"column": flag, "rows": lifts if flag else None, "words": summary.gaussian_lift_off(file)}
+        if not flag
+        else {"column": flag, "rows": lifts},
+        "columns": [
+            {
+                "name": f.name,
+                "unit": text(f.metadata or {}, b"unit"),
+                "description": text(f.metadata or {}, b"description"),
+            }
+            for f in schema
+        ],
+        "study": study.get("toml") if isinstance(study, dict) and isinstance(study.get("toml"), str) else None,
+    }
+
+
 @app.command()
 def frequency(
     ctx: typer.Context,
@@ -1654,7 +1932,10 @@ def frequency(
     b2: B2Opt = None,
     road: Annotated[
         Road,  # type: ignore[valid-type]
-        typer.Option(help="Road: iso8608 (default) adds the stationary RMS columns; any other, modes and peaks only."),
+        typer.Option(
+            case_sensitive=False,
+            help="Road: iso8608 (default) adds the stationary RMS columns; any other, modes and peaks only.",
+        ),
     ] = Road.iso8608,  # type: ignore[attr-defined]
     step_height: StepOpt = None,
     bump_height: BumpHOpt = None,
@@ -1748,6 +2029,7 @@ def explore(
             "(a small page that needs the network when opened).",
         ),
     ] = PlotlyMode.inline,
+    quiet: QuietOpt = False,
 ) -> None:
     """An interactive explorer of a grid file in one HTML page (self-contained by default).
 
@@ -1771,7 +2053,7 @@ def explore(
         summary = explore_mod.write_explorer(file, out, max_points, force, plotly.value)
     kept = ", ".join(f"{p} {k} of {n}" for p, (k, n) in summary.kept.items())
     size = f"{summary.page_bytes / 1e6:.1f} MB" if summary.page_bytes >= 1e6 else f"{summary.page_bytes / 1e3:.0f} kB"
-    typer.echo(f"wrote {summary.path} ({size}; levels kept: {kept})")
+    _note(f"wrote {summary.path} ({size}; levels kept: {kept})")
 
 
 @app.command()
@@ -1784,6 +2066,7 @@ def report(
     force: Annotated[
         bool, typer.Option("-f", "--force", help="Replace the folder if an earlier report wrote it.")
     ] = False,
+    quiet: QuietOpt = False,
 ) -> None:
     """A Markdown report of a grid file or dataset: what was swept (with units), the row count,
     whether and where the wheel lifts off, the best combination for the main metrics, the
@@ -1802,7 +2085,7 @@ def report(
 
     with user_errors():
         folder = summary.make_report(file, out, force)
-    typer.echo(f"wrote {folder / summary.REPORT_NAME}")
+    _note(f"wrote {folder / summary.REPORT_NAME}")
 
 
 if __name__ != "__main__":  # python -m qcar_fast.cli: registered on the imported module, run below
@@ -1845,7 +2128,9 @@ def main(argv: Sequence[str] | None = None) -> int:
 def run() -> None:
     """The ``qcar-fast`` console script (``_entry.run`` is the installed one: it sets the signal
     handlers before this module's imports)."""
-    sys.exit(main())
+    code = main()
+    _entry.exit_now_if_a_kernel_runs(code)
+    sys.exit(code)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -206,7 +206,7 @@ def one_line_error(args: list[str], words: str) -> None:
         (["query", "{text}"], "not a Parquet file"),
         (["query", "{foreign}"], "not a qcar-fast file"),
         (["query", "{grid}", "--columns", "k1,zz"], "unknown column 'zz'"),
-        (["query", "{grid}", "--where", "k1 >"], "Parser Error"),
+        (["query", "{grid}", "--where", "k1 >"], "cannot read it (syntax error"),
         (["query", "{grid}", "--where", "bogus < 1"], 'column "bogus" not found'),
         (["query", "{grid}", "--best", "body_acc_rms", "--where", "k1 < 0"], "no row satisfies"),
         (["sensitivity", "{grid}", "--metrics", "k1"], "'k1' is not a metric"),
@@ -334,7 +334,7 @@ def test_query_out_writes_the_rows_to_a_file(grid_file: Path, tmp_path: Path) ->
     for bad, words in (
         (["--format", "table", "-o", str(tmp_path / "t.csv")], "--format table and -o t.csv disagree"),
         (["--format", "json", "-o", str(tmp_path / "t.csv")], "--format json and -o t.csv disagree"),
-        (["-o", str(tmp_path / "t.txt")], "query rows are written as .csv or .json"),
+        (["-o", str(tmp_path / "t.txt")], "query rows are written as .csv, .json, .ndjson or .jsonl"),
     ):
         r = runner.invoke(app, ["query", str(grid_file), *bad])
         assert r.exit_code == 2 and words in r.output, r.output
