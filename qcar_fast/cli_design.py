@@ -154,7 +154,9 @@ def evaluate(
     stop_k: StopKOpt = None,
     t_end: TEndOpt = PAPER_T_END,
     dt: DtOpt = PAPER_DT,
-    method: Annotated[str, typer.Option(help="Integration method (as grid --method).")] = "rk4",
+    method: Annotated[
+        str, typer.Option(help="Integration method (as grid --method; auto by default, as grid).")
+    ] = "auto",
     metrics: MetricsOpt = "basic",
     out: Annotated[Path, typer.Option("-o", "--out", help="Parquet file to write.")] = Path("evaluated.parquet"),
     force: ForceOpt = False,
@@ -342,7 +344,9 @@ def optimize(
     stop_k: StopKOpt = None,
     t_end: TEndOpt = PAPER_T_END,
     dt: DtOpt = PAPER_DT,
-    method: Annotated[str, typer.Option(help="Integration method (as grid --method).")] = "rk4",
+    method: Annotated[
+        str, typer.Option(help="Integration method (as grid --method; auto by default, as grid).")
+    ] = "auto",
     metrics: MetricsOpt = "basic",
     out: Annotated[Path, typer.Option("-o", "--out", help="Parquet file of the designs found.")] = Path(
         "designs.parquet"

@@ -389,9 +389,11 @@ def run_description(
     }
     if setting.domain == "time":
         s = setting.solver
-        m = engine.method(s.method)
-        run["solver"] = {"method": s.method, "dt_s": s.dt, "t_end_s": s.t_end, "n_steps": s.n_steps,
+        m = engine.method(s.method).resolve(setting.physics, s.weighted)  # the method that runs (auto chooses)
+        run["solver"] = {"method": m.name, "dt_s": s.dt, "t_end_s": s.t_end, "n_steps": s.n_steps,
                          "precision": np.dtype(m.dtype).name, "method_description": m.description}  # fmt: skip
+        if s.method != m.name:
+            run["solver"]["method_requested"] = s.method
     else:
         run["method"] = "closed form, linear model (as qcar-fast frequency)"
     run |= dict(extra or {})
