@@ -63,6 +63,7 @@ print(json.dumps(out))
 """
 
 
+@pytest.mark.slow
 def test_block_rows_are_64_byte_aligned_in_fresh_processes(tmp_path: Path) -> None:
     # the probe is compiled once into a private cache, then loaded by the other processes
     (tmp_path / "align_probe.py").write_text(PROBE)
@@ -180,6 +181,7 @@ def _cpu_features() -> set[str]:
     return set((numba.config.CPU_FEATURES or llvm.get_host_cpu_features().flatten()).split(","))
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(
     not {"+avx2", "+fma"} <= _cpu_features(),
     reason="needs a CPU with AVX2 and FMA: the check looks for packed FMAs on ymm/zmm registers",
@@ -236,6 +238,7 @@ def test_lane_loop_call_check_sees_a_call() -> None:
     assert lane_loop_calls(ir) == ["_ZN9qcar_fast7kernels3cpu6recordB2v1"]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("kernel", "flags", "dtype"), CASES, ids=IDS)
 def test_lane_loops_call_no_function(kernel: str, flags: tuple[bool, ...] | None, dtype: type) -> None:
     # Every helper of the time loop is inlined (lane_slopes and record are forceinline): the

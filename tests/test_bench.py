@@ -30,6 +30,7 @@ def test_peers_compute_the_engines_metrics(name: str) -> None:
     np.testing.assert_array_equal(got["lifts_off"], want["lifts_off"])
 
 
+@pytest.mark.slow
 def test_measure_all_records(monkeypatch: pytest.MonkeyPatch) -> None:
     # Two stand-in methods with known costs: each sleeps a known time, one is off the exact
     # metrics by a known factor, the other holds a known amount of memory.  The records must
@@ -57,8 +58,10 @@ def test_measure_all_records(monkeypatch: pytest.MonkeyPatch) -> None:
     a, b = records
     assert (a.method, a.n, a.n_steps, a.note, b.method, b.n, b.note) == ("a", 64, 300, "A", "b", 40, "B")
     for r, sleep_s in ((a, 0.05), (b, 0.1)):
-        assert sleep_s <= r.run_s < sleep_s + 0.5  # the best of two sleeps, plus the exact kernel's time
-        assert r.n * 300 / (sleep_s + 0.5) < r.combination_steps_per_s <= r.n * 300 / sleep_s
+        # the best of two sleeps, plus the exact kernel's time: at least the sleep (an upper bound
+        # would be a timing assert that a loaded machine can fail; timings belong to the benchmark)
+        assert sleep_s <= r.run_s
+        assert r.combination_steps_per_s == pytest.approx(r.n * 300 / r.run_s, rel=1e-12)
         assert r.compile_s >= FIRST_CALL_S
     assert a.max_rel_error == pytest.approx(1e-3, rel=1e-6)  # against the independent exact reference
     assert b.max_rel_error < 1e-10
@@ -174,6 +177,7 @@ def test_spread_summary_and_ratio_check() -> None:
     assert failure is not None and "12.0x" in failure and "12.5x" in failure and "\n" not in failure
 
 
+@pytest.mark.slow
 def test_bench_cli_writes_json(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     # a miniature suite through the real command, so its output path and format are covered
     small = {name: (fn, note, 4, 4) for name, (fn, note, _, _) in bench.METHODS.items()}

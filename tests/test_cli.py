@@ -139,6 +139,7 @@ def test_version() -> None:
     assert result.exit_code == 0 and result.output.startswith("qcar-fast ")
 
 
+@pytest.mark.slow
 def test_every_command_has_help() -> None:
     import typer.main
 
@@ -153,6 +154,7 @@ def test_every_command_has_help() -> None:
                 assert getattr(param, "help", None), f"{name} --{param.name} has no help"
 
 
+@pytest.mark.slow
 def test_ctrl_c_leaves_no_file_and_says_so(tmp_path: Path) -> None:
     # a real SIGINT to a real process, mid-run
     import os
@@ -180,6 +182,7 @@ def test_ctrl_c_leaves_no_file_and_says_so(tmp_path: Path) -> None:
     assert list(tmp_path.iterdir()) == []
 
 
+@pytest.mark.slow
 def test_short_help_and_completion() -> None:
     import typer.main
 
@@ -217,6 +220,7 @@ def test_describe_tells_what_a_file_holds(tmp_path: Path) -> None:
     assert bad.exit_code == 2 and len(bad.output.strip().splitlines()) == 1
 
 
+@pytest.mark.slow
 def test_grid_imports_no_analysis_or_plotting_package(tmp_path: Path) -> None:
     # grid's start-up is part of every sweep: it needs numba, numpy, pyarrow and typer only
     import json

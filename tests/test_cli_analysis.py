@@ -131,6 +131,7 @@ def test_sensitivity_out_is_refused_before_any_work(grid_file: Path, tmp_path: P
     assert result.exit_code == 2 and "s.txt" in result.output and not (tmp_path / "s.txt").exists()
 
 
+@pytest.mark.slow
 def test_plot_commands(grid_file: Path, tmp_path: Path) -> None:
     text = ok(
         [
@@ -157,6 +158,7 @@ def test_plot_commands(grid_file: Path, tmp_path: Path) -> None:
         assert (tmp_path / name).stat().st_size > 1000
 
 
+@pytest.mark.slow
 def test_simulate_writes_histories(tmp_path: Path) -> None:
     out = tmp_path / "h.csv"
     ok(["simulate", "--k1", "16000,24000", "--t-end", "0.5", "--out", str(out), "--plot", str(tmp_path / "h.png")])
@@ -169,6 +171,7 @@ def test_simulate_writes_histories(tmp_path: Path) -> None:
     assert pd.read_parquet(pq_out).run.nunique() == 1
 
 
+@pytest.mark.slow
 def test_paper_command(tmp_path: Path) -> None:
     out = tmp_path / "paper"
     ok(["paper", "--out", str(out)])
@@ -258,6 +261,7 @@ def test_plot_surface_refuses_at_values(grid_file: Path, tmp_path: Path, at: str
     assert not out.exists()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("at", "level", "note"), [("mu=35", 35, False), ("mu=45", 45, False), ("mu=36", 35, True)])
 def test_plot_surface_snaps_inside_the_range(grid_file: Path, tmp_path: Path, at: str, level: int, note: bool) -> None:
     text = ok(["plot", "surface", str(grid_file), "--at", at, "--out", str(tmp_path / "s.png")])
@@ -304,6 +308,7 @@ def test_emit_prints_each_batch_before_reading_the_next(capsys: pytest.CaptureFi
     capsys.readouterr()
 
 
+@pytest.mark.slow
 def test_query_to_a_closed_pipe_stops_quietly(tmp_path: Path) -> None:
     import subprocess
     import sys

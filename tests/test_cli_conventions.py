@@ -90,6 +90,7 @@ def options(command: object) -> dict[str, list[str]]:
 # --- -h and short flags -----------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_dash_h_on_every_command_and_subcommand() -> None:
     found = commands()
     assert {"grid", "query", "sensitivity", "simulate", "bench", "describe"} <= {" ".join(w) for w, _ in found}
@@ -391,6 +392,7 @@ def example_lines(text: str) -> list[str]:
     return [line.strip() for line in lines[start + 1 :] if line.strip().startswith("qcar-fast ")]
 
 
+@pytest.mark.slow
 def test_every_command_help_has_two_or_three_examples() -> None:
     leaves = [(w, c) for w, c in commands() if not hasattr(c, "commands")]
     assert len(leaves) >= 14
@@ -520,6 +522,7 @@ def figure_texts(monkeypatch: pytest.MonkeyPatch, args: list[str]) -> str:
     return "\n".join(t.get_text() for t in figures[0].findobj(Text))
 
 
+@pytest.mark.slow
 def test_one_default_level_everywhere(
     level_file: tuple[Path, int], monkeypatch: pytest.MonkeyPatch, tmp_path: Path
 ) -> None:

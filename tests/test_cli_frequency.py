@@ -63,6 +63,7 @@ def test_frequency_refusals_are_one_line(tmp_path: Path, args: list[str], words:
     assert not out.exists() and list(tmp_path.iterdir()) == []
 
 
+@pytest.mark.slow
 def test_plot_transmissibility(tmp_path: Path) -> None:
     out = tmp_path / "bode.png"
     result = runner.invoke(app, ["plot", "transmissibility", "--b1", "1000,1800", "--mu", "35,45", "--out", str(out)])

@@ -101,6 +101,7 @@ def test_inapplicable_or_bad_options_are_one_line(tmp_path: Path, args: list[str
     assert not (tmp_path / "x.parquet").exists()
 
 
+@pytest.mark.slow
 def test_simulate_every_road_with_the_airborne_column(tmp_path: Path) -> None:
     out = tmp_path / "h.csv"
     fig = tmp_path / "h.png"

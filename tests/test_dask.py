@@ -55,6 +55,7 @@ def local(tmp_path_factory: pytest.TempPathFactory) -> dict[str, bytes]:
     return _bytes(folder)
 
 
+@pytest.mark.slow
 def test_dask_writes_the_bytes_of_a_local_run(client, local: dict[str, bytes], tmp_path: Path) -> None:
     backend = dask_backend.DaskPartitions(client=client, task_threads=1)
     summary = _write(tmp_path / "d", backend)
@@ -95,6 +96,7 @@ def test_a_killed_worker_changes_nothing(client, local: dict[str, bytes], tmp_pa
     assert not [p for p in folder.iterdir() if store.TEMP_TAG in p.name]
 
 
+@pytest.mark.slow
 def test_cli_dask_local_cluster(tmp_path: Path) -> None:
     runner = CliRunner()
     common = ["grid", "--n", "4", "--t-end", "0.1", "--partition-rows", "65536"]
@@ -125,6 +127,7 @@ def test_bad_addresses(address: str, words: str) -> None:
         dask_backend.DaskPartitions(address)
 
 
+@pytest.mark.slow
 def test_no_scheduler_answering_leaves_no_dataset_behind(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     # the folder and manifest made before connecting are removed again: the same command can be rerun as is
     monkeypatch.setattr(dask_backend.DaskPartitions, "connect_timeout", "1s")
@@ -144,6 +147,7 @@ def _kernel_loads() -> tuple[int, int]:
     return sum(kernel.stats.cache_hits.values()) + sum(kernel.stats.cache_misses.values()), len(kernel.signatures)
 
 
+@pytest.mark.slow
 def test_each_worker_loads_the_kernel_once_not_once_per_task(client, tmp_path: Path) -> None:
     backend = dask_backend.DaskPartitions(client=client, task_threads=1)
     _write(tmp_path / "a", backend)
@@ -152,6 +156,7 @@ def test_each_worker_loads_the_kernel_once_not_once_per_task(client, tmp_path: P
     assert len(loads) == 2 and all(v == (1, 1) for v in loads.values()), loads
 
 
+@pytest.mark.slow
 def test_sigterm_of_a_dask_client_leaves_a_dataset_that_resume_completes(tmp_path: Path) -> None:
     import subprocess
     import sys

@@ -166,6 +166,7 @@ dataset.write_dataset(spec, sys.argv[1], SolverConfig(t_end=5.0), chunk_rows=64,
 """
 
 
+@pytest.mark.slow
 def test_resume_after_sigkill_is_byte_identical(tmp_path: Path) -> None:
     """SIGKILL the writing process at random points; --resume completes to the same bytes."""
     script = tmp_path / "child.py"
@@ -231,6 +232,7 @@ def test_cli_dask_without_dask_says_how_to_install(tmp_path: Path, monkeypatch: 
     )
 
 
+@pytest.mark.slow
 def test_reading_commands_take_a_dataset(folder: Path, single: Path, tmp_path: Path) -> None:
     where = "k1 > 18000 and body_acc_rms < 3"
     for best in (None, "body_acc_rms"):
@@ -256,6 +258,7 @@ def test_reading_commands_take_a_dataset(folder: Path, single: Path, tmp_path: P
         assert fig.stat().st_size > 1000
 
 
+@pytest.mark.slow
 def test_cli_sigterm_keeps_finished_partitions_and_resume_completes(tmp_path: Path) -> None:
     out = tmp_path / "ds"
     args = [sys.executable, "-m", "qcar_fast._entry", "grid", "--n", "48", "--t-end", "0.3"]

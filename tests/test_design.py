@@ -229,6 +229,7 @@ def _closed_form(x: np.ndarray) -> dict[str, np.ndarray]:
     return frequency.columns(params, random_road=True)
 
 
+@pytest.mark.slow
 @requires_design
 def test_single_objective_optimum_matches_scipy_multistart_on_the_closed_form() -> None:
     from scipy.optimize import minimize

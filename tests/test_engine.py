@@ -151,6 +151,7 @@ def test_pothole_lift_off_threshold_speed() -> None:
     assert airborne(1.01 * v_star) > 0.0
 
 
+@pytest.mark.slow
 def test_iso8608_and_profile_roads_against_the_reference(tmp_path: Path) -> None:
     iso = road.Iso8608Road.from_class("C", speed=20.0, seed=3)
     got = _engine(MIDDLE, iso, 3.0)

@@ -190,6 +190,7 @@ def test_flag_boundary_where_the_ratio_is_absent_or_clamped(tmp_path: Path, case
     np.testing.assert_array_equal(np.frombuffer(base64.b64decode(data["boundary"]["data"]), np.uint8), s.flag.ravel())
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     ("shape", "kept"),
     [((100, 100, 100), (25, 25, 25)), ((10,) * 6, None)],

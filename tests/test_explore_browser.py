@@ -137,6 +137,7 @@ def expected(d, lookup, metric: str) -> np.ndarray:
     return out.astype(np.float32).astype(np.float64)
 
 
+@pytest.mark.slow
 def test_loads_without_console_errors_and_renders(driver) -> None:
     severe = [e for e in driver.get_log("browser") if e["level"] == "SEVERE"]
     assert severe == []
@@ -271,6 +272,7 @@ def log_page(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return out
 
 
+@pytest.mark.slow
 def test_log_spaced_levels_on_a_log_axis(driver, log_page: Path) -> None:
     driver.get(log_page.as_uri())
     wait_renders(driver, 1)

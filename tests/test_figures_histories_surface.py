@@ -112,6 +112,7 @@ def _contrast_on_white(colour) -> float:
     return 1.05 / (0.2126 * c[0] + 0.7152 * c[1] + 0.0722 * c[2] + 0.05)
 
 
+@pytest.mark.slow
 def test_histories_every_run_visible_labels_readable_and_the_wheel_plotted(step_runs) -> None:
     """Three runs of one parameter: each line at least 3:1 on white (the third was pale green);
     y labels at 9 pt inside the figure and apart; the wheel displacement x2 has its panel in both
@@ -318,6 +319,7 @@ def test_notes_do_not_overprint_labels(crossing: Path) -> None:
     plt.close(fig)
 
 
+@pytest.mark.slow
 def test_plot_surface_command_reads_the_ratio_and_defaults_to_a_level(
     crossing: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
@@ -351,6 +353,7 @@ def paper(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return out
 
 
+@pytest.mark.slow
 def test_report_embeds_every_figure_it_writes(paper: Path) -> None:
     text = (paper / "report.md").read_text()
     links = re.findall(r"!\[[^\]]+\]\(([^)]+)\)", text)
@@ -437,6 +440,7 @@ def test_number_is_g_without_exponent(value: float) -> None:
     assert float(text) == pytest.approx(want, rel=1e-12, abs=0)
 
 
+@pytest.mark.slow
 def test_simulate_plot_command_names_the_tire(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     seen = []
     real = plots.save

@@ -228,6 +228,7 @@ def test_refuses_nonlinear_laws():
             frequency.frequency_table(spec)
 
 
+@pytest.mark.slow
 def test_time_domain_engine_agrees_on_a_class_c_road():
     # ISO 8608 class C at 20 m/s, 200 s, dt = 1 ms, b2 = 0: the engine's RMS within 3 % of the closed form,
     # the weighted ones (a_w through the kernel's own Wk biquads, the travel) from the same run
@@ -281,6 +282,7 @@ def test_step_road_file_has_modes_only(tmp_path):
     assert "body_freq" in names and "body_acc_rms" not in names
 
 
+@pytest.mark.slow
 def test_gaussian_lift_off_against_the_time_domain():
     # class E at 20 m/s: the linear tire's simulated share of time with F <= 0 is the Gaussian
     # prediction (measured within 1.5 %); the contact tire, once off, stays off longer (measured +25 %)

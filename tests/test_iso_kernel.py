@@ -17,6 +17,7 @@ from qcar_fast.sweep import check
 WEIGHTED = metrics.select("iso2631")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     ("physics", "texts"),
     [

@@ -116,6 +116,7 @@ def test_sweep_and_trajectory_agree_with_independent_rk4() -> None:
             np.testing.assert_allclose(metrics[name][0], want[name], rtol=1e-10)
 
 
+@pytest.mark.slow
 def test_jitted_sweep_matches_its_python_form() -> None:
     rows = RANDOM_SETS[: kernels.BLOCK]
     args = [np.ascontiguousarray(rows[:, i]) for i in range(7)]

@@ -167,6 +167,7 @@ def test_streamed_indices_match_a_pandas_groupby_anova(grid: Path) -> None:
             assert got[m, p][2:4] == pytest.approx((means.iloc[0], means.iloc[-1]), rel=1e-12)
 
 
+@pytest.mark.slow
 def test_results_do_not_depend_on_batches_partitions_or_passes(
     grid: Path, folder: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
@@ -268,6 +269,7 @@ def test_plot_commands_on_a_dataset(folder: Path, tmp_path: Path) -> None:
         assert fig.stat().st_size > 1000
 
 
+@pytest.mark.slow
 def test_report_of_a_file(grid: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.chdir(tmp_path)
     result = runner.invoke(app, ["report", str(grid)])
@@ -302,6 +304,7 @@ def test_report_of_a_file(grid: Path, tmp_path: Path, monkeypatch: pytest.Monkey
     assert not list(tmp_path.glob(".*partial*"))  # no temporary folder left
 
 
+@pytest.mark.slow
 def test_report_of_a_dataset_equals_that_of_its_file(grid: Path, folder: Path, tmp_path: Path) -> None:
     a = summary.make_report(grid, tmp_path / "a")
     b = summary.make_report(folder, tmp_path / "b")

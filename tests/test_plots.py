@@ -48,6 +48,7 @@ def test_surface_labels_units_and_fixed_levels(grid: analysis.GridArrays, tmp_pa
     assert out.stat().st_size > 10_000
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("suffix", [".svg", ".pdf"])
 def test_vector_formats(grid: analysis.GridArrays, tmp_path: Path, suffix: str) -> None:
     fig = plots.surface(grid, "b1", "mu", "tire_load_ratio_peak", {"k1": 16000.0})

@@ -123,6 +123,7 @@ def corpus(d: Path) -> list[str]:
     ]
 
 
+@pytest.mark.slow
 def test_injection_corpus_is_refused(watched: Path) -> None:
     before = listing(watched)
     for text in corpus(watched):
@@ -134,6 +135,7 @@ def test_injection_corpus_is_refused(watched: Path) -> None:
         assert listing(watched) == before, text
 
 
+@pytest.mark.slow
 def test_injection_corpus_through_the_library(watched: Path) -> None:
     before = listing(watched)
     for text in corpus(watched):

@@ -206,6 +206,7 @@ def linear_min_tire_force(params: dict, road: BumpRoad, t_end: float = 0.6, dt: 
 POTHOLE = {"bump_height": -0.05, "bump_length": 0.5, "road_delay": 0.05}  # a 5 cm deep, 0.5 m long pothole
 
 
+@pytest.mark.slow
 def test_pothole_lifts_the_wheel_only_when_fast() -> None:
     params = {**MIDDLE, "b2": 0.0}
 

@@ -59,6 +59,7 @@ def _dead_pid() -> int:
     return proc.pid
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("sig", "code", "words"), [(signal.SIGTERM, 143, "SIGTERM"), (signal.SIGHUP, 129, "SIGHUP")])
 def test_sigterm_and_sighup_end_a_run_like_ctrl_c(tmp_path: Path, sig: int, code: int, words: str) -> None:
     proc = _start(["grid", "--n", "60", "--out", "big.parquet"], tmp_path)
@@ -87,6 +88,7 @@ def test_ctrl_c_while_importing_exits_quietly(tmp_path: Path) -> None:
     assert list(tmp_path.iterdir()) == []
 
 
+@pytest.mark.slow
 def test_after_sigkill_the_next_run_leaves_only_its_output(tmp_path: Path) -> None:
     proc = _start(["grid", "--n", "60", "--out", "big.parquet"], tmp_path)
     _wait_for(lambda: _writing(tmp_path))
@@ -127,6 +129,7 @@ def test_stale_temporaries_removed_only_when_their_process_is_gone(tmp_path: Pat
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted([*kept, "g.parquet"])
 
 
+@pytest.mark.slow
 def test_two_concurrent_runs_to_one_new_path(tmp_path: Path) -> None:
     args = ["grid", "--n", "40", "--t-end", "1", "--out", "same.parquet"]
     procs = [_start(args, tmp_path) for _ in range(2)]

@@ -227,6 +227,7 @@ def test_a_partition_of_another_schema_is_refused_by_every_reader(
 EVIL = "x`<img src=x onerror=alert(1)>`<script>alert(2)</script>\x1b]0;pwned\x07\x1b[2J\u202e"
 
 
+@pytest.mark.slow
 def test_markup_and_escapes_in_metadata_are_escaped_everywhere(good: Path, tmp_path: Path) -> None:
     def plant(run: dict) -> dict:
         run["command"] = EVIL
@@ -393,6 +394,7 @@ JSON_VALUES = st.recursive(
 )
 
 
+@pytest.mark.slow
 @given(st.dictionaries(st.sampled_from(["axes", "laws", "road", "solver", "study", "kind", "x"]), JSON_VALUES))
 @settings(max_examples=300, deadline=None)
 def test_the_validator_accepts_or_refuses_with_one_line(run: dict) -> None:
