@@ -236,6 +236,7 @@ def test_grid_imports_no_analysis_or_plotting_package(tmp_path: Path) -> None:
     assert json.loads(out.stdout.strip().splitlines()[-1]) == []
 
 
+@pytest.mark.slow
 def test_progress_without_a_terminal_is_a_line_every_ten_percent(tmp_path: Path) -> None:
     # stderr is not a terminal under the runner: plain lines with %, elapsed, ETA and rate
     result = runner.invoke(app, ["grid", "-n", "64", "--t-end", "0.05", "-o", str(tmp_path / "g.parquet")])

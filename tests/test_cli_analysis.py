@@ -326,6 +326,7 @@ def test_query_to_a_closed_pipe_stops_quietly(tmp_path: Path) -> None:
     assert proc.wait(timeout=60) == 0 and err == "", err
 
 
+@pytest.mark.slow
 def test_query_out_writes_the_rows_to_a_file(grid_file: Path, tmp_path: Path) -> None:
     out = tmp_path / "rows.csv"
     args = ["query", str(grid_file), "--where", "k1 > 20000", "--format", "csv", "-o", str(out)]

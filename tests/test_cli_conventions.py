@@ -206,6 +206,7 @@ def test_bench_out(tiny_bench: list[dict], tmp_path: Path) -> None:
 # --- names that list themselves -------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_wrong_names_are_refused_with_the_valid_ones(grid_file: Path, tmp_path: Path) -> None:
     g = str(grid_file)
     columns = pq.read_schema(grid_file).names
@@ -444,6 +445,7 @@ def test_range_type_keeps_the_text_and_checks_bounds() -> None:
 # --- --road-class: a choice of A..H -------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_road_class_is_a_case_insensitive_choice(tmp_path: Path) -> None:
     found = 0
     for words, command in commands():
@@ -473,6 +475,7 @@ def test_frequency_quiet_prints_no_progress(tmp_path: Path) -> None:
 # --- wrong metric names on a file list the FILE's metrics ----------------------------------------------
 
 
+@pytest.mark.slow
 def test_wrong_metric_lists_the_files_metrics(grid_file: Path, tmp_path: Path) -> None:
     g = str(grid_file)
     own = [c for c in pq.read_schema(grid_file).names if c in analysis.SENSITIVITY_METRICS]
@@ -570,6 +573,7 @@ def fine_carpet_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return path
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("command", ["carpet", "pareto"])
 def test_carpet_labels_stay_inside_the_frame_and_apart(
     command: str, fine_carpet_file: Path, monkeypatch: pytest.MonkeyPatch, tmp_path: Path
@@ -596,6 +600,7 @@ def test_carpet_labels_stay_inside_the_frame_and_apart(
             assert not a.overlaps(b), (a, b)
 
 
+@pytest.mark.slow
 def test_terminal_progress_bar_shows_at_once_then_percent_rate_and_eta(monkeypatch: pytest.MonkeyPatch) -> None:
     # the bar grid draws on a terminal (rich): on screen within a second, then %, count and rate
     # after the first chunk, and an ETA at the end

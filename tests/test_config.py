@@ -239,6 +239,7 @@ def test_from_file_refuses_files_without_a_study(tmp_path: Path) -> None:
     assert refused("grid", "--from-file", text).startswith(f"Error: {text}: not a Parquet file")
 
 
+@pytest.mark.slow
 def test_frequency_config_from_file_and_refusals(tmp_path: Path) -> None:
     config = write(tmp_path / "f.toml", 'n = 3\nroad_class = "C"\n[axes]\nspeed = [10, 20]\nk1 = "1.6e4:2.4e4"\n')
     a, b, c = tmp_path / "a.parquet", tmp_path / "b.parquet", tmp_path / "c.parquet"

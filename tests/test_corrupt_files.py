@@ -128,6 +128,7 @@ def test_every_reader_refuses_every_bad_file(good: Path, tmp_path: Path, command
     assert not list(tmp_path.glob("*.png"))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("variant", VARIANTS)
 def test_main_returns_2_with_one_line_and_no_traceback(
     good: Path, tmp_path: Path, variant: str, capsys: pytest.CaptureFixture[str]

@@ -65,6 +65,7 @@ def test_dask_writes_the_bytes_of_a_local_run(client, local: dict[str, bytes], t
     assert summary.backend == "dask"
 
 
+@pytest.mark.slow
 def test_dask_workers_write_to_an_fsspec_url(client, local: dict[str, bytes], tmp_path: Path) -> None:
     # each worker opens the URL's filesystem itself (remote.Folder pickles as its URL): through
     # fsspec's file:// filesystem the partitions are the bytes of a local run

@@ -101,6 +101,7 @@ def test_missing_axes_take_the_paper_middle_and_bad_values_are_refused() -> None
         points.evaluate_setting(points.make_setting("frequency", "iso8608", tire="contact"), {"k1": [2e4]})
 
 
+@pytest.mark.slow
 def test_cli_evaluate_writes_the_grid_values_and_refuses_bad_points(tmp_path: Path) -> None:
     g = tmp_path / "g.parquet"
     assert runner.invoke(app, ["grid", "-n", "3", "-q", "-o", str(g)]).exit_code == 0
@@ -179,6 +180,7 @@ def test_cli_sample_saltelli_stores_salib_problem(tmp_path: Path) -> None:
 # --- 3. Sobol' indices against the exact ANOVA of a dense grid ------------------------------------
 
 
+@pytest.mark.slow
 @requires_design
 def test_saltelli_total_indices_match_exact_anova_of_dense_grid(tmp_path: Path) -> None:
     """The issue's check in the frequency domain (fast): the three axes, N = 4096."""
@@ -258,6 +260,7 @@ def test_single_objective_optimum_matches_scipy_multistart_on_the_closed_form() 
     assert run["optimize"]["seed"] == 1 and run["optimize"]["evaluations_total"] == result.evaluations
 
 
+@pytest.mark.slow
 @requires_design
 def test_two_objective_front_hypervolume_matches_a_dense_grid_with_a_tenth_of_the_evaluations() -> None:
     from pymoo.indicators.hv import HV
@@ -430,6 +433,7 @@ def test_a_missing_extra_is_one_line(monkeypatch: pytest.MonkeyPatch) -> None:
         design.require("SALib.sample.sobol")
 
 
+@pytest.mark.slow
 @requires_design
 def test_plot_pareto_draws_an_optimize_front(tmp_path: Path) -> None:
     out, fig = tmp_path / "f.parquet", tmp_path / "f.png"

@@ -210,6 +210,7 @@ def test_dt_check_covers_the_bump_stop() -> None:
     assert bound.k_max > engine.spectrum_bound(*plain.bounds())[0].k_max * 10
 
 
+@pytest.mark.slow
 def test_order_as_dt_halves(capsys: pytest.CaptureFixture[str]) -> None:
     # observed order of the engine's error against the reference: 4 on a smooth road with linear
     # laws; lower across switches (contact tire), where a plain RK4 step straddles the switch

@@ -216,6 +216,7 @@ def test_size_budget_for_a_million_rows(tmp_path: Path, shape: tuple[int, ...], 
         assert math.prod(counts) * 11 * (min(counts) + 1) / min(counts) > cap  # one more level would not fit
 
 
+@pytest.mark.slow
 def test_bad_inputs_exit_2_with_one_line(grid_file: Path, tmp_path: Path) -> None:
     one_axis = synthetic(tmp_path / "one.parquet", {"k1": np.array([1.0, 2.0, 3.0])})
     text = tmp_path / "t.parquet"

@@ -35,6 +35,8 @@ if not (Path(CHROMIUM).is_file() and Path(CHROMEDRIVER).is_file()):
         allow_module_level=True,
     )
 
+pytestmark = pytest.mark.slow  # a real browser: out of the edit-test loop, in CI
+
 AXES = {"mu": "35:45:3", "k1": "16000:24000:7", "b1": "1000:1800:6", "step_height": "0.02:0.06:5"}
 SWEPT = ["step_height", "mu", "k1", "b1"]
 WAIT_S = 20.0  # [s] longest wait for a render

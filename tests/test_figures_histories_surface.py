@@ -202,6 +202,7 @@ def test_surface_axes_span_exactly_the_swept_range(crossing: Path) -> None:
     plt.close(fig)
 
 
+@pytest.mark.slow
 def test_surface_cells_cover_the_swept_range_and_every_contour_is_labelled_inside(crossing: Path) -> None:
     """The colour is given at the grid's points (Gouraud shading: no half-width cells at the edges);
     each contour piece long enough for a label carries one, every label inside the frame and apart."""
@@ -265,6 +266,7 @@ def test_lift_off_contour_where_the_load_ratio_crosses_one(crossing: Path) -> No
     plt.close(fig)
 
 
+@pytest.mark.slow
 def test_no_lift_off_contour_when_all_or_nothing_lifts_off(all_lift: Path) -> None:
     grid = analysis.load_grid(all_lift)
     assert grid.metrics["tire_load_ratio_peak"].min() > 1
@@ -278,6 +280,7 @@ def test_no_lift_off_contour_when_all_or_nothing_lifts_off(all_lift: Path) -> No
     plt.close(fig)
 
 
+@pytest.mark.slow
 def test_default_slice_is_a_real_grid_level(crossing: Path) -> None:
     grid = analysis.load_grid(crossing)
     levels = np.sort(grid.levels["mu"])  # 35, 38.33, 41.67, 45: no level at the centre 40
@@ -300,6 +303,7 @@ def _overlap(a, b) -> bool:
     return a.x0 < b.x1 and b.x0 < a.x1 and a.y0 < b.y1 and b.y0 < a.y1
 
 
+@pytest.mark.slow
 def test_notes_do_not_overprint_labels(crossing: Path) -> None:
     note = "nearest grid level used: mu=39 -> 38.3333, " * 3  # a long note that wraps
     fig = plots.surface(analysis.load_grid(crossing), "k1", "b1", "body_acc_rms", {"mu": 38 + 1 / 3}, note)
@@ -361,6 +365,7 @@ def test_report_embeds_every_figure_it_writes(paper: Path) -> None:
     assert {p.name for p in paper.glob("*.png")} == set(links)
 
 
+@pytest.mark.slow
 def test_report_numbers_as_engineers_write_them(paper: Path) -> None:
     text = (paper / "report.md").read_text()
     assert not re.search(r"\d[eE][+-]?\d", text)  # no 1.6e+04, no 6.2e-06
@@ -458,6 +463,7 @@ def test_simulate_plot_command_names_the_tire(tmp_path: Path, monkeypatch: pytes
     assert plots.LIFT_LABELS["contact"] in names and "road w" in names
 
 
+@pytest.mark.slow
 def test_simulate_plot_title_lists_the_road_and_what_differs_from_the_paper(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:

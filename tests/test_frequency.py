@@ -191,6 +191,7 @@ def _brute_peak(p: dict[str, float], kind: str) -> tuple[float, float]:
     return max(candidates, key=lambda c: c[1])
 
 
+@pytest.mark.slow
 def test_transmissibility_peaks_against_brute_force(computed):
     for i in range(N_RANDOM):
         p = _one(i)

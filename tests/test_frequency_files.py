@@ -73,6 +73,7 @@ def test_describe_a_grid_file_keeps_its_solver(tmp_path: Path) -> None:
     assert "lift-off: 8 of 8 rows" in out or "lift-off: 0 of 8 rows" in out
 
 
+@pytest.mark.slow
 def test_report_on_a_frequency_file(freq: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.chdir(tmp_path)
     code, _, err = _run("report", str(freq), "-o", "rep")

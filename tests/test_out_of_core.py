@@ -198,6 +198,7 @@ def test_main_effect_curves_and_load_effects_equal_the_means(grid: Path) -> None
         np.testing.assert_allclose(analysis.main_effects(effects.metrics["tire_defl_rms"])[i], want, rtol=1e-12)
 
 
+@pytest.mark.slow
 def test_long_runs_of_equal_values_sum_without_drift(tmp_path: Path) -> None:
     """A level of 70,000 rows, all 0.1 but the first (the shift): np.bincount's plain running
     sum drifts by one rounding a row (7e-12 relative here); runs of analysis.LEVEL_RUN rows summed
@@ -261,6 +262,7 @@ def test_load_slice_reads_the_slice_of_a_file_or_dataset(grid: Path, folder: Pat
         analysis.load_slice(grid, "k2", "b1", ["body_acc_rms"], {})
 
 
+@pytest.mark.slow
 def test_plot_commands_on_a_dataset(folder: Path, tmp_path: Path) -> None:
     for kind, extra in (("surface", []), ("effects", ["--metrics", "body_acc_rms,tire_defl_rms"])):
         fig = tmp_path / f"{kind}.png"

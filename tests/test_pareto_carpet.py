@@ -149,6 +149,7 @@ def invoke(args: list[str]) -> str:
 # --- plot pareto --------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_pareto_carpet_has_one_line_per_level_through_the_slice(
     small_grid: Path, tmp_path: Path, captured: list
 ) -> None:
@@ -179,6 +180,7 @@ def test_pareto_carpet_has_one_line_per_level_through_the_slice(
     assert "at mu = 45 kg" in fig.axes[0].get_title()
 
 
+@pytest.mark.slow
 def test_pareto_labels_points_on_small_grids_only(small_grid: Path, tmp_path: Path, captured: list) -> None:
     df = pd.read_parquet(small_grid)
     invoke(["plot", "pareto", str(small_grid), "--out", str(tmp_path / "p.png")])
@@ -217,6 +219,7 @@ def test_pareto_colourbar_for_density_on_large_grids_and_not_on_small() -> None:
     plt.close(small)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("n", [24, 30_000])
 def test_pareto_red_only_where_some_but_not_all_lift_off(n: int) -> None:
     rng = np.random.default_rng(n)
@@ -233,6 +236,7 @@ def test_pareto_red_only_where_some_but_not_all_lift_off(n: int) -> None:
     plt.close(fig)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("suffix", [".csv", ".parquet"])
 def test_pareto_data_file_equals_a_brute_force_front(small_grid: Path, tmp_path: Path, suffix: str) -> None:
     data = tmp_path / f"d{suffix}"
@@ -252,6 +256,7 @@ def test_pareto_data_file_equals_a_brute_force_front(small_grid: Path, tmp_path:
         assert data.read_text().splitlines()[1].endswith(("true", "false"))
 
 
+@pytest.mark.slow
 def test_pareto_data_refused_before_work_without_force(small_grid: Path, tmp_path: Path) -> None:
     data, fig = tmp_path / "d.csv", tmp_path / "p.png"
     data.write_text("mine\n")
@@ -281,6 +286,7 @@ def test_pareto_front_mask_matches_brute_force_with_ties_and_nan() -> None:
 # --- plot carpet --------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_carpet_of_a_frequency_file(freq_file: Path, tmp_path: Path, captured: list) -> None:
     data = tmp_path / "c.parquet"
     text = invoke(["plot", "carpet", str(freq_file), "--out", str(tmp_path / "c.png"), "--data", str(data)])
@@ -306,6 +312,7 @@ def test_carpet_of_a_frequency_file(freq_file: Path, tmp_path: Path, captured: l
     assert len(front.get_xdata()) == want.sum()
 
 
+@pytest.mark.slow
 def test_carpet_at_snaps_to_a_level(freq_file: Path, tmp_path: Path) -> None:
     data = tmp_path / "c.csv"
     text = invoke(["plot", "carpet", str(freq_file), "--at", "mu=36", "--out", str(tmp_path / "c.png"),
@@ -357,6 +364,7 @@ def test_frequency_modes_equal_eigvals(freq_frame: pd.DataFrame) -> None:
     np.testing.assert_allclose(freq_frame.wheel_freq, freq_frame.wheel_eig, rtol=1e-9)
 
 
+@pytest.mark.slow
 def test_surface_of_body_freq_equals_eigvals(
     freq_file: Path, freq_frame: pd.DataFrame, tmp_path: Path, captured: list
 ) -> None:
@@ -369,6 +377,7 @@ def test_surface_of_body_freq_equals_eigvals(
     np.testing.assert_allclose(nodes, want, rtol=1e-9)
 
 
+@pytest.mark.slow
 def test_effects_of_frequency_columns(
     freq_file: Path, freq_frame: pd.DataFrame, tmp_path: Path, captured: list
 ) -> None:
@@ -508,6 +517,7 @@ def test_finite_ranges_from_statistics_or_a_streamed_pass(tmp_path: Path, monkey
     assert analysis.finite_ranges(no_stats, names) == want
 
 
+@pytest.mark.slow
 def test_stream_front_memory_is_the_front_and_a_batch_not_a_column(tmp_path: Path) -> None:
     """numpy's peak (tracemalloc) while 400 000 rows stream by in batches of 4096: below one
     column (3.2 MB) and within the bound stated in stream_front's docstring."""
@@ -544,6 +554,7 @@ def big_dataset(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return write_dataset(tmp_path_factory.mktemp("big") / "ds", table, 9000)
 
 
+@pytest.mark.slow
 def test_plot_pareto_streams_a_large_dataset(
     big_dataset: Path, tmp_path: Path, captured: list, monkeypatch: pytest.MonkeyPatch
 ) -> None:
@@ -596,6 +607,7 @@ def test_plot_pareto_streams_a_large_dataset(
     plt.close(ref_fig)
 
 
+@pytest.mark.slow
 def test_plot_carpet_reads_only_the_slice(big_dataset: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     from qcar_fast import store
 
@@ -625,6 +637,7 @@ def sine_grid(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return path
 
 
+@pytest.mark.slow
 def test_pareto_one_front_per_operating_level(sine_grid: Path, tmp_path: Path, captured: list) -> None:
     """A front across sine frequencies would be the mildest excitation's points only: each
     frequency gets its own front, equal to the brute-force front of its rows."""
@@ -648,6 +661,7 @@ def test_pareto_one_front_per_operating_level(sine_grid: Path, tmp_path: Path, c
     assert int(written["on_front"].sum()) == sum(len(line.get_xdata()) for line in fronts)
 
 
+@pytest.mark.slow
 def test_pareto_at_an_operating_level_draws_that_levels_front(sine_grid: Path, tmp_path: Path, captured: list) -> None:
     out = invoke(["plot", "pareto", str(sine_grid), "--at", "sine_freq=3.5", "--out", str(tmp_path / "p.png")])
     assert "sine_freq=3.5 -> 4" in out and " of 12 combinations" in out
@@ -659,6 +673,7 @@ def test_pareto_at_an_operating_level_draws_that_levels_front(sine_grid: Path, t
     assert "12 of 24 combinations" in fig.axes[0].get_title()
 
 
+@pytest.mark.slow
 def test_pareto_refuses_too_many_operating_levels_and_a_streamed_file_without_at(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
@@ -680,6 +695,7 @@ def test_pareto_refuses_too_many_operating_levels_and_a_streamed_file_without_at
     assert result.exit_code == 0 and "of 2 combinations" in result.output  # streamed, one level's rows only
 
 
+@pytest.mark.slow
 def test_lift_off_words_follow_the_tire_law(tmp_path: Path, captured: list) -> None:
     path = tmp_path / "c.parquet"
     spec = GridSpec.from_strings({"k1": "16000:24000:3", "b1": "1000:1800:3", "mu": "40"}, 3, Physics(tire="contact"))
@@ -690,6 +706,7 @@ def test_lift_off_words_follow_the_tire_law(tmp_path: Path, captured: list) -> N
     assert "linear" not in title
 
 
+@pytest.mark.slow
 def test_carpet_title_names_the_road_and_the_speed(freq_file: Path, tmp_path: Path, captured: list) -> None:
     invoke(["plot", "carpet", str(freq_file), "--out", str(tmp_path / "c.png")])
     assert "ISO 8608 class C road, speed = 20 m/s" in captured[0].axes[0].get_title()
@@ -710,6 +727,7 @@ def _densified(ax: plt.Axes, skip: object = None) -> np.ndarray:
     return np.concatenate(pts)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("n", [4, 20])
 def test_carpet_labels_inside_apart_and_off_the_lines(tmp_path: Path, captured: list, n: int) -> None:
     """Carpet labels (k1 = ..., b1 = ...): inside the frame, clear of each other and of every
@@ -739,6 +757,7 @@ def test_carpet_labels_inside_apart_and_off_the_lines(tmp_path: Path, captured: 
     assert not any(a.overlaps(b) for i, a in enumerate(boxes) for b in boxes[i + 1 :])
 
 
+@pytest.mark.slow
 def test_pareto_axes_say_lower_is_better_in_words(small_grid: Path, tmp_path: Path, captured: list) -> None:
     invoke(["plot", "pareto", str(small_grid), "--out", str(tmp_path / "p.png")])
     ax = captured[0].axes[0]

@@ -33,6 +33,7 @@ def plots_nodes(mesh, nx: int, ny: int) -> np.ndarray:
     return np.asarray(mesh.get_array()).reshape((ny - 1) * ky + 1, (nx - 1) * kx + 1)[::ky, ::kx]
 
 
+@pytest.mark.slow
 def test_surface_labels_units_and_fixed_levels(grid: analysis.GridArrays, tmp_path: Path) -> None:
     fig = plots.surface(grid, "k1", "b1", "body_acc_rms", {"mu": 40.0})
     ax = fig.axes[0]
@@ -90,6 +91,7 @@ def _boxes_apart(fig, texts) -> None:
             assert not box_a.overlaps(box_b), (a, b)
 
 
+@pytest.mark.slow
 def test_effects_one_legend_the_default_level_and_labels_clear_of_the_title(grid: analysis.GridArrays) -> None:
     """Curves are divided by the level every figure holds (analysis.middle_level: k1 has 4 levels,
     the lower middle 18666.67 N/m); one legend for the figure; y labels clear of the title."""

@@ -129,6 +129,7 @@ SWITCHING_CASES = [
 ]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("road", "laws", "b2"), SWITCHING_CASES, ids=["step+stop+r3", "pothole+r2.5"])
 def test_switches_are_located_exactly(road: Road, laws: ForceLaws, b2: float) -> None:
     # the reference is the limit of a brute-force fixed-step RK4 on the clipped laws of

@@ -37,6 +37,7 @@ def refused(args: list[str], *words: str) -> str:
 # --- item 6: a signal answered within about a second while one long chunk runs -----------------
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     ("signum", "words"), [(signal.SIGINT, "interrupted"), (signal.SIGTERM, "terminated by SIGTERM")]
 )
@@ -424,6 +425,7 @@ def test_describe_as_json(small_grid: Path) -> None:
     assert csv[0] == "name,unit,description" and any(r.startswith("body_acc_rms,m/s^2,") for r in csv)
 
 
+@pytest.mark.slow
 def test_every_command_takes_quiet(small_grid: Path, tmp_path: Path) -> None:
     import typer.main
 

@@ -205,6 +205,7 @@ def _other_unit(table: pa.Table) -> pa.Table:
     return table.set_column(i, f.with_metadata({"unit": "g", "description": "x"}), table.column(i))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("change", [_retype, _drop, _reorder, _bool_as_float, _other_unit])
 def test_a_partition_of_another_schema_is_refused_by_every_reader(
     good_dataset: Path, tmp_path: Path, change: Callable[[pa.Table], pa.Table]
@@ -360,6 +361,7 @@ METADATA_VARIANTS: dict[str, Callable[[dict], object]] = {
 }
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("variant", list(METADATA_VARIANTS))
 def test_metadata_of_the_wrong_type_is_one_line_naming_the_key(good: Path, tmp_path: Path, variant: str) -> None:
     crafted = with_run(good, tmp_path / "c.parquet", METADATA_VARIANTS[variant])
