@@ -62,10 +62,35 @@ FMA_CHAIN = 8  # dependent multiply-adds per load in the peak-FLOP kernel
 FLOPS_MATRIX_STEP = 42  # 4x4 matrix-vector: 28, body acceleration and tire force: 8, metric sums and airborne count: 6
 SPREAD_PROCESSES = {True: 3, False: 5}  # fresh processes for the spread check, quick and full mode
 SPREAD_REPEATS = 3  # best of this many runs in each of them
-# CI: engine-rk4 / numba-naive, median over the run's processes, must reach this.  Measured 8.1-18.5
-# (8.1-12 in this round's CI runs after the full suite); a lane loop that stopped vectorising is
-# 5-10x slower, i.e. 1-2.5x: 5 tells the two apart without failing a sound run on a busy machine.
+# CI: engine-rk4 / numba-naive, median over the run's processes, must reach this on a CPU with
+# 8 doubles a vector (AVX-512).  Measured 8.1-18.5 there (8.1-12 in CI runs after the full suite);
+# a lane loop that stopped vectorising is 5-10x slower, i.e. 1-2.5x: 5 tells the two apart without
+# failing a sound run on a busy machine.  The floor scales with the vector width (``ratio_floor``):
+# on an AVX2 machine (AMD EPYC, 4 doubles) the sound kernel measured 3.5-3.7x, so 2.5 there.
 RATIO_FLOOR = 5.0
+FLOOR_LANES = 8  # the vector width RATIO_FLOOR was set for
+
+
+def vector_lanes(flags: str | None = None) -> int:
+    """Doubles per SIMD vector the kernels use here: 8 with AVX-512 (unless QCAR_FAST_NO_AVX512=1),
+    4 with AVX2, else 2; ``flags`` are /proc/cpuinfo's (read when None)."""
+    if flags is None:
+        try:
+            with open("/proc/cpuinfo") as f:
+                found = re.search(r"flags\s*:\s*(.*)", f.read())
+            flags = found.group(1) if found else ""
+        except OSError:
+            flags = ""
+    words = flags.split()
+    if "avx512f" in words and os.environ.get("QCAR_FAST_NO_AVX512") != "1":
+        return 8
+    return 4 if "avx2" in words else 2
+
+
+def ratio_floor() -> float:
+    """The CI floor of the engine/numba-naive ratio on this machine: RATIO_FLOOR scaled by the
+    vector width (the engine's advantage is its SIMD lanes; numba-naive's scalar loop is not)."""
+    return RATIO_FLOOR * vector_lanes() / FLOOR_LANES
 
 
 @dataclass
@@ -561,7 +586,7 @@ def ratio_failure(result: dict[str, object], floor: float | None = None) -> str 
     The median, not the minimum: one process caught by a neighbour's burst must not fail CI,
     while what the check is for (a kernel that no longer vectorises: 5-10x slower) moves every
     process."""
-    floor = RATIO_FLOOR if floor is None else floor
+    floor = ratio_floor() if floor is None else floor
     s: dict = result["spread"]  # type: ignore[assignment]
     if s["ratio_to_naive_median"] >= floor:
         return None
@@ -634,7 +659,7 @@ def machine_limit() -> MachineLimit:
         flags = found.group(1) if found else ""
     except OSError:
         pass
-    lanes = 8 if "avx512f" in flags.split() else 4 if "avx2" in flags.split() else 2
+    lanes = vector_lanes(flags)
     fma_units = 2
     nominal = cores * ghz * lanes * fma_units * 2
     x = np.random.default_rng(0).random((4, 32 * cores, kernels.BLOCK))
@@ -776,7 +801,7 @@ def to_records(result: dict[str, object]) -> list[dict[str, object]]:
             "ratio_to_naive_min": s["ratio_to_naive_min"],
             "ratio_to_naive_median": s["ratio_to_naive_median"],
             "ratio_to_naive_max": s["ratio_to_naive_max"],
-            "ratio_floor": RATIO_FLOOR,
+            "ratio_floor": ratio_floor(),
             "max_rel_error": None,
             "compile_s": None,
             "peak_rss_mib": None,
@@ -850,7 +875,7 @@ def format_table(result: dict[str, object]) -> str:
     lines.append(
         f"Spread check: {ENGINE} is {s['ratio_to_naive_min']:.1f}x to {s['ratio_to_naive_max']:.1f}x numba-naive "
         f"in the {s['processes'] + 1} processes of this run, median {s['ratio_to_naive_median']:.1f}x "
-        f"(floor {RATIO_FLOOR:g}x)."
+        f"(floor {ratio_floor():g}x for {vector_lanes()} doubles a vector)."
     )
     lines.append("")
     lines.append(

@@ -202,9 +202,22 @@ def test_bench_cli_writes_json(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) 
     spread = next(r for r in data if r["method"] == "engine-rk4-spread")
     assert spread["processes"] == 2 and len(spread["rates"]) == 2  # one rate from each child process
     assert spread["min"] == min(spread["rates"]) <= spread["median"] <= spread["max"] == max(spread["rates"])
-    assert spread["ratio_to_naive_min"] < 1e9 and spread["ratio_floor"] == 1e9
+    assert spread["ratio_to_naive_min"] < 1e9
+    assert spread["ratio_floor"] == 1e9 * bench.vector_lanes() / bench.FLOOR_LANES
     assert (
         "| engine-rk4 |" in result.stdout and "| engine-rk4, 2 fresh processes: min / median / max |" in result.stdout
     )
     again = CliRunner().invoke(app, ["bench", "--quick", "-o", str(out)])
     assert again.exit_code == 2 and "exists" in again.output
+
+
+def test_the_ratio_floor_scales_with_the_vector_width(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The engine's advantage over numba-naive is its SIMD lanes: the CI floor is set for 8 doubles
+    a vector (AVX-512) and scales down on an AVX2 machine, where the sound kernel measures 3.5-3.7x."""
+    monkeypatch.delenv("QCAR_FAST_NO_AVX512", raising=False)
+    assert bench.vector_lanes("fpu sse2 avx2 fma avx512f") == 8
+    assert bench.vector_lanes("fpu sse2 avx2 fma") == 4 and bench.vector_lanes("fpu sse2") == 2
+    monkeypatch.setenv("QCAR_FAST_NO_AVX512", "1")
+    assert bench.vector_lanes("avx2 avx512f") == 4
+    monkeypatch.setattr(bench, "vector_lanes", lambda flags=None: 4)
+    assert bench.ratio_floor() == bench.RATIO_FLOOR / 2 == 2.5
