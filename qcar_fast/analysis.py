@@ -1908,6 +1908,12 @@ def slice_points(
         table = source.to_table(columns=columns, filter=condition)
     except (pa.ArrowException, OSError) as err:
         raise ParameterError(f"{path}: damaged file, reading it failed ({_one_line(err)})") from None
+    if table.num_rows == 0:  # the levels come from the metadata: rows that do not hold them are not the grid it says
+        levels = ", ".join(f"{p} = {v:g}" for p, v in held.items())
+        raise ParameterError(
+            f"{path}: no rows at the levels its metadata lists for the slice ({levels}); "
+            "the file's rows and its axes disagree (a damaged file?)"
+        )
     xs = table[x].to_numpy(zero_copy_only=False).astype(np.float64)
     ys = table[y].to_numpy(zero_copy_only=False).astype(np.float64)
     points = ConflictPoints(

@@ -444,3 +444,20 @@ def test_a_partition_that_is_a_link_elsewhere_is_refused(good_dataset: Path, tmp
     with pytest.raises(ParameterError, match="not a regular file"):
         dataset.write_dataset(SPEC, folder, SHORT, chunk_rows=4, partition_rows=4, resume=True)
     assert (folder / "part-000001.parquet").is_symlink()
+
+
+def test_axes_that_the_rows_do_not_hold_are_one_line(tmp_path: Path) -> None:
+    """Metadata levels that no row has (found by fuzzing: plot carpet raised IndexError)."""
+    made = tmp_path / "g.parquet"
+    args = ["grid", "--mu", "35,45", "--k1", "16000,24000", "--b1", "1000,1800", "--t-end", "0.1", "-q"]
+    assert runner.invoke(app, [*args, "-o", str(made)]).exit_code == 0
+
+    def shift(run: dict) -> dict:
+        run["axes"]["mu"][0] = 1.5  # the held level of the carpet: no row has it
+        return run
+
+    crafted = with_run(made, tmp_path / "c.parquet", shift)
+    carpet = ["plot", "carpet", crafted, "--x", "body_acc_rms", "--y", "tire_load_ratio_peak", "-o", tmp_path / "c.png"]
+    refused(carpet, "no rows at the levels its metadata lists")
+    for args in (["plot", "pareto", crafted, "-o", tmp_path / "p.png"], ["sensitivity", crafted]):
+        assert invoke(args)[0] in (0, 1, 2)  # answered or refused, never a traceback
