@@ -1715,7 +1715,7 @@ def paper(
       qcar-fast paper --out paper_out
       qcar-fast paper --out paper_out --force
     """
-    from qcar_fast.report import make_paper
+    from qcar_fast.paper import make_paper
 
     with user_errors():
         files = make_paper(out, force)
@@ -1850,12 +1850,12 @@ def describe(
     kind = f" ({run['kind']})" if isinstance(run.get("kind"), str) else ""  # frequency, histories (simulate)
     _say(f"{file}: {rows:,} rows{kind}, written by qcar-fast {run.get('version', '?')}")
     _say(f"command: {run.get('command') or '(library call)'}")
-    from qcar_fast import summary  # the same words as report's
+    from qcar_fast import report as report_mod  # the same words as report's
 
-    if (words := summary.solver_words(run, precision=True)) is not None:  # none for a frequency file
+    if (words := report_mod.solver_words(run, precision=True)) is not None:  # none for a frequency file
         _say(f"solver: {words}")
     laws = run.get("laws", {"tire": "linear", "damper": "symmetric", "bump_stop": "none"})
-    _say("road: " + summary.road_words(run))
+    _say("road: " + report_mod.road_words(run))
     _say("laws: " + ", ".join(f"{k} = {v}" for k, v in laws.items()))
     swept = [n for n in store.axis_order(run) if len(axes[n]) > 1]
     fixed = [n for n in store.axis_order(run) if len(axes[n]) == 1]
@@ -1868,7 +1868,7 @@ def describe(
         )
     _say("fixed  " + ", ".join(f"{n} = {axes[n][0]:g}{_unit_suffix(n)}" for n in fixed))
     share = f"{lifts:,} of {rows:,} rows ({100 * lifts / max(rows, 1):.1f} %)"
-    gaussian = None if flag else summary.gaussian_lift_off(file)  # a frequency file's lift_off_fraction
+    gaussian = None if flag else report_mod.gaussian_lift_off(file)  # a frequency file's lift_off_fraction
     _say(f"lift-off: {gaussian or share}" + (f" (column {flag})" if lifts else ""))
     _say("columns:")
     width = max(len(n) for n in schema.names)
@@ -1885,7 +1885,7 @@ def _description(
 ) -> dict[str, object]:
     """``describe --format json``: what the text lists, as one JSON object (ASCII; a file's
     strings escaped by json.dumps, so no control character reaches the terminal)."""
-    from qcar_fast import summary
+    from qcar_fast import report as report_mod
 
     def text(meta: Mapping[bytes, bytes], key: bytes) -> str:
         return meta.get(key, b"").decode("utf-8", "replace")
@@ -1899,13 +1899,13 @@ def _description(
         "version": run.get("version"),
         "command": run.get("command"),
         "solver": run.get("solver"),
-        "road": {"words": summary.road_words(run), **(run.get("road") if isinstance(run.get("road"), dict) else {})},
+        "road": {"words": report_mod.road_words(run), **(run.get("road") if isinstance(run.get("road"), dict) else {})},
         "laws": run.get("laws", {"tire": "linear", "damper": "symmetric", "bump_stop": "none"}),
         "axes": {
             name: {"unit": analysis.unit(name), "swept": len(axes[name]) > 1, "levels": list(axes[name])}
             for name in store.axis_order(run)
         },
-        "lift_off": {"column": flag, "rows": lifts if flag else None, "words": summary.gaussian_lift_off(file)}
+        "lift_off": {"column": flag, "rows": lifts if flag else None, "words": report_mod.gaussian_lift_off(file)}
         if not flag
         else {"column": flag, "rows": lifts},
         "columns": [
@@ -2081,11 +2081,11 @@ def report(
       qcar-fast report g.parquet
       qcar-fast report big_sweep/ -o big_report --force
     """
-    from qcar_fast import summary
+    from qcar_fast import report as report_mod
 
     with user_errors():
-        folder = summary.make_report(file, out, force)
-    _note(f"wrote {folder / summary.REPORT_NAME}")
+        folder = report_mod.make_report(file, out, force)
+    _note(f"wrote {folder / report_mod.REPORT_NAME}")
 
 
 if __name__ != "__main__":  # python -m qcar_fast.cli: registered on the imported module, run below

@@ -24,7 +24,7 @@ Wk(s) = sum r_j/(s - mu_j)) both are diagonal, and var(a_w) = Cw P22 Cw^T reduce
 
     var(a_w) = -2 * sum_j r_j * Wk(-mu_j) * c^T (A + mu_j I)^-1 P c
 
-(eight 4x4 complex solves, four by conjugate symmetry; ``frequency_kernel``).  Exact, and free
+(eight 4x4 complex solves, four by conjugate symmetry; ``kernels.frequency``).  Exact, and free
 of Aw's eigenvectors.
 
 Tire outputs and the band limit.  Above the wheel-hop frequency the tire deflection follows the
@@ -35,7 +35,7 @@ whose variance under white road velocity is infinite.  So ``tire_defl_rms`` and
 ``tire_load_ratio_rms`` are integrated over ISO 8608's band up to N_MAX = 2.83 cycles/m
 (f <= 2.83*V), the band the time-domain ISO road (``road.Iso8608Road``) is made of, for every b2
 alike (no jump between b2 = 0 and b2 > 0): (1/pi)*integral_0^omega_c |H(j omega)|^2 d omega*q
-in closed form, by partial fractions over the poles (``frequency_kernel.band_variance``).  The
+in closed form, by partial fractions over the poles (``kernels.frequency.band_variance``).  The
 body outputs' spectra above the band hold < 0.05 % of their variance (measured on the paper's
 grid), so they are taken over all frequencies, exactly.  ``lift_off_fraction`` is the Gaussian
 P(Fs - F > Fs) = 0.5*erfc(1/(sqrt2*tire_load_ratio_rms)).
@@ -58,9 +58,9 @@ import numpy as np
 import pyarrow as pa
 import scipy.special
 
-from qcar_fast import frequency_kernel as fk
 from qcar_fast import iso2631, store
 from qcar_fast._version import __version__
+from qcar_fast.kernels import frequency as fk
 from qcar_fast.metrics import FREQUENCY_METRICS, MODE_METRICS, Metric
 from qcar_fast.model import G, ParameterError
 from qcar_fast.road import ISO_N_MAX, N0
@@ -193,7 +193,7 @@ def columns(params: Mapping[str, np.ndarray], random_road: bool) -> dict[str, np
 def transfer(p: Mapping[str, float], f: np.ndarray) -> dict[str, np.ndarray]:
     """Complex transfer functions per road displacement w of one combination at f [Hz]:
     ``body_acc`` x1''/w [1/s^2], ``susp_travel`` (x1 - x2)/w [1], ``tire_load`` (Fs - F)/(Fs*w)
-    [1/m] (formulas in ``frequency_kernel``)."""
+    [1/m] (formulas in ``kernels.frequency``)."""
     ms, mu, k1, k2, b1, b2 = (float(p[name]) for name in ("ms", "mu", "k1", "k2", "b1", "b2"))
     s = 2j * math.pi * np.asarray(f, dtype=np.float64)
     den = (ms * s**2 + b1 * s + k1) * (mu * s**2 + (b1 + b2) * s + k1 + k2) - (b1 * s + k1) ** 2

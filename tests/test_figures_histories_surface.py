@@ -16,7 +16,8 @@ from hypothesis import strategies as st
 from scipy.interpolate import RegularGridInterpolator
 from typer.testing import CliRunner
 
-from qcar_fast import analysis, plots, report
+from qcar_fast import analysis, plots
+from qcar_fast import paper as paper_mod
 from qcar_fast.cli import app
 from qcar_fast.engine import Physics, SolverConfig
 from qcar_fast.grid import GridSpec
@@ -353,7 +354,7 @@ def test_plot_surface_command_reads_the_ratio_and_defaults_to_a_level(
 @pytest.fixture(scope="module")
 def paper(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("r") / "paper"
-    report.make_paper(out)
+    paper_mod.make_paper(out)
     return out
 
 
@@ -377,9 +378,9 @@ def test_report_numbers_as_engineers_write_them(paper: Path) -> None:
 
 def test_report_one_road_holding_metric(paper: Path) -> None:
     text = (paper / "report.md").read_text()
-    assert f"**Road holding** is measured by one metric throughout the step study, `{report.ROAD_HOLDING}`" in text
+    assert f"**Road holding** is measured by one metric throughout the step study, `{paper_mod.ROAD_HOLDING}`" in text
     assert "tire_rebound_peak" not in text
-    assert (paper / f"surface_{report.ROAD_HOLDING}.png").is_file()
+    assert (paper / f"surface_{paper_mod.ROAD_HOLDING}.png").is_file()
     # the load ratio only as the lift-off test, never as a ranking column of the effect tables
     assert not re.search(r"^\| `tire_load_ratio_peak`", text, flags=re.M)
 
@@ -390,7 +391,7 @@ def test_report_iso8608_view_draws_issue_9s_conflict(paper: Path) -> None:
     df = pd.read_parquet(paper / "paper_iso8608_C.parquet")
     # with b2 = 0 the dynamic tire load is k2*(x2 - w): the ratio is k2*tire_defl_rms/Fs, Fs = (ms + mu)*g
     np.testing.assert_allclose(df.tire_load_ratio_rms, df.k2 * df.tire_defl_rms / ((df.ms + df.mu) * G), rtol=1e-9)
-    assert "| `tire_load_ratio_rms` [-] | " + report._fmt(df.tire_load_ratio_rms.min()) in view
+    assert "| `tire_load_ratio_rms` [-] | " + paper_mod._fmt(df.tire_load_ratio_rms.min()) in view
     assert "k2·`tire_defl_rms`/Fs" in view and "orders the cases as `tire_defl_rms` does at a given mu" in view
     assert "draws `body_acc_wk_rms` against `tire_load_ratio_rms`" in view
     # the front of the mu = 40 kg slice, by brute force over its 9 cases
@@ -428,11 +429,11 @@ def test_report_varies_its_sentences(paper: Path) -> None:
 
 
 def test_quantity_and_number() -> None:
-    assert report.quantity(16000, "N/m") == "16000 N/m"
-    assert report.quantity(1400, "N*s/m") == "1400 N·s/m"
-    assert report.quantity(40, "kg") == "40 kg" and report.quantity(0.1, "m") == "0.1 m"
-    assert report.quantity(1e6, "N/m") == "1000000 N/m" and report.quantity(2.5e-5, "m") == "0.000025 m"
-    assert report.quantity(2.25, "m/s^2") == "2.25 m/s²" and report.quantity(1.5, "1") == "1.5"
+    assert paper_mod.quantity(16000, "N/m") == "16000 N/m"
+    assert paper_mod.quantity(1400, "N*s/m") == "1400 N·s/m"
+    assert paper_mod.quantity(40, "kg") == "40 kg" and paper_mod.quantity(0.1, "m") == "0.1 m"
+    assert paper_mod.quantity(1e6, "N/m") == "1000000 N/m" and paper_mod.quantity(2.5e-5, "m") == "0.000025 m"
+    assert paper_mod.quantity(2.25, "m/s^2") == "2.25 m/s²" and paper_mod.quantity(1.5, "1") == "1.5"
     assert plots.number(40.05050505) == "40.0505" and plots.number(float("nan")) == "n/a"
 
 

@@ -17,7 +17,7 @@ import pyarrow.parquet as pq
 import pytest
 from typer.testing import CliRunner
 
-from qcar_fast import analysis, store, summary
+from qcar_fast import analysis, report, store
 from qcar_fast.cli import app
 from qcar_fast.model import ParameterError
 
@@ -277,7 +277,7 @@ def test_report_of_a_file(grid: Path, tmp_path: Path, monkeypatch: pytest.Monkey
     result = runner.invoke(app, ["report", str(grid)])
     assert result.exit_code == 0, result.output
     out = tmp_path / "report_g"
-    text = (out / summary.REPORT_NAME).read_text()
+    text = (out / report.REPORT_NAME).read_text()
     df = pd.read_parquet(grid)
     for section in ("## What was swept", "## Lift-off", "## Best combinations", "## Sensitivity", "## Surface"):
         assert section in text
@@ -286,12 +286,12 @@ def test_report_of_a_file(grid: Path, tmp_path: Path, monkeypatch: pytest.Monkey
     lifts = int(df.lifts_off.sum())
     assert 0 < lifts < len(df) and f"{lifts:,} of {len(df):,} combinations" in text
     best = df.loc[df.body_acc_rms.idxmin()]
-    assert f"| `body_acc_rms` | m/s^2 | {summary._num(best.body_acc_rms)} | mu = {summary._num(best.mu)} kg" in text
+    assert f"| `body_acc_rms` | m/s^2 | {report._num(best.body_acc_rms)} | mu = {report._num(best.mu)} kg" in text
     ground = df[~df.lifts_off].tire_load_ratio_peak.min()
-    assert f"| {summary._num(ground)} |" in text
-    for name in (summary.EFFECTS_NAME, summary.SURFACE_NAME):
+    assert f"| {report._num(ground)} |" in text
+    for name in (report.EFFECTS_NAME, report.SURFACE_NAME):
         assert f"]({name})" in text and (out / name).stat().st_size > 1000
-    rows = json.loads((out / summary.SENSITIVITY_NAME).read_text())
+    rows = json.loads((out / report.SENSITIVITY_NAME).read_text())
     pd.testing.assert_frame_equal(pd.DataFrame(rows), analysis.sensitivity(grid).to_pandas(), check_exact=True)
 
     again = runner.invoke(app, ["report", str(grid)])
@@ -308,8 +308,8 @@ def test_report_of_a_file(grid: Path, tmp_path: Path, monkeypatch: pytest.Monkey
 
 @pytest.mark.slow
 def test_report_of_a_dataset_equals_that_of_its_file(grid: Path, folder: Path, tmp_path: Path) -> None:
-    a = summary.make_report(grid, tmp_path / "a")
-    b = summary.make_report(folder, tmp_path / "b")
-    text_a = (a / summary.REPORT_NAME).read_text().split("## What was swept")[1]
-    text_b = (b / summary.REPORT_NAME).read_text().split("## What was swept")[1]
+    a = report.make_report(grid, tmp_path / "a")
+    b = report.make_report(folder, tmp_path / "b")
+    text_a = (a / report.REPORT_NAME).read_text().split("## What was swept")[1]
+    text_b = (b / report.REPORT_NAME).read_text().split("## What was swept")[1]
     assert text_a == text_b

@@ -18,7 +18,7 @@ import pyarrow.parquet as pq
 import pytest
 from typer.testing import CliRunner
 
-from qcar_fast import report, store
+from qcar_fast import paper, store
 from qcar_fast.cli import app, main
 from qcar_fast.engine import SolverConfig
 from qcar_fast.grid import GridSpec
@@ -196,7 +196,7 @@ def fast_paper(monkeypatch: pytest.MonkeyPatch) -> list[Path]:
         (d / "report.md").write_text("# report\n")
         return ["report.md"]
 
-    monkeypatch.setattr(report, "_write_all", write_all)
+    monkeypatch.setattr(paper, "_write_all", write_all)
     return folders
 
 
@@ -231,12 +231,12 @@ def test_paper_force_refuses_folders_it_did_not_write(
 def test_paper_force_replaces_its_own_output(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, fast_paper) -> None:
     monkeypatch.chdir(tmp_path)
     assert _invoke_paper(["--out", "p"])[0] == 0
-    assert (tmp_path / "p" / report.MARKER).is_file()
+    assert (tmp_path / "p" / paper.MARKER).is_file()
     code, output = _invoke_paper(["--out", "p"])
     assert code == 2 and "exists; pass --force" in output
     (tmp_path / "p" / "old-extra.txt").write_text("from the old run")
     assert _invoke_paper(["--out", "p", "--force"])[0] == 0
-    assert sorted(p.name for p in (tmp_path / "p").iterdir()) == [report.MARKER, "report.md"]
+    assert sorted(p.name for p in (tmp_path / "p").iterdir()) == [paper.MARKER, "report.md"]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["p"]  # no temp or old folder left
     assert len(set(fast_paper)) == 2  # each run built in a folder of its own
 
@@ -250,9 +250,9 @@ def test_paper_swap_is_exclusive(tmp_path: Path, monkeypatch: pytest.MonkeyPatch
         (out / "theirs.md").write_text("theirs")
         return ["report.md"]
 
-    monkeypatch.setattr(report, "_write_all", write_all)
+    monkeypatch.setattr(paper, "_write_all", write_all)
     with pytest.raises(ParameterError, match="appeared while this run was writing it"):
-        report.make_paper(out)
+        paper.make_paper(out)
     assert [p.name for p in out.iterdir()] == ["theirs.md"]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["p"]
 
