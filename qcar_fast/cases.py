@@ -247,7 +247,7 @@ class Problem:
 
 class Constraints:
     """The constraints of a problem, checked once and evaluated on each population's table by
-    the locked DuckDB engine of ``query`` (``analysis._engine``).  Use as a context manager."""
+    the locked DuckDB engine of ``query`` (``analysis.queries._engine``).  Use as a context manager."""
 
     def __init__(self, texts: Sequence[str], columns: Sequence[str]) -> None:
         self.texts = [_WORST_PREFIX.sub(WORST + ".", t) for t in texts]
@@ -258,9 +258,10 @@ class Constraints:
         from contextlib import ExitStack
 
         from qcar_fast import analysis
+        from qcar_fast.analysis import queries
 
         self._stack = ExitStack()
-        self.con = self._stack.enter_context(analysis._engine())
+        self.con = self._stack.enter_context(queries._engine())
         self.sql: list[tuple[str, str]] = []
         for text in self.texts:
             try:

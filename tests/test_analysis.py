@@ -12,7 +12,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from qcar_fast import analysis
+from qcar_fast import analysis, store
 from qcar_fast.engine import SolverConfig
 from qcar_fast.grid import GridSpec
 from qcar_fast.model import ParameterError
@@ -227,8 +227,8 @@ def test_sensitivity_never_holds_a_metric_column(grid_file: Path, monkeypatch: p
     def refuse(path, name):
         raise AssertionError(f"column {name} read whole")
 
-    monkeypatch.setattr(analysis.store, "read_column", refuse)
-    monkeypatch.setattr(analysis.store, "read_table", refuse)
+    monkeypatch.setattr(store, "read_column", refuse)
+    monkeypatch.setattr(store, "read_table", refuse)
     analysis.sensitivity(grid_file)  # streamed batch by batch (tests/test_out_of_core.py checks the sums)
     analysis.main_effect_curves(grid_file)
 

@@ -18,6 +18,7 @@ import pytest
 from typer.testing import CliRunner
 
 from qcar_fast import analysis, report, store
+from qcar_fast.analysis import anova
 from qcar_fast.cli import app
 from qcar_fast.model import ParameterError
 
@@ -33,7 +34,7 @@ AXES = {  # grid order; ms and k2 held, four swept with different level counts
 }
 SWEPT = [p for p, v in AXES.items() if len(v) > 1]
 SHAPE = tuple(len(AXES[p]) for p in SWEPT)
-METRIC_NAMES = ["body_acc_rms", "tire_defl_rms", "tire_load_ratio_peak", "settling_time", "stop_contact_time"]
+SUMMED = ["body_acc_rms", "tire_defl_rms", "tire_load_ratio_peak", "settling_time", "stop_contact_time"]
 
 
 def synthetic_metrics(shape: tuple[int, ...], seed: int = 0) -> dict[str, np.ndarray]:
@@ -135,9 +136,9 @@ def rows_of(table: pa.Table) -> dict[tuple[str, str], tuple[float, ...]]:
 @pytest.mark.parametrize("source", ["grid", "folder"])
 def test_streamed_sensitivity_equals_the_whole_array_algorithm(source: str, request: pytest.FixtureRequest) -> None:
     path = request.getfixturevalue(source)
-    want = oracle(path, METRIC_NAMES)
-    exact = oracle(path, METRIC_NAMES, np.longdouble)
-    got = rows_of(analysis.sensitivity(path, METRIC_NAMES))
+    want = oracle(path, SUMMED)
+    exact = oracle(path, SUMMED, np.longdouble)
+    got = rows_of(analysis.sensitivity(path, SUMMED))
     assert got.keys() == want.keys()
     for key, row in got.items():
         # the float64 whole-array algorithm is itself off by up to ~1e-12 here (a mean of 1000 +
@@ -171,15 +172,15 @@ def test_streamed_indices_match_a_pandas_groupby_anova(grid: Path) -> None:
 def test_results_do_not_depend_on_batches_partitions_or_passes(
     grid: Path, folder: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    base = analysis.sensitivity(grid, METRIC_NAMES)
-    same = analysis.sensitivity(folder, METRIC_NAMES)  # the same blocks: the same bits
+    base = analysis.sensitivity(grid, SUMMED)
+    same = analysis.sensitivity(folder, SUMMED)  # the same blocks: the same bits
     pd.testing.assert_frame_equal(same.to_pandas(), base.to_pandas(), check_exact=True)
-    monkeypatch.setattr(analysis, "ACCUMULATOR_BYTES", 1)  # one metric per pass
-    assert len(analysis.pass_groups(SHAPE, METRIC_NAMES, True)) == len(METRIC_NAMES)
-    passes = analysis.sensitivity(grid, METRIC_NAMES)
+    monkeypatch.setattr(anova, "ACCUMULATOR_BYTES", 1)  # one metric per pass
+    assert len(analysis.pass_groups(SHAPE, SUMMED, True)) == len(SUMMED)
+    passes = analysis.sensitivity(grid, SUMMED)
     pd.testing.assert_frame_equal(passes.to_pandas(), base.to_pandas(), check_exact=True)
     for rows in (1, 37, 1000):  # other blocks: equal to rounding
-        sums = analysis.stream_sums(grid, METRIC_NAMES, batch_rows=rows)
+        sums = analysis.stream_sums(grid, SUMMED, batch_rows=rows)
         got = rows_of(analysis.sensitivity_table(sums))
         for key, row in rows_of(base).items():
             np.testing.assert_allclose(got[key], row, rtol=1e-12, atol=1e-15, equal_nan=True)

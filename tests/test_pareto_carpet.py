@@ -23,6 +23,7 @@ from scipy.special import erfc
 from typer.testing import CliRunner
 
 from qcar_fast import analysis, frequency, plots
+from qcar_fast.analysis import pareto
 from qcar_fast.cli import app
 from qcar_fast.engine import Physics, SolverConfig
 from qcar_fast.grid import GridSpec
@@ -506,14 +507,14 @@ def test_finite_ranges_from_statistics_or_a_streamed_pass(tmp_path: Path, monkey
     path = write_file(tmp_path / "g.parquet", table, row_group=50)
     names = ["body_acc_rms", "tire_defl_rms", "settling_time"]
     want = {m: (np.nanmin(df[m]), np.nanmax(df[m])) for m in names}
-    assert analysis._statistics_range(path, "body_acc_rms") == want["body_acc_rms"]  # from the footers
+    assert pareto._statistics_range(path, "body_acc_rms") == want["body_acc_rms"]  # from the footers
     assert analysis.finite_ranges(path, names) == want
-    monkeypatch.setattr(analysis, "_statistics_range", lambda path, name: None)  # no statistics: one pass
+    monkeypatch.setattr(pareto, "_statistics_range", lambda path, name: None)  # no statistics: one pass
     assert analysis.finite_ranges(path, names, batch_rows=7) == want
     no_stats = tmp_path / "n.parquet"
     pq.write_table(table, no_stats, write_statistics=False)
     monkeypatch.undo()
-    assert analysis._statistics_range(no_stats, "body_acc_rms") is None
+    assert pareto._statistics_range(no_stats, "body_acc_rms") is None
     assert analysis.finite_ranges(no_stats, names) == want
 
 

@@ -19,7 +19,8 @@ import pandas as pd
 import pytest
 from typer.testing import CliRunner
 
-from qcar_fast import analysis
+from qcar_fast import analysis, store
+from qcar_fast.analysis import queries
 from qcar_fast.cli import app, main
 from qcar_fast.engine import SolverConfig
 from qcar_fast.grid import GridSpec
@@ -193,7 +194,7 @@ def test_the_documented_examples_run(grid_file: Path, where: str) -> None:
 
 
 def test_where_is_rebuilt_from_its_tree_with_quoted_names(grid_file: Path) -> None:
-    with analysis._engine() as con:
+    with queries._engine() as con:
         sql, used = analysis.where_sql(con, "K1 > 2e4 AND lifts_off == false", ["k1", "lifts_off"])
     assert sql == '(("k1" > 2e4) AND ("lifts_off" = FALSE))'
     assert used == {"k1", "lifts_off"}
@@ -204,7 +205,7 @@ def test_engine_is_locked_before_any_text(tmp_path: Path) -> None:
 
     secret = tmp_path / "secret.txt"
     secret.write_text(SENTINEL)
-    with analysis._engine() as con:
+    with queries._engine() as con:
         assert con.execute("SELECT current_setting('enable_external_access')").fetchall() == [(False,)]
         for sql in (
             f"SELECT * FROM read_text('{secret}')",
@@ -223,14 +224,14 @@ def test_engine_is_locked_before_any_text(tmp_path: Path) -> None:
 
 
 def test_time_limit_interrupts_a_slow_query(grid_file: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    real = analysis.store.iter_batches
+    real = store.iter_batches
 
     def slow(path, columns, batch_rows=1 << 16):  # 120 batches of one row, 20 ms each
         for batch in real(path, columns, 1):
             time.sleep(0.02)
             yield batch
 
-    monkeypatch.setattr(analysis.store, "iter_batches", slow)
+    monkeypatch.setattr(store, "iter_batches", slow)
     start = time.monotonic()
     with pytest.raises(ParameterError, match="time limit of 0.2 s"):
         with analysis.query_batches(grid_file, where="k1 > 0", sort="body_acc_rms", time_limit_s=0.2) as result:
@@ -272,8 +273,8 @@ def test_a_glob_that_names_no_file_is_not_expanded(glob_named: Path, monkeypatch
 def test_ctrl_c_caught_by_the_engine_is_an_interrupt_not_a_traceback() -> None:
     # DuckDB catches SIGINT itself and raises RuntimeError("Query interrupted"); the CLI must see
     # KeyboardInterrupt (one line, exit 130), while its own timer's interrupt is the time limit.
-    with analysis._engine() as con:
-        clock = analysis._Clock(con, 10.0)
+    with queries._engine() as con:
+        clock = queries._Clock(con, 10.0)
         with pytest.raises(KeyboardInterrupt):
             with clock.running():
                 raise RuntimeError("Query interrupted")
@@ -296,5 +297,5 @@ def test_spill_folders_of_killed_queries_are_removed(tmp_path: Path, monkeypatch
     other = tmp_path / "qcar-fast-query-notes"
     for d in (stale, alive, other):
         d.mkdir()
-    analysis._remove_stale_spills()
+    queries._remove_stale_spills()
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted([alive.name, other.name])
