@@ -475,6 +475,39 @@ def write_dataset(
     created = _absent(folder)  # made by this call: removed again if the runner fails before any partition
     manifest = _open(folder, sweep.run_description(spec, solver, command, study), plan, resume)
     job = Job(spec, solver, folder, plan, manifest["run"])
+    results = _verified_parts(job, manifest)
+    todo = [i for i in range(plan.partitions) if i not in results]
+    rows_todo = sum(plan.bounds(i)[1] - plan.bounds(i)[0] for i in todo)
+    try:
+        _check_room(folder, rows_todo, store.bytes_per_row(spec.names, solver.metrics))
+    except ParameterError:  # refused before any work: the same command can be rerun as it is
+        if created is not None and not manifest["done"]:
+            _discard(folder, created)
+        raise
+    wall_s, compile_s, threads = _compute_parts(
+        job, runner, todo, results, manifest, created, threads, rows_todo, progress, starting
+    )
+    return DatasetSummary(
+        path=folder,
+        rows=spec.size,
+        n_steps=solver.n_steps,
+        wall_s=wall_s,
+        compile_s=compile_s,
+        lifts_off=sum(r.lifts_off for r in results.values()),
+        file_bytes=sum(r.file_bytes for r in results.values()),
+        threads=getattr(runner, "threads", threads),
+        method=solver.method,
+        tire=spec.physics.tire,
+        partitions=plan.partitions,
+        computed=sum(not results[i].found for i in todo),
+        backend=runner.name,
+        computed_rows=sum(results[i].rows for i in todo if not results[i].found),
+    )
+
+
+def _verified_parts(job: Job, manifest: dict[str, Any]) -> dict[int, PartResult]:
+    """The partitions the manifest lists as done whose files verify (``verify_job_part``); the
+    others are struck from ``manifest["done"]``, to be computed again."""
     run_json = job.schema().metadata[store.METADATA_KEY]
     results: dict[int, PartResult] = {}
     for key, entry in list(manifest["done"].items()):  # verify what the manifest says is done
@@ -484,24 +517,47 @@ def write_dataset(
             del manifest["done"][key]
         else:
             results[index] = PartResult(index, found.rows, found.lifts_off, found.file_bytes)
-    todo = [i for i in range(plan.partitions) if i not in results]
-    rows_todo = sum(plan.bounds(i)[1] - plan.bounds(i)[0] for i in todo)
+    return results
+
+
+def _check_room(folder: Path | remote.Folder, rows_todo: int, row_bytes: int) -> None:
+    """Refuse rows still to write that the folder's disk (or, in memory, this process) cannot hold."""
     local = folder if isinstance(folder, Path) else folder.local_path()
-    try:
-        if local is not None:  # an object store has no free-space figure to check
-            _check_disk(local, rows_todo, store.bytes_per_row(spec.names, solver.metrics))
-        elif isinstance(folder, remote.Folder) and folder.in_memory:  # held by this process: bounded by its memory
-            resources.check_memory(
-                rows_todo * store.bytes_per_row(spec.names, solver.metrics),
-                f"--out {folder}: {rows_todo:,} rows held in this process's memory",
-                "sweep fewer points or write to a folder (--out DIR/)",
-            )
-    except ParameterError:  # refused before any work: the same command can be rerun as it is
-        if created is not None and not manifest["done"]:
-            _discard(folder, created)
-        raise
+    if local is not None:  # an object store has no free-space figure to check
+        _check_disk(local, rows_todo, row_bytes)
+    elif isinstance(folder, remote.Folder) and folder.in_memory:  # held by this process: bounded by its memory
+        resources.check_memory(
+            rows_todo * row_bytes,
+            f"--out {folder}: {rows_todo:,} rows held in this process's memory",
+            "sweep fewer points or write to a folder (--out DIR/)",
+        )
+
+
+def _compute_parts(
+    job: Job,
+    runner: PartitionRunner,
+    todo: list[int],
+    results: dict[int, PartResult],
+    manifest: dict[str, Any],
+    created: str | None,
+    threads: int | None,
+    rows_todo: int,
+    progress: sweep.ProgressFn | None,
+    starting: sweep.ProgressFn | None,
+) -> tuple[float, float, int]:
+    """Compute the partitions ``todo`` with ``runner``, each added to ``results`` and to the
+    manifest (written again) as it is published.
+
+    Returns
+    -------
+    wall_s, compile_s : float
+        Time [s] taken, and of it compiling.
+    threads : int
+        numba threads used (restored afterwards).
+    """
     import numba
 
+    folder = job.folder
     threads_before = numba.get_num_threads()
     threads = sweep.set_threads(threads)
     done_rows = sum(r.rows for r in results.values())
@@ -509,7 +565,7 @@ def write_dataset(
     try:
         if starting is not None and rows_todo:
             starting(rows_todo)
-        compile_s = sweep.warm_up(spec, solver) if isinstance(runner, LocalPartitions) and todo else 0.0
+        compile_s = sweep.warm_up(job.spec, job.solver) if isinstance(runner, LocalPartitions) and todo else 0.0
         compile_s = getattr(runner, "compile_s", compile_s)
 
         def advance(rows: int) -> None:
@@ -531,19 +587,4 @@ def write_dataset(
         raise sweep.OutputError(f"writing {folder} failed: {err.strerror or err}; " + resume_hint(folder)) from None
     finally:
         numba.set_num_threads(threads_before)
-    return DatasetSummary(
-        path=folder,
-        rows=spec.size,
-        n_steps=solver.n_steps,
-        wall_s=time.perf_counter() - t0,
-        compile_s=compile_s,
-        lifts_off=sum(r.lifts_off for r in results.values()),
-        file_bytes=sum(r.file_bytes for r in results.values()),
-        threads=getattr(runner, "threads", threads),
-        method=solver.method,
-        tire=spec.physics.tire,
-        partitions=plan.partitions,
-        computed=sum(not results[i].found for i in todo),
-        backend=runner.name,
-        computed_rows=sum(results[i].rows for i in todo if not results[i].found),
-    )
+    return time.perf_counter() - t0, compile_s, threads

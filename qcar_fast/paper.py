@@ -200,13 +200,26 @@ def _history_sentences(table: pa.Table, airborne: dict[str, list[float]]) -> lis
 
 
 def _report(table: pa.Table, sens: pa.Table, grid: analysis.GridArrays, airborne: dict[str, list[float]]) -> str:
-    ratio = table["tire_load_ratio_peak"].to_numpy()
-    lifts = int(np.sum(table["lifts_off"].to_numpy(zero_copy_only=False)))
+    """The study's report.md text up to its contact-tire section, section by section."""
+    records = sens.to_pylist()
+    parts = [
+        *_introduction(table, grid),
+        *_slight_effects(grid, records),
+        *_figures_and_histories(table, airborne),
+        *_lift_off(table),
+        *_sensitivity_section(records),
+        *_case_table(table),
+    ]
+    return "\n".join(parts)
+
+
+def _introduction(table: pa.Table, grid: analysis.GridArrays) -> list[str]:
+    """The title, the model and grid the study ran, and the metrics it calls road holding and comfort."""
     h = float(table["step_height"][0].as_py())
     fixed = grid.fixed
     swept = ", ".join(f"{p} in {_levels(grid.levels[p], analysis.unit(p))}" for p in PAPER_SWEPT)
     solver = SolverConfig()
-    parts = [
+    return [
         "# The seed study, reproduced by qcar-fast",
         "",
         f"Quarter car, ms = {quantity(fixed['ms'], 'kg')}, k2 = {quantity(fixed['k2'], 'N/m')}, "
@@ -222,6 +235,12 @@ def _report(table: pa.Table, sens: pa.Table, grid: analysis.GridArrays, airborne
         f"**Comfort** is `{COMFORT}`. `tire_load_ratio_peak` (peak dynamic unloading over the static tire "
         "load) serves only as the lift-off test: above 1 the wheel leaves the ground.",
         "",
+    ]
+
+
+def _slight_effects(grid: analysis.GridArrays, records: list[dict]) -> list[str]:
+    """The section "Is the effect slight?": each main effect as a fraction of its metric's mean, and the verdict."""
+    parts = [
         "## Is the effect slight?",
         "",
         "The paper concludes that k1, b1 and mu have a slight effect on comfort and road holding. "
@@ -231,7 +250,6 @@ def _report(table: pa.Table, sens: pa.Table, grid: analysis.GridArrays, airborne
     ]
     rows = []
     verdicts = []
-    records = sens.to_pylist()
     for m in SLIGHT_METRICS:
         mean = float(np.mean(grid.metrics[m]))
         cells = [_head(m), _fmt(mean)]
@@ -246,25 +264,33 @@ def _report(table: pa.Table, sens: pa.Table, grid: analysis.GridArrays, airborne
     parts.append("")
     if verdicts:
         verdicts.sort(reverse=True)
-        tops = []
-        for m in (COMFORT, ROAD_HOLDING):
-            s1 = {r["parameter"]: r["first_order"] for r in records if r["metric"] == m}
-            top = max(s1, key=s1.get)
-            tops.append((top, s1[top], m))
-        (p0, s0, m0), (p1, s1_, m1) = tops
-        if p0 == p1:
-            dominant = f"{p0} alone explains {s0:.0%} of the variance of `{m0}` and {s1_:.0%} of that of `{m1}`"
-        else:
-            dominant = f"{p0} alone explains {s0:.0%} of the variance of `{m0}`, {p1} {s1_:.0%} of that of `{m1}`"
         parts.append(
-            f"Not everywhere slight: {_by_parameter(verdicts)}. In variance terms, {dominant}. "
+            f"Not everywhere slight: {_by_parameter(verdicts)}. In variance terms, {_dominant(records)}. "
             "Where an effect stays below the threshold the paper's reading holds."
         )
     else:
         parts.append(
             f"Every main effect is below {SLIGHT:.0%} of its metric's mean: the paper's 'slight effect' holds."
         )
-    parts += [
+    return parts
+
+
+def _dominant(records: list[dict]) -> str:
+    """Which parameter explains the most of the variance of comfort and of road holding, as words."""
+    tops = []
+    for m in (COMFORT, ROAD_HOLDING):
+        s1 = {r["parameter"]: r["first_order"] for r in records if r["metric"] == m}
+        top = max(s1, key=s1.get)
+        tops.append((top, s1[top], m))
+    (p0, s0, m0), (p1, s1_, m1) = tops
+    if p0 == p1:
+        return f"{p0} alone explains {s0:.0%} of the variance of `{m0}` and {s1_:.0%} of that of `{m1}`"
+    return f"{p0} alone explains {s0:.0%} of the variance of `{m0}`, {p1} {s1_:.0%} of that of `{m1}`"
+
+
+def _figures_and_histories(table: pa.Table, airborne: dict[str, list[float]]) -> list[str]:
+    """The main-effect, surface and Pareto figures, then the time histories with their sentences."""
+    return [
         "",
         _figure("effects.png", "Main effects of k1, b1 and mu"),
         "",
@@ -285,6 +311,15 @@ def _report(table: pa.Table, sens: pa.Table, grid: analysis.GridArrays, airborne
         f"{quantity(HISTORY_T_END, 's')}.",
         "",
         *_history_sentences(table, airborne),
+    ]
+
+
+def _lift_off(table: pa.Table) -> list[str]:
+    """The section "Wheel lift-off": how far the tire unloads, how many cases lift off, below which step none does."""
+    ratio = table["tire_load_ratio_peak"].to_numpy()
+    lifts = int(np.sum(table["lifts_off"].to_numpy(zero_copy_only=False)))
+    h = float(table["step_height"][0].as_py())
+    return [
         "## Wheel lift-off",
         "",
         f"The peak dynamic tire unloading is {_fmt(ratio.min())} to {_fmt(ratio.max())} times the static "
@@ -294,6 +329,12 @@ def _report(table: pa.Table, sens: pa.Table, grid: analysis.GridArrays, airborne
         f"Because the model is linear the ratio scales with the step: a step below "
         f"{quantity(round(h / ratio.max() * 1000), 'mm')} keeps all {table.num_rows} cases on the ground.",
         "",
+    ]
+
+
+def _sensitivity_section(records: list[dict]) -> list[str]:
+    """The variance-based indices and centre elasticities of the comfort, road-holding and settling metrics."""
+    parts = [
         "## Sensitivity (variance-based, exact on the 3x3x3 grid)",
         "",
         "First-order (S1) and total (ST) indices from the ANOVA decomposition of the full-factorial "
@@ -309,7 +350,12 @@ def _report(table: pa.Table, sens: pa.Table, grid: analysis.GridArrays, airborne
         if r["metric"] in SLIGHT_METRICS + ("settling_time",)
     ]
     parts.append(_markdown_table(["metric", "parameter", "S1", "ST", "elasticity"], srows))
-    parts += [
+    return parts
+
+
+def _case_table(table: pa.Table) -> list[str]:
+    """Every case's parameters and metrics, one row each."""
+    parts = [
         "",
         f"## Metrics of the {table.num_rows} cases",
         "",
@@ -325,7 +371,7 @@ def _report(table: pa.Table, sens: pa.Table, grid: analysis.GridArrays, airborne
     head = ["k1 [N/m]", "b1 [N·s/m]", "mu [kg]"] + [f"{m} [{_unit(m) or '-'}]" for m in shown] + ["lifts off"]
     parts.append(_markdown_table(head, trows))
     parts.append("")
-    return "\n".join(parts)
+    return parts
 
 
 # compared between the glued and the contact tire: comfort, working space, the road-holding metric,

@@ -12,6 +12,7 @@ from __future__ import annotations
 import textwrap
 from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
 import matplotlib
 
@@ -328,44 +329,12 @@ def surface(
     if min(len(xs), len(ys)) >= 3 and np.isfinite(values).all() and np.ptp(values) > 0:
         lines = ax.contour(xs, ys, values, levels=8, colors="white", linewidths=0.7)
     notes = [note] if note else []
-    handles = []
-    if LIFT_METRIC in grid.metrics:
-        ratio = np.ma.masked_invalid(_slice(grid, LIFT_METRIC, x, y, at))
-        finite = ratio.compressed()
-        lo, hi = (float(finite.min()), float(finite.max())) if finite.size else (np.nan, np.nan)
-        if lo < 1.0 <= hi:  # the boundary lies in the slice (contact tire: the ratio saturates at 1)
-            level = 1.0 if hi > 1.0 else 1.0 - 1e-9
-            boundary = ax.contour(xs, ys, ratio, levels=[level], colors=LIFT_COLOUR, linewidths=1.8, linestyles="--")
-            boundary.set_gid("lift-off")
-            with plt.rc_context({"hatch.color": LIFT_COLOUR, "hatch.linewidth": 0.6}):
-                side = ax.contourf(xs, ys, ratio, levels=[level, np.inf], colors="none", hatches=["///"])
-            side.set_gid("lift-off side")
-            handles += [
-                Line2D([], [], color=LIFT_COLOUR, linestyle="--", linewidth=1.8,
-                       label="lift-off boundary: peak tire load ratio = 1"),
-                Patch(facecolor="none", edgecolor=LIFT_COLOUR, hatch="///", linewidth=0,
-                      label="wheel leaves the ground (ratio > 1)"),
-            ]  # fmt: skip
-        elif lo >= 1.0:
-            notes.append(
-                f"every combination shown lifts the wheel off (peak tire load ratio {number(lo, 3)} to {number(hi, 3)})"
-            )
-        elif hi < 1.0:
-            notes.append(f"no combination shown lifts the wheel off (peak tire load ratio at most {number(hi, 3)})")
+    handles = _lift_off_boundary(ax, grid, x, y, at, notes) if LIFT_METRIC in grid.metrics else []
     cbar = fig.colorbar(mesh, ax=ax)
     cbar.set_label(label(z))
     ax.set_xlabel(label(x))
     ax.set_ylabel(label(y))
-    for levels, log, axis, set_scale, set_lim in (
-        (xs, logs[0], ax.xaxis, ax.set_xscale, ax.set_xlim),
-        (ys, logs[1], ax.yaxis, ax.set_yscale, ax.set_ylim),
-    ):
-        if log:  # plain numbers at 1, 2 and 5 per decade, not 3x10^3
-            set_scale("log")
-            axis.set_major_locator(LogLocator(subs=(1.0, 2.0, 5.0)))
-            axis.set_major_formatter(FuncFormatter(lambda v, _: number(v, 3)))
-            axis.set_minor_formatter(NullFormatter())
-        set_lim(float(levels[0]), float(levels[-1]))  # the swept range: no padding beyond the data
+    _swept_range_axes(ax, xs, ys, logs)
     requested = requested or {}
     held = [_held_words(p, at[p], held_levels[p], requested.get(p)) for p in held_levels]
     conditions = conditions_text(grid.fixed)
@@ -379,6 +348,53 @@ def surface(
     if lines is not None:  # labels last: in the final layout
         _contour_labels(ax, lines)
     return fig
+
+
+def _lift_off_boundary(
+    ax: plt.Axes, grid: GridArrays, x: str, y: str, at: Mapping[str, float], notes: list[str]
+) -> list:
+    """Draw where the slice lifts the wheel off (``LIFT_METRIC`` = 1: a dashed red boundary, the
+    side beyond it hatched) and return the legend's handles for it; when the whole slice is on
+    one side, add a line saying so to ``notes`` instead."""
+    handles: list = []
+    xs, ys = (np.sort(np.asarray(grid.levels[p], dtype=np.float64)) for p in (x, y))
+    ratio = np.ma.masked_invalid(_slice(grid, LIFT_METRIC, x, y, at))
+    finite = ratio.compressed()
+    lo, hi = (float(finite.min()), float(finite.max())) if finite.size else (np.nan, np.nan)
+    if lo < 1.0 <= hi:  # the boundary lies in the slice (contact tire: the ratio saturates at 1)
+        level = 1.0 if hi > 1.0 else 1.0 - 1e-9
+        boundary = ax.contour(xs, ys, ratio, levels=[level], colors=LIFT_COLOUR, linewidths=1.8, linestyles="--")
+        boundary.set_gid("lift-off")
+        with plt.rc_context({"hatch.color": LIFT_COLOUR, "hatch.linewidth": 0.6}):
+            side = ax.contourf(xs, ys, ratio, levels=[level, np.inf], colors="none", hatches=["///"])
+        side.set_gid("lift-off side")
+        handles += [
+            Line2D([], [], color=LIFT_COLOUR, linestyle="--", linewidth=1.8,
+                   label="lift-off boundary: peak tire load ratio = 1"),
+            Patch(facecolor="none", edgecolor=LIFT_COLOUR, hatch="///", linewidth=0,
+                  label="wheel leaves the ground (ratio > 1)"),
+        ]  # fmt: skip
+    elif lo >= 1.0:
+        notes.append(
+            f"every combination shown lifts the wheel off (peak tire load ratio {number(lo, 3)} to {number(hi, 3)})"
+        )
+    elif hi < 1.0:
+        notes.append(f"no combination shown lifts the wheel off (peak tire load ratio at most {number(hi, 3)})")
+    return handles
+
+
+def _swept_range_axes(ax: plt.Axes, xs: np.ndarray, ys: np.ndarray, logs: tuple[bool, bool]) -> None:
+    """Axes that span exactly the swept levels ``xs`` and ``ys``, log-scaled where ``logs`` says."""
+    for levels, log, axis, set_scale, set_lim in (
+        (xs, logs[0], ax.xaxis, ax.set_xscale, ax.set_xlim),
+        (ys, logs[1], ax.yaxis, ax.set_yscale, ax.set_ylim),
+    ):
+        if log:  # plain numbers at 1, 2 and 5 per decade, not 3x10^3
+            set_scale("log")
+            axis.set_major_locator(LogLocator(subs=(1.0, 2.0, 5.0)))
+            axis.set_major_formatter(FuncFormatter(lambda v, _: number(v, 3)))
+            axis.set_minor_formatter(NullFormatter())
+        set_lim(float(levels[0]), float(levels[-1]))  # the swept range: no padding beyond the data
 
 
 EFFECT_MARKER_LEVELS = 12  # a curve of at most this many levels marks them; a finer one is a plain line
@@ -769,35 +785,19 @@ def pareto(
     if density is None and len(x) > SCATTER_MAX_POINTS:  # a million markers take seconds and hide each other
         density = DensityBins.of(x, y, None if lifts_off is None else lifts, HEXBIN_GRIDSIZE)
     n = len(x) if density is None else density.rows
-    if density is None:
-        colour_lift, lift_note = _lift_off_note(lifts_off, tire)
-    else:  # counted in the bins: lift-off known where the bins counted it
-        counted = density.lifted is not None
-        colour_lift, lift_note = _lift_off_counts(n, density.lifted_rows, tire) if counted else (False, "")
-    handles: list = []
+    colour_lift, lift_note = _lift_off_title(lifts_off, density, n, tire)
     if density is not None:  # draw their density, binned batch by batch or here
-        handles += _draw_density(fig, ax, density, colour_lift, tire)
+        handles = _draw_density(fig, ax, density, colour_lift, tire)
     else:
-        size = 18 if n <= LABEL_MAX_POINTS else (8 if n <= 2000 else 3)
-        on = ~lifts if colour_lift else np.ones(n, dtype=bool)
-        text = "wheel stays on the ground" if colour_lift else "combinations"
-        handles.append(ax.scatter(x[on], y[on], s=size, c="0.35", marker="o", linewidths=0, zorder=2,
-                                  label=f"{text} ({int(on.sum()):,})"))  # fmt: skip
-        if colour_lift:
-            handles.append(ax.scatter(x[lifts], y[lifts], s=size * 1.3, c=LIFT_OFF_COLOUR, marker="x",
-                                      linewidths=0.8, zorder=2,
-                                      label=f"{_lift_words(tire)[0]} ({int(lifts.sum()):,})"))  # fmt: skip
+        handles = _draw_points(ax, x, y, lifts, colour_lift, tire)
     if fronts:
         front_lines = [_draw_front(ax, x, y, mask, name, k) for k, (name, mask) in enumerate(fronts)]
     else:
         front_lines = [_draw_front(ax, x, y, front)]
     held, carpet_labels, middle_labels = "", [], []
     if carpet is not None:
-        more, carpet_labels, middle_labels = _draw_carpet(ax, carpet.x, carpet.y, carpet.a_levels,
-                                                          carpet.b_levels, (carpet.a, carpet.b))  # fmt: skip
+        more, carpet_labels, middle_labels, held = _draw_carpet_of(ax, carpet, held_levels)
         handles += more
-        if carpet.held:
-            held = f"lines of constant {carpet.a} and {carpet.b} at " + held_text(carpet.held, held_levels)
     point_texts = labels is not None and n <= LABEL_MAX_POINTS
     if point_texts and labels_key:
         held = "; ".join(t for t in (held, f"points: {labels_key}") if t)
@@ -811,6 +811,42 @@ def pareto(
     if point_texts:
         _label_points(ax, x, y, labels)
     return fig
+
+
+def _lift_off_title(lifts_off: np.ndarray | None, density: DensityBins | None, n: int, tire: str) -> tuple[bool, str]:
+    """Whether lift-off is worth a colour, and the title's words for it: from the points'
+    flags, or from the counts of ``density`` where it counted lift-off."""
+    if density is None:
+        return _lift_off_note(lifts_off, tire)
+    # counted in the bins: lift-off known where the bins counted it
+    return _lift_off_counts(n, density.lifted_rows, tire) if density.lifted is not None else (False, "")
+
+
+def _draw_points(ax: plt.Axes, x: np.ndarray, y: np.ndarray, lifts: np.ndarray, colour_lift: bool, tire: str) -> list:
+    """Every combination as a grey dot, those that lift off as red crosses where ``colour_lift``;
+    returns the legend handles."""
+    n = len(x)
+    size = 18 if n <= LABEL_MAX_POINTS else (8 if n <= 2000 else 3)
+    on = ~lifts if colour_lift else np.ones(n, dtype=bool)
+    text = "wheel stays on the ground" if colour_lift else "combinations"
+    handles = [ax.scatter(x[on], y[on], s=size, c="0.35", marker="o", linewidths=0, zorder=2,
+                          label=f"{text} ({int(on.sum()):,})")]  # fmt: skip
+    if colour_lift:
+        handles.append(ax.scatter(x[lifts], y[lifts], s=size * 1.3, c=LIFT_OFF_COLOUR, marker="x",
+                                  linewidths=0.8, zorder=2,
+                                  label=f"{_lift_words(tire)[0]} ({int(lifts.sum()):,})"))  # fmt: skip
+    return handles
+
+
+def _draw_carpet_of(ax: plt.Axes, carpet: Any, held_levels: Mapping[str, np.ndarray] | None) -> tuple:
+    """``_draw_carpet`` of an ``analysis.Carpet``: its legend handles, line labels and middle
+    labels, and the title's words for the levels its other parameters are held at."""
+    more, carpet_labels, middle_labels = _draw_carpet(ax, carpet.x, carpet.y, carpet.a_levels,
+                                                      carpet.b_levels, (carpet.a, carpet.b))  # fmt: skip
+    held = ""
+    if carpet.held:
+        held = f"lines of constant {carpet.a} and {carpet.b} at " + held_text(carpet.held, held_levels)
+    return more, carpet_labels, middle_labels, held
 
 
 def _draw_density(fig: Figure, ax: plt.Axes, density: DensityBins, colour_lift: bool, tire: str = "linear") -> list:
@@ -944,61 +980,13 @@ def histories(
         contrast on white; a colour bar from ``HISTORY_COLOURBAR_RUNS`` runs on), others in the
         default colour cycle.
     """
-    param = _swept_in_order(runs) if len(runs) > 1 else None
-    order = sorted(range(len(runs)), key=lambda i: float(runs[i][param])) if param else list(range(len(runs)))
-    if param:  # colour follows the value (as on the colour bar), on the map's part below HISTORY_CMAP_TOP
-        cmap = ListedColormap(plt.get_cmap(HISTORY_CMAP)(np.linspace(0.0, HISTORY_CMAP_TOP, 256)))
-        norm = Normalize(min(float(r[param]) for r in runs), max(float(r[param]) for r in runs))
-        colours = [cmap(norm(float(runs[i][param]))) for i in order]
-    else:
-        colours = [HISTORY_CYCLE[i % len(HISTORY_CYCLE)] for i in range(len(runs))]
+    param, order, colours, scale = _history_colours(runs)
     with_bar = param is not None and len(runs) >= HISTORY_COLOURBAR_RUNS
     zoom = _zoom_window(t, runs)
-    n_panels = len(HISTORY_PANELS)
-    if zoom:
-        fig, grid_axes = plt.subplots(
-            2, n_panels, figsize=(3.6 * n_panels, 7.4), height_ratios=(2.2, 1.0), sharex="row", layout="constrained"
-        )
-        rows = [list(grid_axes[0]), list(grid_axes[1])]
-    else:
-        fig, grid_axes = plt.subplots(2, 3, figsize=(13, 7.0), sharex=True, layout="constrained")
-        for ax in grid_axes.flat[n_panels:]:
-            fig.delaxes(ax)
-        rows = [list(grid_axes.flat)[:n_panels]]
+    fig, rows = _history_grid(zoom)
     for r, row in enumerate(rows):
-        for ax, (key, name, u) in zip(row, HISTORY_PANELS, strict=True):
-            for j, i in enumerate(order):
-                ax.plot(t, runs[i][key], "-" if with_bar else LINESTYLES[j % len(LINESTYLES)], color=colours[j],
-                        lw=HISTORY_LINE_WIDTH, label=None if with_bar else labels[i])  # fmt: skip
-            ax.set_ylabel(f"{name} [{u}]" if r == 0 else f"[{u}]", fontsize=HISTORY_LABEL_SIZE)
-            ax.grid(alpha=0.3)
-            if r == 1:
-                ax.set_title(f"{name.split(' (')[0]}: whole run", fontsize=8.5)
-            if key in ROAD_PANELS:
-                ws = [np.asarray(runs[i]["w"]) for i in order if "w" in runs[i]]
-                distinct = [w for k, w in enumerate(ws) if not any(np.array_equal(w, v) for v in ws[:k])]
-                for k, w in enumerate(distinct):  # the road under the body, once per distinct road
-                    ax.plot(t, w, color="0.5", linewidth=0.8, linestyle="--", label="road w" if k == 0 else None)
-        if zoom and r == 0:
-            row[0].set_xlim(*zoom)
-            for ax in row:
-                _fit_y(ax, t, zoom)
-        else:
-            row[0].set_xlim(float(t[0]), float(t[-1]))  # the whole run, no margin beyond it
-        for ax in row:
-            window = f"time t [s], zoom: {number(zoom[0], 3)} to {number(zoom[1], 3)} s" if zoom and not r else ""
-            ax.set_xlabel(window or "time t [s]")
-    flags = [
-        np.asarray(run["airborne"], dtype=bool) if "airborne" in run else np.asarray(run["tire_force"]) <= 0
-        for run in runs
-        if "airborne" in run or "tire_force" in run
-    ]
-    spans = [s for flag in flags for s in _spans(t, flag)]
-    lifting = sum(1 for flag in flags if flag.any())
-    alpha = 1.0 - (1.0 - LIFT_ALPHA) ** (1.0 / max(lifting, 1))  # bands of all runs stacked reach LIFT_ALPHA
-    for a, b in spans:
-        for ax in fig.axes:
-            ax.axvspan(a, b, color=LIFT_COLOUR, alpha=alpha, linewidth=0)
+        _draw_history_row(row, r, t, [runs[i] for i in order], [labels[i] for i in order], colours, with_bar, zoom)
+    spans, lifting = _shade_lift_off(fig, t, runs)
     handles: list = []
     names: list[str] = []
     for h, lab in zip(*fig.axes[0].get_legend_handles_labels(), strict=True):
@@ -1016,11 +1004,92 @@ def histories(
             handles.append(h)
             names.append(lab)
     if with_bar:
-        bar = fig.colorbar(ScalarMappable(norm=norm, cmap=cmap), ax=fig.axes, shrink=0.6, pad=0.01)
+        bar = fig.colorbar(ScalarMappable(norm=scale[1], cmap=scale[0]), ax=fig.axes, shrink=0.6, pad=0.01)
         bar.set_label(label(param), fontsize=8)
     fig.legend(handles, names, loc="outside lower center", ncol=min(len(names), 4), fontsize=7.5, frameon=False)
     fig.suptitle(_wrap(title, int(fig.get_figwidth() * 12)), fontsize=10)
     return fig
+
+
+def _history_colours(runs: Sequence[Mapping[str, np.ndarray]]) -> tuple[str | None, list[int], list, tuple | None]:
+    """The parameter the runs sweep in order (None: none), the order the runs are drawn in, their
+    colours in that order, and the (colour map, norm) of the colour bar when colour follows it."""
+    param = _swept_in_order(runs) if len(runs) > 1 else None
+    order = sorted(range(len(runs)), key=lambda i: float(runs[i][param])) if param else list(range(len(runs)))
+    if param:  # colour follows the value (as on the colour bar), on the map's part below HISTORY_CMAP_TOP
+        cmap = ListedColormap(plt.get_cmap(HISTORY_CMAP)(np.linspace(0.0, HISTORY_CMAP_TOP, 256)))
+        norm = Normalize(min(float(r[param]) for r in runs), max(float(r[param]) for r in runs))
+        return param, order, [cmap(norm(float(runs[i][param]))) for i in order], (cmap, norm)
+    return param, order, [HISTORY_CYCLE[i % len(HISTORY_CYCLE)] for i in range(len(runs))], None
+
+
+def _history_grid(zoom: tuple[float, float] | None) -> tuple[Figure, list[list[plt.Axes]]]:
+    """The figure and its rows of panels: the zoomed window over the whole run (two rows), or
+    the panels in one 2x3 grid."""
+    n_panels = len(HISTORY_PANELS)
+    if zoom:
+        fig, grid_axes = plt.subplots(
+            2, n_panels, figsize=(3.6 * n_panels, 7.4), height_ratios=(2.2, 1.0), sharex="row", layout="constrained"
+        )
+        return fig, [list(grid_axes[0]), list(grid_axes[1])]
+    fig, grid_axes = plt.subplots(2, 3, figsize=(13, 7.0), sharex=True, layout="constrained")
+    for ax in grid_axes.flat[n_panels:]:
+        fig.delaxes(ax)
+    return fig, [list(grid_axes.flat)[:n_panels]]
+
+
+def _draw_history_row(
+    row: list[plt.Axes],
+    r: int,
+    t: np.ndarray,
+    runs: Sequence[Mapping[str, np.ndarray]],
+    labels: Sequence[str],
+    colours: Sequence,
+    with_bar: bool,
+    zoom: tuple[float, float] | None,
+) -> None:
+    """Row ``r`` of the panels: every run (in drawing order, with its label and colour) in each
+    panel, the road under the displacements, the time axis zoomed (top row) or whole."""
+    for ax, (key, name, u) in zip(row, HISTORY_PANELS, strict=True):
+        for j, run in enumerate(runs):
+            ax.plot(t, run[key], "-" if with_bar else LINESTYLES[j % len(LINESTYLES)], color=colours[j],
+                    lw=HISTORY_LINE_WIDTH, label=None if with_bar else labels[j])  # fmt: skip
+        ax.set_ylabel(f"{name} [{u}]" if r == 0 else f"[{u}]", fontsize=HISTORY_LABEL_SIZE)
+        ax.grid(alpha=0.3)
+        if r == 1:
+            ax.set_title(f"{name.split(' (')[0]}: whole run", fontsize=8.5)
+        if key in ROAD_PANELS:
+            ws = [np.asarray(run["w"]) for run in runs if "w" in run]
+            distinct = [w for k, w in enumerate(ws) if not any(np.array_equal(w, v) for v in ws[:k])]
+            for k, w in enumerate(distinct):  # the road under the body, once per distinct road
+                ax.plot(t, w, color="0.5", linewidth=0.8, linestyle="--", label="road w" if k == 0 else None)
+    if zoom and r == 0:
+        row[0].set_xlim(*zoom)
+        for ax in row:
+            _fit_y(ax, t, zoom)
+    else:
+        row[0].set_xlim(float(t[0]), float(t[-1]))  # the whole run, no margin beyond it
+    for ax in row:
+        window = f"time t [s], zoom: {number(zoom[0], 3)} to {number(zoom[1], 3)} s" if zoom and not r else ""
+        ax.set_xlabel(window or "time t [s]")
+
+
+def _shade_lift_off(fig: Figure, t: np.ndarray, runs: Sequence[Mapping[str, np.ndarray]]) -> tuple[list, int]:
+    """Shade, in every panel, the intervals where a run's wheel is off the ground (``airborne``,
+    else a tire force <= 0), the bands of all runs stacked reaching ``LIFT_ALPHA``; returns the
+    intervals and how many runs lift off."""
+    flags = [
+        np.asarray(run["airborne"], dtype=bool) if "airborne" in run else np.asarray(run["tire_force"]) <= 0
+        for run in runs
+        if "airborne" in run or "tire_force" in run
+    ]
+    spans = [s for flag in flags for s in _spans(t, flag)]
+    lifting = sum(1 for flag in flags if flag.any())
+    alpha = 1.0 - (1.0 - LIFT_ALPHA) ** (1.0 / max(lifting, 1))  # bands of all runs stacked reach LIFT_ALPHA
+    for a, b in spans:
+        for ax in fig.axes:
+            ax.axvspan(a, b, color=LIFT_COLOUR, alpha=alpha, linewidth=0)
+    return spans, lifting
 
 
 def _fit_y(ax: plt.Axes, t: np.ndarray, window: tuple[float, float]) -> None:

@@ -22,6 +22,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
+import pyarrow as pa
 
 from qcar_fast import analysis, escape, store
 from qcar_fast._version import __version__
@@ -212,6 +213,7 @@ def _lift_section(sums: analysis.GridSums, tire: str, gaussian: str | None = Non
 
 
 def _write_all(d: Path, path: Path, sums: analysis.GridSums) -> None:
+    """Write the report's files into ``d``: the sensitivity table, the figures, then report.md."""
     from qcar_fast import plots
 
     layout = sums.layout
@@ -224,25 +226,55 @@ def _write_all(d: Path, path: Path, sums: analysis.GridSums) -> None:
     effects = layout.grid_arrays({m: sums.metrics[m].main_effects() for m in main})
     plots.save(plots.effects(effects, main), d / EFFECTS_NAME)
     z = SURFACE_METRIC if SURFACE_METRIC in sums.metrics else main[0]
-    surface = ""
-    if len(layout.swept) >= 2:
-        x, y = surface_axes(sums, z)
-        held = {p: v for p, v in layout.levels.items() if p not in (x, y)}
-        at = plots.centre_levels(held)
-        extra = [analysis.SLICE_EXTRA] if analysis.SLICE_EXTRA in sums.metrics and z != analysis.SLICE_EXTRA else []
-        grid = analysis.load_slice(path, x, y, [z, *extra], at)
-        plots.save(plots.surface(grid, x, y, z, at), d / SURFACE_NAME)
-        where = ", ".join(_value(p, v) for p, v in at.items()) or "no other swept parameter"
-        surface = (
-            f"![{z} over {x} and {y}]({SURFACE_NAME})\n\n`{z}` over `{x}` and `{y}` (the two parameters with the "
-            f"largest total index of `{z}`), the others at their middle level: {where}."
-        )
+    surface = _draw_surface(d, path, sums, z) if len(layout.swept) >= 2 else ""
 
+    laws = run.get("laws", {})
+    text = [
+        *_introduction(path, run, layout),
+        *_lift_section(sums, escape.markdown(laws.get("tire", "linear")), gaussian_lift_off(path)),
+        *_best_section(sums, main),
+        *_sensitivity_section(sens),
+        "## Main effects",
+        "",
+        f"![main effects]({EFFECTS_NAME})",
+        "",
+        "The mean of each main metric at each level of one parameter, over all the others.",
+        "",
+    ]
+    if surface:
+        text += ["## Surface", "", surface, ""]
+    empty = [m for m in metrics if not math.isfinite(sums.metrics[m].best)]
+    if empty:
+        text += [f"No finite value at all: {', '.join(empty)}.", ""]
+    (d / REPORT_NAME).write_text("\n".join(text), encoding="utf-8")
+
+
+def _draw_surface(d: Path, path: Path, sums: analysis.GridSums, z: str) -> str:
+    """Draw ``z`` over the two parameters it depends on most (``surface_axes``), the others at their
+    middle level, into ``d``; the report's words under the figure."""
+    from qcar_fast import plots
+
+    layout = sums.layout
+    x, y = surface_axes(sums, z)
+    held = {p: v for p, v in layout.levels.items() if p not in (x, y)}
+    at = plots.centre_levels(held)
+    extra = [analysis.SLICE_EXTRA] if analysis.SLICE_EXTRA in sums.metrics and z != analysis.SLICE_EXTRA else []
+    grid = analysis.load_slice(path, x, y, [z, *extra], at)
+    plots.save(plots.surface(grid, x, y, z, at), d / SURFACE_NAME)
+    where = ", ".join(_value(p, v) for p, v in at.items()) or "no other swept parameter"
+    return (
+        f"![{z} over {x} and {y}]({SURFACE_NAME})\n\n`{z}` over `{x}` and `{y}` (the two parameters with the "
+        f"largest total index of `{z}`), the others at their middle level: {where}."
+    )
+
+
+def _introduction(path: Path, run: dict, layout: analysis.GridLayout) -> list[str]:
+    """The title, where the file came from (command, solver, road, laws), and what it swept and held."""
     solver = solver_words(run)
     laws = run.get("laws", {})
     kind = "dataset" if path.is_dir() else "file"
     md, code = escape.markdown, escape.markdown_code  # every string from the file goes through one of them
-    text = [
+    return [
         f"# qcar-fast report: {md(path.name)}",
         "",
         f"{kind.capitalize()} {code(path)}: **{layout.rows:,} combinations** (rows), written by qcar-fast "
@@ -262,7 +294,14 @@ def _write_all(d: Path, path: Path, sums: analysis.GridSums) -> None:
         "",
         "Held fixed: " + (", ".join(_value(p, v) for p, v in layout.fixed.items()) or "nothing"),
         "",
-        *_lift_section(sums, md(laws.get("tire", "linear")), gaussian_lift_off(path)),
+    ]
+
+
+def _best_section(sums: analysis.GridSums, main: Sequence[str]) -> list[str]:
+    """The smallest value of each main metric and where it is, and (if some rows lift off) the
+    smallest among the rows that keep the ground."""
+    layout = sums.layout
+    lines = [
         "## Best combinations",
         "",
         "The smallest value of each main metric over the grid"
@@ -278,8 +317,12 @@ def _write_all(d: Path, path: Path, sums: analysis.GridSums) -> None:
             ok = s.best_ground_row >= 0
             row += [_num(s.best_ground), _combination(layout, s.best_ground_row) if ok else "every row lifts off"]
         rows.append(row)
-    text += [_table(header, rows), ""]
-    text += [
+    return [*lines, _table(header, rows), ""]
+
+
+def _sensitivity_section(sens: pa.Table) -> list[str]:
+    """The sensitivity table: variance indices, main effects at the ends, elasticities."""
+    return [
         "## Sensitivity",
         "",
         "Exact variance decomposition of the full-factorial grid (no sampling noise): first-order "
@@ -303,16 +346,4 @@ def _write_all(d: Path, path: Path, sums: analysis.GridSums) -> None:
             ],
         ),
         "",
-        "## Main effects",
-        "",
-        f"![main effects]({EFFECTS_NAME})",
-        "",
-        "The mean of each main metric at each level of one parameter, over all the others.",
-        "",
     ]
-    if surface:
-        text += ["## Surface", "", surface, ""]
-    empty = [m for m in metrics if not math.isfinite(sums.metrics[m].best)]
-    if empty:
-        text += [f"No finite value at all: {', '.join(empty)}.", ""]
-    (d / REPORT_NAME).write_text("\n".join(text), encoding="utf-8")
