@@ -41,7 +41,7 @@ from numba import njit, prange
 from qcar_fast import metrics as metrics_mod
 from qcar_fast.engine import Physics, SolverConfig, compute_metrics
 from qcar_fast.kernels import cpu as kernels
-from qcar_fast.metrics import BASIC as METRIC_NAMES  # the metrics every run writes
+from qcar_fast.metrics import BASIC  # the metrics every run writes
 from qcar_fast.model import SETTLING_BAND, G, initial_state, state_matrix
 from qcar_fast.sweep import set_threads
 
@@ -50,9 +50,7 @@ PARAM_NAMES = ("ms", "mu", "k1", "k2", "b1", "b2", "step_height")  # the paper's
 Params = dict[str, np.ndarray]
 Metrics = dict[str, np.ndarray]
 # metrics compared as relative errors (not the flag, the sample counts or settling, a sample time)
-CONTINUOUS = tuple(
-    m for m in METRIC_NAMES if m not in ("lifts_off", "settling_time", "airborne_time", "stop_contact_time")
-)
+CONTINUOUS = tuple(m for m in BASIC if m not in ("lifts_off", "settling_time", "airborne_time", "stop_contact_time"))
 ERROR_SAMPLE = 6  # combinations per method checked against the exact reference
 
 # Arithmetic per combination-step (add, sub, mul = 1 flop, FMA = 2), counted from the kernel
@@ -145,7 +143,7 @@ def scipy_solve_ivp(params: Params, solver: SolverConfig) -> Metrics:
     from qcar_fast.exact import metrics_from_states
 
     t = np.arange(solver.n_steps + 1) * solver.dt
-    out: dict[str, list] = {m: [] for m in METRIC_NAMES}
+    out: dict[str, list] = {m: [] for m in BASIC}
     for row in _rows(params):
         a = state_matrix(*row[:6])
         sol = solve_ivp(
@@ -171,7 +169,7 @@ def scipy_lsim(params: Params, solver: SolverConfig) -> Metrics:
 
     t = np.arange(solver.n_steps + 1) * solver.dt
     u = np.zeros_like(t)
-    out: dict[str, list] = {m: [] for m in METRIC_NAMES}
+    out: dict[str, list] = {m: [] for m in BASIC}
     for row in _rows(params):
         a = state_matrix(*row[:6])
         system = (a, np.zeros((4, 1)), np.eye(4), np.zeros((4, 1)))
@@ -767,13 +765,23 @@ def to_records(result: dict[str, object]) -> list[dict[str, object]]:
     for r in records:
         if r["method"] == ENGINE:
             r["cold_compile_s"] = result["engine_cold_compile_s"]
+    records += _bound_records(result)
+    records.append(_spread_record(result))
+    records.append(_frequency_record(result))
+    records += _thread_records(result)
+    return records
+
+
+def _bound_records(result: dict[str, object]) -> list[dict[str, object]]:
+    """The machine's nominal and measured FLOP bounds of RK4, as records."""
     m: dict = result["machine"]  # type: ignore[assignment]
     machine = (
         f"{m['cores']} cores, {m['ghz']:.2f} GHz, {m['vector_doubles']} doubles/vector, "
         f"{m['nominal_gflops']:.0f} GFLOP/s nominal, {m['measured_gflops']:.0f} measured, {FLOPS_RK4_STEP} flops/step"
     )
+    out = []
     for kind in ("nominal", "measured"):
-        records.append(
+        out.append(
             {
                 "method": f"bound-rk4-flops-{kind}",
                 "n": 0,
@@ -786,50 +794,60 @@ def to_records(result: dict[str, object]) -> list[dict[str, object]]:
                 "note": f"FLOP bound of RK4 on this machine: {machine}",
             }
         )
+    return out
+
+
+def _spread_record(result: dict[str, object]) -> dict[str, object]:
+    """The engine's rate over fresh processes, and its ratios to the naive kernel, as a record."""
     s: dict = result["spread"]  # type: ignore[assignment]
-    records.append(
-        {
-            "method": f"{ENGINE}-spread",
-            "n": s["n"][ENGINE],
-            "n_steps": next(r["n_steps"] for r in result["records"] if r["method"] == ENGINE),  # type: ignore
-            "combination_steps_per_s": s["median"],
-            "min": s["min"],
-            "median": s["median"],
-            "max": s["max"],
-            "processes": s["processes"],
-            "rates": s["engine_rates"],
-            "ratio_to_naive_min": s["ratio_to_naive_min"],
-            "ratio_to_naive_median": s["ratio_to_naive_median"],
-            "ratio_to_naive_max": s["ratio_to_naive_max"],
-            "ratio_floor": ratio_floor(),
-            "max_rel_error": None,
-            "compile_s": None,
-            "peak_rss_mib": None,
-            "ratio_to_engine": s["median"] / _engine_rate(result),
-            "note": f"{ENGINE} in {s['processes']} fresh processes, best of {SPREAD_REPEATS} in each: "
-            "combination_steps_per_s is the median; ratio_to_naive_* are the engine/numba-naive ratios "
-            "over those processes and this one (the median must reach ratio_floor)",
-        }
-    )
+    return {
+        "method": f"{ENGINE}-spread",
+        "n": s["n"][ENGINE],
+        "n_steps": next(r["n_steps"] for r in result["records"] if r["method"] == ENGINE),  # type: ignore
+        "combination_steps_per_s": s["median"],
+        "min": s["min"],
+        "median": s["median"],
+        "max": s["max"],
+        "processes": s["processes"],
+        "rates": s["engine_rates"],
+        "ratio_to_naive_min": s["ratio_to_naive_min"],
+        "ratio_to_naive_median": s["ratio_to_naive_median"],
+        "ratio_to_naive_max": s["ratio_to_naive_max"],
+        "ratio_floor": ratio_floor(),
+        "max_rel_error": None,
+        "compile_s": None,
+        "peak_rss_mib": None,
+        "ratio_to_engine": s["median"] / _engine_rate(result),
+        "note": f"{ENGINE} in {s['processes']} fresh processes, best of {SPREAD_REPEATS} in each: "
+        "combination_steps_per_s is the median; ratio_to_naive_* are the engine/numba-naive ratios "
+        "over those processes and this one (the median must reach ratio_floor)",
+    }
+
+
+def _frequency_record(result: dict[str, object]) -> dict[str, object]:
+    """The closed-form frequency columns' rate, as a record."""
     f: dict = result["frequency"]  # type: ignore[assignment]
-    records.append(
-        {
-            "method": "frequency-closed-form",
-            "n": f["n"],
-            "n_steps": 0,
-            "combination_steps_per_s": None,
-            "combinations_per_s": f["combinations_per_s"],
-            "run_s": f["run_s"],
-            "max_rel_error": None,
-            "compile_s": f["compile_s"],
-            "peak_rss_mib": None,
-            "ratio_to_engine": None,
-            "note": "qcar-fast frequency's columns (modes, transmissibility, ISO 8608 class C stationary RMS by "
-            "Lyapunov), in memory, no file: combinations/s; a time-domain RMS needs a long simulation instead",
-        }
-    )
+    return {
+        "method": "frequency-closed-form",
+        "n": f["n"],
+        "n_steps": 0,
+        "combination_steps_per_s": None,
+        "combinations_per_s": f["combinations_per_s"],
+        "run_s": f["run_s"],
+        "max_rel_error": None,
+        "compile_s": f["compile_s"],
+        "peak_rss_mib": None,
+        "ratio_to_engine": None,
+        "note": "qcar-fast frequency's columns (modes, transmissibility, ISO 8608 class C stationary RMS by "
+        "Lyapunov), in memory, no file: combinations/s; a time-domain RMS needs a long simulation instead",
+    }
+
+
+def _thread_records(result: dict[str, object]) -> list[dict[str, object]]:
+    """The engine's rate at each thread count (full mode only), as records."""
+    out = []
     for t in result.get("thread_scaling", []):  # type: ignore[union-attr]
-        records.append(
+        out.append(
             {
                 "method": f"{ENGINE}-threads-{t['threads']}",
                 "n": 262144,
@@ -842,7 +860,7 @@ def to_records(result: dict[str, object]) -> list[dict[str, object]]:
                 "note": "engine rk4 kernel at this thread count",
             }
         )
-    return records
+    return out
 
 
 def _engine_rate(result: dict[str, object]) -> float:

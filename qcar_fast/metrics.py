@@ -33,7 +33,11 @@ class Metric:
 
 METRICS: dict[str, Metric] = {
     "body_acc_peak": Metric("m/s^2", "max |x1''| over the samples (comfort)"),
-    "body_acc_rms": Metric("m/s^2", "RMS of x1'' over the samples (comfort)"),
+    "body_acc_rms": Metric(
+        "m/s^2",
+        "transient RMS of x1'' over the run's samples, start-up included (comfort); in a frequency file "
+        "the same name is the stationary RMS",
+    ),
     "susp_travel_peak": Metric("m", "max |x1 - x2| (rattle space)"),
     "tire_defl_peak": Metric(
         "m", "max |x2 - w|; for an ideal step ~h just after t = 0 (see tire_rebound_peak); step road only", True
@@ -73,7 +77,7 @@ METRICS: dict[str, Metric] = {
     ),
     "susp_travel_rms": Metric("m", "RMS of x1 - x2 (working space)", group="iso2631"),
 }
-METRIC_NAMES: tuple[str, ...] = tuple(METRICS)
+METRIC_NAMES: tuple[str, ...] = tuple(METRICS)  # every metric a grid file can hold: BASIC and ISO2631
 
 # Columns of `qcar-fast frequency` files (frequency.py): modes and transmissibility of the linear
 # model, and stationary RMS values on an ISO 8608 road, in closed form.
@@ -96,7 +100,11 @@ MODE_METRICS: dict[str, Metric] = {
     "tire_load_trans_freq": Metric("Hz", "frequency of tire_load_trans_peak"),
 }
 ROAD_METRICS: dict[str, Metric] = {
-    "body_acc_rms": Metric("m/s^2", "stationary RMS of x1'' on the ISO 8608 road (Lyapunov, all frequencies)"),
+    "body_acc_rms": Metric(
+        "m/s^2",
+        "stationary RMS of x1'' on the ISO 8608 road (Lyapunov, all frequencies): no start-up, no time "
+        "window, unlike a grid file's body_acc_rms, the transient RMS over the run's samples",
+    ),
     "body_acc_wk_rms": Metric(
         "m/s^2", "stationary RMS of the ISO 2631-1 Wk-weighted x1'', a_w (Lyapunov of the Wk-augmented model)"
     ),
