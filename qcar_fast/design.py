@@ -269,7 +269,7 @@ def write_sample(s: Sample, path: Path, force: bool, command: str | None) -> Non
     (units in the header), written atomically."""
     import json
 
-    from qcar_fast import store
+    from qcar_fast import store, tables
 
     store.check_writable(path, force)
     store.check_suffix(path, (".parquet", ".csv"), "designs")
@@ -278,13 +278,7 @@ def write_sample(s: Sample, path: Path, force: bool, command: str | None) -> Non
     run = {"kind": "design", "package": "qcar-fast", "design": s.record, "command": command}
     meta = {store.METADATA_KEY: json.dumps(run, sort_keys=True)}
     table = store.table(s.columns, pa.schema(fields, metadata=meta))
-    with store.atomic_path(path, force) as tmp:
-        if path.suffix.lower() == ".csv":
-            store.write_csv(table, tmp)
-        else:
-            import pyarrow.parquet as pq
-
-            pq.write_table(table, tmp)
+    tables.write_table(table, path, force)
 
 
 # --- Sobol' indices of an evaluated Saltelli design ----------------------------------------------

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pyarrow as pa
 
-from qcar_fast import analysis, plots, store
+from qcar_fast import analysis, plots, store, tables
 from qcar_fast import grid as grid_mod
 from qcar_fast.engine import Physics, SolverConfig
 from qcar_fast.model import PAPER_MIDDLE
@@ -109,7 +109,7 @@ def _write_all(d: Path) -> list[str]:
 
     # metrics table
     cols = ["k1", "b1", "mu", *TABLE_METRICS, "lifts_off"]
-    store.write_csv(table.select(cols), d / "metrics.csv")  # units in the header, as every CSV of the tool
+    tables.write_table(table.select(cols), d / "metrics.csv")  # units in the header, as every CSV of the tool
     written.append("metrics.csv")
 
     # sensitivity

@@ -19,9 +19,8 @@ from typing import Any
 
 import numpy as np
 import pyarrow as pa
-import pyarrow.parquet as pq
 
-from qcar_fast import store, sweep
+from qcar_fast import store, sweep, tables
 from qcar_fast.engine import KERNEL_AXES, SolverConfig
 from qcar_fast.grid import GridSpec
 from qcar_fast.kernels import cpu
@@ -182,8 +181,4 @@ def write_histories(table: pa.Table, path: Path, force: bool) -> None:
     ``force``."""
     store.check_suffix(path, HISTORY_SUFFIXES, "histories")
     store.check_writable(path, force)
-    with store.atomic_path(path, force) as tmp:
-        if path.suffix.lower() == ".parquet":
-            pq.write_table(table, tmp)
-        else:
-            store.write_csv(table, tmp)
+    tables.write_table(table, path, force)

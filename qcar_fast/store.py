@@ -214,24 +214,6 @@ def unit_label(unit: str) -> str:
     return DIMENSIONLESS_LABEL if unit in ("", "1") else unit
 
 
-def write_csv(table: pa.Table, path: Path) -> None:
-    """``table`` as CSV at ``path``: a header of names with the units of the fields' metadata
-    (``csv_header``), then pyarrow's rows (shortest exact floats, booleans ``true``/``false``,
-    text quoted only where needed).  Pandas reads it back with ``names`` stripped:
-    ``pd.read_csv(path).rename(columns=lambda c: c.split(" [")[0])``."""
-    import pyarrow.csv as pacsv
-
-    for i, f in enumerate(table.schema):  # text cells that a spreadsheet would run as formulas get a '
-        if pa.types.is_string(f.type) or pa.types.is_large_string(f.type):
-            cells = [None if v is None else escape.csv_cell(v) for v in table.column(i).to_pylist()]
-            table = table.set_column(i, f, pa.array(cells, f.type))
-    units = [(f.metadata or {}).get(b"unit", b"").decode("utf-8", "replace") for f in table.schema]
-    header = [csv_header(n, u) for n, u in zip(table.column_names, units, strict=True)]
-    with open(path, "wb") as handle:  # the header written here: pyarrow would quote every name
-        handle.write((",".join(header) + "\n").encode())
-        pacsv.write_csv(table, handle, pacsv.WriteOptions(include_header=False, quoting_style="needed"))
-
-
 def pid_alive(pid: int) -> bool:
     try:
         os.kill(pid, 0)

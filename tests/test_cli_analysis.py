@@ -12,9 +12,9 @@ import pyarrow as pa
 import pytest
 from typer.testing import CliRunner
 
-from qcar_fast import cli
+from qcar_fast import tables
 from qcar_fast.analysis import file_metrics
-from qcar_fast.cli import app
+from qcar_fast.cli import app, common, read
 from qcar_fast.engine import SolverConfig
 from qcar_fast.grid import GridSpec
 from qcar_fast.sweep import write_grid
@@ -270,19 +270,19 @@ def test_plot_surface_snaps_inside_the_range(grid_file: Path, tmp_path: Path, at
 
 
 def test_query_table_shows_the_first_rows_and_counts_the_rest(grid_file: Path) -> None:
-    assert str(cli.TABLE_ROWS) in runner.invoke(app, ["query", "--help"]).stdout  # documented in --help
+    assert str(read.TABLE_ROWS) in runner.invoke(app, ["query", "--help"]).stdout  # documented in --help
     result = runner.invoke(app, ["query", str(grid_file), "--columns", "k1,b1,lifts_off"])
     assert result.exit_code == 0, result.output
     lines = result.stdout.splitlines()
-    assert len(lines) == 1 + cli.TABLE_ROWS + 1  # header, rows, the count of the others
-    assert lines[-1].startswith(f"... and {60 - cli.TABLE_ROWS:,} more rows")
+    assert len(lines) == 1 + read.TABLE_ROWS + 1  # header, rows, the count of the others
+    assert lines[-1].startswith(f"... and {60 - read.TABLE_ROWS:,} more rows")
     assert lines[1].split() == ["16000", "1000", "false"]  # booleans as --where writes them
     short = runner.invoke(app, ["query", str(grid_file), "--limit", "3"]).stdout.splitlines()
     assert len(short) == 4 and "more rows" not in short[-1]
 
 
 def test_query_streams_valid_json_and_csv_in_pieces(grid_file: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setattr(cli, "TEXT_ROWS", 7)  # 60 rows in 9 pieces
+    monkeypatch.setattr(tables, "TEXT_ROWS", 7)  # 60 rows in 9 pieces
     df = pd.read_parquet(grid_file)
     rows = json.loads(ok(["query", str(grid_file), "--format", "json"]))
     assert len(rows) == 60 and [r["k1"] for r in rows] == df.k1.tolist()
@@ -303,8 +303,8 @@ def test_emit_prints_each_batch_before_reading_the_next(capsys: pytest.CaptureFi
                 assert capsys.readouterr().out.count("\n") > 0
             yield pa.record_batch({"k1": [float(i)], "lifts_off": [i % 2 == 0]})
 
-    for fmt in (cli.Format.csv, cli.Format.json):
-        cli._emit(batches(), ["k1", "lifts_off"], fmt)
+    for fmt in (tables.Format.csv, tables.Format.json):
+        common.emit(batches(), ["k1", "lifts_off"], fmt)
     capsys.readouterr()
 
 

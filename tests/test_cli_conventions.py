@@ -18,7 +18,8 @@ import typer
 from typer.testing import CliRunner
 
 from qcar_fast import analysis, bench, cli, metrics
-from qcar_fast.cli import app
+from qcar_fast.cli import app, common
+from qcar_fast.cli import options as cli_options
 from qcar_fast.engine import SolverConfig
 from qcar_fast.grid import GridSpec
 from qcar_fast.model import PARAMETERS
@@ -262,12 +263,12 @@ def test_completion_callbacks_read_ctx_params_file(grid_file: Path) -> None:
     command = typer.main.get_command(app).commands["query"]
     ctx = typer.Context(command)
     ctx.params["file"] = grid_file
-    assert cli.complete_column(ctx, "k") == ["k1", "k2"]
-    assert cli.complete_columns(ctx, "k1,k") == ["k1,k2"]  # an item already given is not offered again
-    assert cli.complete_metric(ctx, "settl") == ["settling_time"]
-    assert cli.complete_parameter(ctx, "") == list(SWEPT)
+    assert common.complete_column(ctx, "k") == ["k1", "k2"]
+    assert common.complete_columns(ctx, "k1,k") == ["k1,k2"]  # an item already given is not offered again
+    assert common.complete_metric(ctx, "settl") == ["settling_time"]
+    assert common.complete_parameter(ctx, "") == list(SWEPT)
     ctx.params["file"] = grid_file.parent / "missing.parquet"  # unreadable: every known name, never an error
-    assert cli.complete_parameter(ctx, "stop_") == [p for p in PARAMETERS if p.startswith("stop_")]
+    assert common.complete_parameter(ctx, "stop_") == [p for p in PARAMETERS if p.startswith("stop_")]
 
 
 # --- CSV: units in the header, true/false ----------------------------------------------------------
@@ -417,7 +418,7 @@ def test_range_type_refuses_bad_syntax_at_parse_time(
         raise AssertionError("the command ran: the range was not refused at parse time")
 
     monkeypatch.setattr(GridSpec, "from_strings", no_work)
-    monkeypatch.setattr(cli, "_study", no_work)
+    monkeypatch.setattr(cli.sweep, "_study", no_work)
     monkeypatch.chdir(tmp_path)
     line = one_line_error([*words, "--k1", text])
     assert f"k1: cannot read {text!r}" in line, line
@@ -433,8 +434,8 @@ def test_range_type_through_main_is_one_line(capsys: pytest.CaptureFixture[str],
 
 
 def test_range_type_keeps_the_text_and_checks_bounds() -> None:
-    k1 = cli.RangeType("k1")
-    assert cli.RangeType.name == "RANGE"
+    k1 = cli_options.RangeType("k1")
+    assert cli_options.RangeType.name == "RANGE"
     for text in ("255", "16000:24000", "16000:24000:5", "1e4:1e6:5:log", "1E4:1e6:5:LOG", "16000, 20000,24000"):
         assert k1(text) == text and isinstance(k1(text), str)  # the value stays a str
     with pytest.raises(typer.Exit) as refused:
@@ -455,7 +456,7 @@ def test_road_class_is_a_case_insensitive_choice(tmp_path: Path) -> None:
                 assert "[A|B|C|D|E|F|G|H]" in ok([*words, "-h"]).stdout, words
     assert found >= 3  # grid, simulate, frequency
     for spelled in ("c", " C "):
-        assert cli.road_class_choice(spelled) == "C"
+        assert cli_options.road_class_choice(spelled) == "C"
     out = tmp_path / "f.parquet"
     ok(["frequency", "-n", "2", "--road-class", "d", "--speed", "20", "-q", "-o", str(out)])
     run = json.loads(pq.read_schema(out).metadata[b"qcar_fast"])
@@ -609,8 +610,6 @@ def test_terminal_progress_bar_shows_at_once_then_percent_rate_and_eta(monkeypat
     import sys
     import time
 
-    from qcar_fast import cli
-
     class Terminal(io.StringIO):
         first: float | None = None
 
@@ -626,7 +625,7 @@ def test_terminal_progress_bar_shows_at_once_then_percent_rate_and_eta(monkeypat
     screen = Terminal()
     monkeypatch.setattr(sys, "stderr", screen)
     t0 = time.perf_counter()
-    with cli._progress_bar(1_000_000, True) as advance:
+    with common.progress_bar(1_000_000, True) as advance:
         time.sleep(0.3)
         after_start = len(screen.getvalue())
         advance(65_536)

@@ -1,6 +1,6 @@
 """The design commands of the ``qcar-fast`` command line: evaluate, sample, optimize, and the
 Sobol' branch of sensitivity.  Parse, call the library (``points``, ``design``, ``cases``,
-``optimize``), print; ``cli.py`` registers them (``register``) and lends its shared options.
+``optimize``), print; the axis options are the shared ones (``options.axis_options``).
 
 Every refusal is one line on stderr and exit code 2 (``cli.user_errors``), a missing optional
 dependency included (``design.require``: "pip install '.[design]'").
@@ -14,46 +14,27 @@ from typing import Annotated, Any
 
 import typer
 
-from qcar_fast import cli, points, store
-from qcar_fast.cli import (
-    B1Opt,
-    B2Opt,
-    BumpHOpt,
-    BumpLOpt,
-    ClassOpt,
-    DelayOpt,
-    FileOpt,
-    GapOpt,
-    Gd0Opt,
-    K1Opt,
-    K2Opt,
-    MsOpt,
-    MuOpt,
-    ReboundOpt,
-    SeedOpt,
-    SineAOpt,
-    SineFOpt,
-    SpeedOpt,
-    StepOpt,
-    StopKOpt,
-    Tire,
-    TireOpt,
-    user_errors,
-)
+from qcar_fast import points, store
+from qcar_fast.cli.common import QuietOpt as NoteQuietOpt
+from qcar_fast.cli.common import check_figure, command_line, figures, finish_plot, note, progress_bar, user_errors
+from qcar_fast.cli.options import AXES, Road, SweepOptions, axis_options
 from qcar_fast.model import PAPER_DT, PAPER_T_END, ParameterError
 
 Domain = Enum("Domain", {name: name for name in points.DOMAINS}, type=str)
 DesignName = Enum("DesignName", {n: n for n in ("sobol", "halton", "lhs", "random", "saltelli")}, type=str)
-RoadChoice = Enum("RoadChoice", {r.name: r.value for r in cli.Road}, type=str)  # type: ignore[attr-defined]
+RoadChoice = Enum("RoadChoice", {r.name: r.value for r in Road}, type=str)  # type: ignore[attr-defined]
 
 DomainOpt = Annotated[
     Domain,  # type: ignore[valid-type]
     typer.Option(help="time: the RK4 engine (every road and law); frequency: the linear model's closed forms."),
 ]
-RoadOpt = Annotated[
-    RoadChoice | None,  # type: ignore[valid-type]
-    typer.Option(help="Road input [default: step in the time domain, iso8608 in the frequency domain]."),
-]
+DESIGN_ROAD = (  # --road of evaluate, sample and optimize: the domain chooses the default
+    Annotated[
+        RoadChoice | None,  # type: ignore[valid-type]
+        typer.Option(help="Road input [default: step in the time domain, iso8608 in the frequency domain]."),
+    ],
+    None,
+)
 CasesOpt = Annotated[
     Path | None,
     typer.Option(
@@ -73,13 +54,8 @@ QuietOpt = Annotated[bool, typer.Option("-q", "--quiet", help="No progress outpu
 
 
 def _setting_inputs(
-    ctx: typer.Context,
+    axes: SweepOptions,
     domain: str,
-    road: str | None,
-    tire: str,
-    road_class: str | None,
-    road_seed: int | None,
-    road_file: Path | None,
     dt: float,
     t_end: float,
     method: str,
@@ -91,8 +67,7 @@ def _setting_inputs(
     from qcar_fast.design import Range
     from qcar_fast.engine import SolverConfig
 
-    road = road or ("iso8608" if domain == "frequency" else "step")
-    physics, texts = cli._sweep_inputs(road, tire, cli._axis_options(ctx), road_class, road_seed, road_file)
+    physics, texts = axes.inputs(road=axes.road or ("iso8608" if domain == "frequency" else "step"))
     fixed: dict[str, float] = {}
     ranges = []
     for name, text in texts.items():
@@ -111,15 +86,8 @@ def _value(option: Any) -> Any:
     return option.value if isinstance(option, Enum) else option
 
 
-def register(app: typer.Typer) -> None:
-    """Add evaluate, sample and optimize to ``app``."""
-    app.command()(evaluate)
-    app.command()(sample)
-    app.command()(optimize)
-
-
+@axis_options(DESIGN_ROAD)
 def evaluate(
-    ctx: typer.Context,
     points_file: Annotated[
         Path,
         typer.Argument(
@@ -130,28 +98,7 @@ def evaluate(
     ],
     domain: DomainOpt = Domain.time,  # type: ignore[attr-defined]
     cases_file: CasesOpt = None,
-    ms: MsOpt = None,
-    mu: MuOpt = None,
-    k1: K1Opt = None,
-    k2: K2Opt = None,
-    b1: B1Opt = None,
-    b2: B2Opt = None,
-    road: RoadOpt = None,
-    step_height: StepOpt = None,
-    bump_height: BumpHOpt = None,
-    bump_length: BumpLOpt = None,
-    speed: SpeedOpt = None,
-    road_delay: DelayOpt = None,
-    sine_amplitude: SineAOpt = None,
-    sine_freq: SineFOpt = None,
-    gd0: Gd0Opt = None,
-    road_class: ClassOpt = None,
-    road_seed: SeedOpt = None,
-    road_file: FileOpt = None,
-    tire: TireOpt = Tire.linear,  # type: ignore[attr-defined]
-    rebound_ratio: ReboundOpt = None,
-    stop_gap: GapOpt = None,
-    stop_k: StopKOpt = None,
+    axes: SweepOptions = AXES,
     t_end: TEndOpt = PAPER_T_END,
     dt: DtOpt = PAPER_DT,
     method: Annotated[
@@ -179,12 +126,10 @@ def evaluate(
       qcar-fast evaluate design.csv --cases study.toml -o cases.parquet
     """
     with user_errors():
-        given = {k: v for k, v in cli._axis_options(ctx).items() if v is not None}
         if cases_file is not None:
-            _evaluate_cases(points_file, cases_file, given, out, force)
+            _evaluate_cases(points_file, cases_file, axes.given(), out, force)
             return
-        setting, ranges = _setting_inputs(ctx, _value(domain), _value(road), _value(tire), road_class, road_seed,
-                                          road_file, dt, t_end, method, metrics)  # fmt: skip
+        setting, ranges = _setting_inputs(axes, _value(domain), dt, t_end, method, metrics)
         if ranges:
             raise ParameterError(f"--{ranges[0].name.replace('_', '-')}: evaluate takes one value per option (the "
                                  "points give the rest); ranges are for grid, sample and optimize")  # fmt: skip
@@ -194,8 +139,8 @@ def evaluate(
             raise ParameterError(f"{clash[0]} is a column of {points_file} and an option: give one")
         extra = {"design": run["design"], "points_file": str(points_file)} if "design" in run else None
         n = len(next(iter(cols.values())))
-        with cli._progress_bar(n, not quiet) as advance:
-            summary = points.write_points(setting, cols, out, force=force, command=cli._command_line(), extra=extra,
+        with progress_bar(n, not quiet) as advance:
+            summary = points.write_points(setting, cols, out, force=force, command=command_line(), extra=extra,
                                           progress=advance)  # fmt: skip
     typer.echo(f"{summary.rows:,} points in {summary.wall_s:.2f} s ({setting.domain} domain)")
     typer.echo(f"wrote {summary.path} ({summary.file_bytes / 1e6:.1f} MB)")
@@ -219,7 +164,7 @@ def _evaluate_cases(points_file: Path, cases_file: Path, given: dict, out: Path,
     values = problem.evaluate(cols)
     with cases.Constraints(problem.constraints, problem.columns) as constraints:
         _, feasible = constraints.evaluate(values)
-    run = cases.run_description(problem, values, "cases", cli._command_line())
+    run = cases.run_description(problem, values, "cases", command_line())
     table = cases.table(problem, values, feasible, run)
     with store.atomic_path(out, force) as tmp:
         pq.write_table(table, tmp)
@@ -227,8 +172,8 @@ def _evaluate_cases(points_file: Path, cases_file: Path, given: dict, out: Path,
     typer.echo(f"wrote {out}")
 
 
+@axis_options(DESIGN_ROAD, extras=(), tire=False)
 def sample(
-    ctx: typer.Context,
     design: Annotated[
         DesignName,  # type: ignore[valid-type]
         typer.Option("--design", help="sobol, halton, lhs (scipy.stats.qmc, scrambled), random, saltelli (SALib)."),
@@ -238,29 +183,12 @@ def sample(
     ] = 1024,
     seed: Annotated[int, typer.Option(help="Seed of the scrambling / generator.")] = 0,
     second_order: Annotated[bool, typer.Option(help="saltelli: N*(2D + 2) rows, for second-order indices.")] = False,
-    ms: MsOpt = None,
-    mu: MuOpt = None,
-    k1: K1Opt = None,
-    k2: K2Opt = None,
-    b1: B1Opt = None,
-    b2: B2Opt = None,
-    road: RoadOpt = None,
-    step_height: StepOpt = None,
-    bump_height: BumpHOpt = None,
-    bump_length: BumpLOpt = None,
-    speed: SpeedOpt = None,
-    road_delay: DelayOpt = None,
-    sine_amplitude: SineAOpt = None,
-    sine_freq: SineFOpt = None,
-    gd0: Gd0Opt = None,
-    rebound_ratio: ReboundOpt = None,
-    stop_gap: GapOpt = None,
-    stop_k: StopKOpt = None,
+    axes: SweepOptions = AXES,
     out: Annotated[Path, typer.Option("-o", "--out", help="Design to write: .parquet or .csv.")] = Path(
         "design.parquet"
     ),
     force: ForceOpt = False,
-    quiet: cli.QuietOpt = False,
+    quiet: NoteQuietOpt = False,
 ) -> None:
     """Draw a design over the ranges given: a points file for qcar-fast evaluate.
 
@@ -279,18 +207,18 @@ def sample(
     from qcar_fast import design as design_mod
 
     with user_errors():
-        setting, ranges = _setting_inputs(ctx, "time", _value(road), "linear", None, None, None, PAPER_DT, PAPER_T_END,
-                                          "rk4", "basic")  # fmt: skip
+        setting, ranges = _setting_inputs(axes, "time", PAPER_DT, PAPER_T_END, "rk4", "basic")
         drawn = design_mod.sample(_value(design), n, ranges, setting.fixed, seed, second_order)
         if _value(design) == "saltelli" and out.suffix.lower() == ".csv":
             drawn.notes.append("note: a CSV has no metadata: sensitivity --method sobol needs the Parquet design")
-        for note in drawn.notes:
-            typer.echo(note, err=True)
-        design_mod.write_sample(drawn, out, force, cli._command_line())
-    cli._note(f"{drawn.record['rows']:,} points of a {_value(design)} design over {', '.join(r.name for r in ranges)}")
-    cli._note(f"wrote {out}")
+        for line in drawn.notes:
+            typer.echo(line, err=True)
+        design_mod.write_sample(drawn, out, force, command_line())
+    note(f"{drawn.record['rows']:,} points of a {_value(design)} design over {', '.join(r.name for r in ranges)}")
+    note(f"wrote {out}")
 
 
+@axis_options(DESIGN_ROAD)
 def optimize(
     ctx: typer.Context,
     objective: Annotated[
@@ -320,28 +248,7 @@ def optimize(
         str, typer.Option(help="auto (de for one objective, nsga2 for several), de, ga or nsga2.")
     ] = "auto",
     pop_size: Annotated[int, typer.Option(min=4, help="Population size.")] = 100,
-    ms: MsOpt = None,
-    mu: MuOpt = None,
-    k1: K1Opt = None,
-    k2: K2Opt = None,
-    b1: B1Opt = None,
-    b2: B2Opt = None,
-    road: RoadOpt = None,
-    step_height: StepOpt = None,
-    bump_height: BumpHOpt = None,
-    bump_length: BumpLOpt = None,
-    speed: SpeedOpt = None,
-    road_delay: DelayOpt = None,
-    sine_amplitude: SineAOpt = None,
-    sine_freq: SineFOpt = None,
-    gd0: Gd0Opt = None,
-    road_class: ClassOpt = None,
-    road_seed: SeedOpt = None,
-    road_file: FileOpt = None,
-    tire: TireOpt = Tire.linear,  # type: ignore[attr-defined]
-    rebound_ratio: ReboundOpt = None,
-    stop_gap: GapOpt = None,
-    stop_k: StopKOpt = None,
+    axes: SweepOptions = AXES,
     t_end: TEndOpt = PAPER_T_END,
     dt: DtOpt = PAPER_DT,
     method: Annotated[
@@ -376,7 +283,7 @@ def optimize(
         store.check_writable(out, force)
         store.check_suffix(out, (".parquet",), "designs")
         if cases_file is not None:
-            given = [k for k, v in cli._axis_options(ctx).items() if v is not None]
+            given = list(axes.given())
             if given:
                 raise ParameterError(
                     f"with --cases the study gives the variables and values: drop --{given[0].replace('_', '-')}"
@@ -387,8 +294,7 @@ def optimize(
             problem = cases.Problem(study.variables, study.cases, texts, limits)
             options = study.options
         else:
-            setting, ranges = _setting_inputs(ctx, _value(domain), _value(road), _value(tire), road_class, road_seed,
-                                              road_file, dt, t_end, method, metrics)  # fmt: skip
+            setting, ranges = _setting_inputs(axes, _value(domain), dt, t_end, method, metrics)
             if not ranges:
                 raise ParameterError("give at least one design variable as a range, e.g. --k1 10000:40000")
             problem = cases.Problem(tuple(ranges), (cases.Case(None, setting),), tuple(objective or ()),
@@ -402,7 +308,7 @@ def optimize(
             if source[key] in ("DEFAULT", "DEFAULT_MAP"):
                 chosen[key] = value
         emit = None if quiet else (lambda line: typer.echo(line, err=True))
-        result = optimize_mod.run(problem, progress=emit, command=cli._command_line(), **chosen)
+        result = optimize_mod.run(problem, progress=emit, command=command_line(), **chosen)
         import pyarrow.parquet as pq
 
         with store.atomic_path(out, force) as tmp:
@@ -464,16 +370,16 @@ def plot_front(file: Path, x: str, y: str, out: Path | None, force: bool) -> boo
             metrics = [n for n in names if "." in n or n in objectives]
             raise ParameterError(f"{option} {name!r} is not a column of {file}; its metrics: {', '.join(metrics)}")
     path = out or Path(f"pareto_{x}_{y}.png".replace("/", "_"))
-    cli._check_figure(path, force)
+    check_figure(path, force)
     table = pq.read_table(file).select([x, y, "feasible"])  # not columns=: pyarrow reads a dot as a nested field
     fx, fy = (table.column(c).to_numpy().astype(float) for c in (x, y))
     front = analysis.pareto_mask(fx, fy) & table.column("feasible").to_numpy()
-    plots = cli._plots()
+    plots = figures()
     title = f"{file.name}, {table.num_rows} designs of {run.get('optimize', {}).get('algorithm', 'optimize')}"
     bare = [name.split(".", 1)[-1] for name in (x, y)]  # CASE.metric: the metric's label and unit
     if bare != [x, y]:
         title += f"; x = {x}, y = {y}"
     fig = plots.pareto(fx, fy, front, None, bare[0], bare[1], title)
-    cli._finish_plot(fig, path, force)
+    finish_plot(fig, path, force)
     typer.echo(f"Pareto front: {int(np.sum(front))} of {table.num_rows} designs")
     return True
