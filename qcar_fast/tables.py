@@ -143,15 +143,29 @@ def emit(
     return emit_table(batches, names, write, table_rows, units)
 
 
+def _stream(batches: Iterable[pa.RecordBatch], write: Write, text: Callable[[pa.RecordBatch, int], str]) -> int:
+    """Write ``text(piece, rows before it)`` of each piece of the batches; the number of rows."""
+    total = 0
+    for batch in _pieces(batches):
+        write(text(batch, total))
+        total += batch.num_rows
+    return total
+
+
+def _records(batch: pa.RecordBatch, keys: Sequence[str], opening: str, sep: str, closing: str) -> list[str]:
+    """The batch's rows as JSON objects: each key (quoted, with its colon) before its value."""
+    rows = zip(*(json_column(c) for c in batch.columns), strict=True)
+    return [opening + sep.join(k + v for k, v in zip(keys, row, strict=True)) + closing for row in rows]
+
+
 def emit_json(batches: Iterable[pa.RecordBatch], names: Sequence[str], write: Write) -> int:
     """JSON: the same text as ``json.dumps(list_of_records, indent=1)``, built a batch at a time."""
     keys = ["  " + json.dumps(name) + ": " for name in names]
-    total = 0
-    for batch in _pieces(batches):
-        rows = zip(*(json_column(c) for c in batch.columns), strict=True)
-        records = [" {\n" + ",\n".join(k + v for k, v in zip(keys, row, strict=True)) + "\n }" for row in rows]
-        write(("[\n" if not total else ",\n") + ",\n".join(records))
-        total += batch.num_rows
+
+    def text(batch: pa.RecordBatch, before: int) -> str:
+        return ("[\n" if not before else ",\n") + ",\n".join(_records(batch, keys, " {\n", ",\n", "\n }"))
+
+    total = _stream(batches, write, text)
     write("\n]\n" if total else "[]\n")
     return total
 
@@ -159,12 +173,7 @@ def emit_json(batches: Iterable[pa.RecordBatch], names: Sequence[str], write: Wr
 def emit_ndjson(batches: Iterable[pa.RecordBatch], names: Sequence[str], write: Write) -> int:
     """JSON Lines: one object per row on its own line, values as ``json_column`` writes them."""
     keys = [json.dumps(name) + ": " for name in names]
-    total = 0
-    for batch in _pieces(batches):
-        rows = zip(*(json_column(c) for c in batch.columns), strict=True)
-        write("".join("{" + ", ".join(k + v for k, v in zip(keys, row, strict=True)) + "}\n" for row in rows))
-        total += batch.num_rows
-    return total
+    return _stream(batches, write, lambda batch, _: "".join(_records(batch, keys, "{", ", ", "}\n")))
 
 
 def emit_csv(
@@ -182,12 +191,12 @@ def emit_csv(
     if plain_header:
         header = list(names)
     write(",".join(csv_text(h) for h in header) + "\n")
-    total = 0
-    for batch in _pieces(batches):
+
+    def text(batch: pa.RecordBatch, _: int) -> str:
         columns = [csv_column(c) for c in batch.columns]
-        write("".join(",".join(row) + "\n" for row in zip(*columns, strict=True)))
-        total += batch.num_rows
-    return total
+        return "".join(",".join(row) + "\n" for row in zip(*columns, strict=True))
+
+    return _stream(batches, write, text)
 
 
 def emit_table(

@@ -14,10 +14,11 @@ from typing import Annotated, Any
 
 import typer
 
-from qcar_fast import points, store
+from qcar_fast import points, store, tables
 from qcar_fast.cli.common import QuietOpt as NoteQuietOpt
 from qcar_fast.cli.common import check_figure, command_line, figures, finish_plot, note, progress_bar, user_errors
-from qcar_fast.cli.options import AXES, Road, SweepOptions, axis_options
+from qcar_fast.cli.options import AXES, ForceOpt, Road, SweepOptions, axis_options
+from qcar_fast.cli.options import SummaryQuietOpt as QuietOpt
 from qcar_fast.model import PAPER_DT, PAPER_T_END, ParameterError
 
 Domain = Enum("Domain", {name: name for name in points.DOMAINS}, type=str)
@@ -49,8 +50,27 @@ TEndOpt = Annotated[float, typer.Option(help="Simulated time [s] (time domain)."
 MetricsOpt = Annotated[
     str, typer.Option(metavar="SET", help="Time-domain metric columns: basic, iso2631 or a comma list.")
 ]
-ForceOpt = Annotated[bool, typer.Option("-f", "--force", help="Overwrite --out if it exists.")]
-QuietOpt = Annotated[bool, typer.Option("-q", "--quiet", help="No progress output; the summary only.")]
+MethodNameOpt = Annotated[str, typer.Option(help="Integration method (as grid --method; auto by default, as grid).")]
+
+
+def _repeated(flag: str, metavar: str, help_text: str) -> Any:
+    """An option given once per item (``--objective A --objective B``), None when not given."""
+    return Annotated[list[str] | None, typer.Option(flag, metavar=metavar, help=help_text)]
+
+
+ObjectiveOpt = _repeated(
+    "--objective",
+    "METRIC",
+    "A metric to minimise (repeat for several: the Pareto set by NSGA-II); max:METRIC maximises; "
+    "with --cases CASE.metric or worst:metric (the maximum over cases).",
+)
+ConstraintOpt = _repeated(
+    "--constraint",
+    "CONDITION",
+    "A condition every design must meet, in the grammar of query --where, e.g. "
+    "'susp_travel_rms <= 0.015' (repeat for several); with --cases they replace the study's, as "
+    "--objective does.",
+)
 
 
 def _setting_inputs(
@@ -101,9 +121,7 @@ def evaluate(
     axes: SweepOptions = AXES,
     t_end: TEndOpt = PAPER_T_END,
     dt: DtOpt = PAPER_DT,
-    method: Annotated[
-        str, typer.Option(help="Integration method (as grid --method; auto by default, as grid).")
-    ] = "auto",
+    method: MethodNameOpt = "auto",
     metrics: MetricsOpt = "basic",
     out: Annotated[Path, typer.Option("-o", "--out", help="Parquet file to write.")] = Path("evaluated.parquet"),
     force: ForceOpt = False,
@@ -148,7 +166,6 @@ def evaluate(
 
 def _evaluate_cases(points_file: Path, cases_file: Path, given: dict, out: Path, force: bool) -> None:
     import numpy as np
-    import pyarrow.parquet as pq
 
     from qcar_fast import cases
     from qcar_fast.design import Range
@@ -166,8 +183,7 @@ def _evaluate_cases(points_file: Path, cases_file: Path, given: dict, out: Path,
         _, feasible = constraints.evaluate(values)
     run = cases.run_description(problem, values, "cases", command_line())
     table = cases.table(problem, values, feasible, run)
-    with store.atomic_path(out, force) as tmp:
-        pq.write_table(table, tmp)
+    tables.write_table(table, out, force)
     typer.echo(f"{table.num_rows:,} points x {len(problem.cases)} cases; {int(feasible.sum()):,} feasible")
     typer.echo(f"wrote {out}")
 
@@ -221,25 +237,8 @@ def sample(
 @axis_options(DESIGN_ROAD)
 def optimize(
     ctx: typer.Context,
-    objective: Annotated[
-        list[str] | None,
-        typer.Option(
-            "--objective",
-            metavar="METRIC",
-            help="A metric to minimise (repeat for several: the Pareto set by NSGA-II); max:METRIC maximises; "
-            "with --cases CASE.metric or worst:metric (the maximum over cases).",
-        ),
-    ] = None,
-    constraint: Annotated[
-        list[str] | None,
-        typer.Option(
-            "--constraint",
-            metavar="CONDITION",
-            help="A condition every design must meet, in the grammar of query --where, e.g. "
-            "'susp_travel_rms <= 0.015' (repeat for several); with --cases they replace the study's, as "
-            "--objective does.",
-        ),
-    ] = None,
+    objective: ObjectiveOpt = None,
+    constraint: ConstraintOpt = None,
     domain: DomainOpt = Domain.time,  # type: ignore[attr-defined]
     cases_file: CasesOpt = None,
     evaluations: Annotated[int, typer.Option(min=1, help="Designs the search evaluates.")] = 20_000,
@@ -251,9 +250,7 @@ def optimize(
     axes: SweepOptions = AXES,
     t_end: TEndOpt = PAPER_T_END,
     dt: DtOpt = PAPER_DT,
-    method: Annotated[
-        str, typer.Option(help="Integration method (as grid --method; auto by default, as grid).")
-    ] = "auto",
+    method: MethodNameOpt = "auto",
     metrics: MetricsOpt = "basic",
     out: Annotated[Path, typer.Option("-o", "--out", help="Parquet file of the designs found.")] = Path(
         "designs.parquet"
@@ -276,43 +273,56 @@ def optimize(
       qcar-fast optimize --domain frequency --k1 1e4:4e4 --objective body_acc_wk_rms --objective tire_load_ratio_rms
       qcar-fast optimize --cases study.toml -o designs.parquet
     """
-    from qcar_fast import cases
     from qcar_fast import optimize as optimize_mod
 
     with user_errors():
         store.check_writable(out, force)
         store.check_suffix(out, (".parquet",), "designs")
-        if cases_file is not None:
-            given = list(axes.given())
-            if given:
-                raise ParameterError(
-                    f"with --cases the study gives the variables and values: drop --{given[0].replace('_', '-')}"
-                )
-            study = cases.load(cases_file)
-            texts = tuple(objective) if objective else study.objectives  # options given replace the study's
-            limits = tuple(constraint) if constraint else study.constraints
-            problem = cases.Problem(study.variables, study.cases, texts, limits)
-            options = study.options
-        else:
-            setting, ranges = _setting_inputs(axes, _value(domain), dt, t_end, method, metrics)
-            if not ranges:
-                raise ParameterError("give at least one design variable as a range, e.g. --k1 10000:40000")
-            problem = cases.Problem(tuple(ranges), (cases.Case(None, setting),), tuple(objective or ()),
-                                    tuple(constraint or ()))  # fmt: skip
-            options = {}
-        source = {
-            name: ctx.get_parameter_source(name).name for name in ("evaluations", "seed", "algorithm", "pop_size")
-        }
+        problem, options = _problem(axes, cases_file, objective, constraint, _value(domain), dt, t_end, method, metrics)
         chosen = {"evaluations": evaluations, "seed": seed, "algorithm": algorithm, "pop_size": pop_size}
         for key, value in options.items():  # the study's [optimize] unless the option was given
-            if source[key] in ("DEFAULT", "DEFAULT_MAP"):
+            if getattr(ctx.get_parameter_source(key), "name", "DEFAULT") in ("DEFAULT", "DEFAULT_MAP"):
                 chosen[key] = value
         emit = None if quiet else (lambda line: typer.echo(line, err=True))
         result = optimize_mod.run(problem, progress=emit, command=command_line(), **chosen)
-        import pyarrow.parquet as pq
+        tables.write_table(result.table, out, force)
+    _print_found(result, problem, out)
 
-        with store.atomic_path(out, force) as tmp:
-            pq.write_table(result.table, tmp)
+
+def _problem(
+    axes: SweepOptions,
+    cases_file: Path | None,
+    objective: list[str] | None,
+    constraint: list[str] | None,
+    domain: str,
+    dt: float,
+    t_end: float,
+    method: str,
+    metrics: str,
+) -> tuple[Any, dict[str, Any]]:
+    """optimize's problem and the search settings its study gives: from --cases, or from the
+    range options (the design variables) and the options' setting."""
+    from qcar_fast import cases
+
+    if cases_file is not None:
+        given = list(axes.given())
+        if given:
+            raise ParameterError(
+                f"with --cases the study gives the variables and values: drop --{given[0].replace('_', '-')}"
+            )
+        study = cases.load(cases_file)
+        texts = tuple(objective) if objective else study.objectives  # options given replace the study's
+        limits = tuple(constraint) if constraint else study.constraints
+        return cases.Problem(study.variables, study.cases, texts, limits), dict(study.options)
+    setting, ranges = _setting_inputs(axes, domain, dt, t_end, method, metrics)
+    if not ranges:
+        raise ParameterError("give at least one design variable as a range, e.g. --k1 10000:40000")
+    case = cases.Case(None, setting)
+    return cases.Problem(tuple(ranges), (case,), tuple(objective or ()), tuple(constraint or ())), {}
+
+
+def _print_found(result: Any, problem: Any, out: Path) -> None:
+    """optimize's summary: what was found, how many are feasible, the best design's values."""
     feasible = result.table.column("feasible").to_pylist()
     what = "best design" if len(problem.parsed) == 1 else f"{len(feasible)} designs on the front"
     typer.echo(f"{what} ({sum(feasible)} feasible) after {result.evaluations:,} evaluations in {result.wall_s:.1f} s "

@@ -220,7 +220,12 @@ def sweep_inputs(
     are refused with one line."""
     own = model.ROAD_AXES[road]
     for name, text in given.items():
-        if text is not None and name in model.PARAMETERS and name not in own and name not in (*model.VEHICLE_AXES, *model.LAW_AXES):
+        if (
+            text is not None
+            and name in model.PARAMETERS
+            and name not in own
+            and name not in (*model.VEHICLE_AXES, *model.LAW_AXES)
+        ):
             roads = _roads_of(name)
             which = roads[0] + " road" if len(roads) == 1 else ", ".join(roads[:-1]) + f" and {roads[-1]} roads"
             raise ParameterError(f"{option_name(name)} is an axis of the {which}, not of --road {road}")
@@ -344,3 +349,4 @@ FileArg = Annotated[
     ),
 ]
 ForceOpt = Annotated[bool, typer.Option("-f", "--force", help="Overwrite --out if it exists.")]
+SummaryQuietOpt = Annotated[bool, typer.Option("-q", "--quiet", help="No progress output; the summary only.")]

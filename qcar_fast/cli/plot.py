@@ -39,6 +39,7 @@ plot_app = typer.Typer(
 OutFig = Annotated[Path | None, typer.Option("-o", "--out", help="Figure file (.png, .svg or .pdf, by extension).")]
 ForceOpt = Annotated[bool, typer.Option("-f", "--force", help="Overwrite the figure if it exists.")]
 DATA_SUFFIXES = (".csv", ".parquet")  # formats of a figure's --data, by extension
+AtOpt = Annotated[str | None, typer.Option(help="Levels of the other swept parameters, e.g. mu=40 [default: centre].")]
 DataOpt = Annotated[
     Path | None, typer.Option(help="Also write the plotted points here (.csv or .parquet, by extension).")
 ]
@@ -50,9 +51,7 @@ def plot_surface(
     x: Annotated[str, typer.Option(help="Parameter on the horizontal axis.", autocompletion=complete_parameter)] = "k1",
     y: Annotated[str, typer.Option(help="Parameter on the vertical axis.", autocompletion=complete_parameter)] = "b1",
     z: Annotated[str, typer.Option(help="Metric shown in colour.", autocompletion=complete_metric)] = "body_acc_rms",
-    at: Annotated[
-        str | None, typer.Option(help="Levels of the other swept parameters, e.g. mu=40 [default: centre].")
-    ] = None,
+    at: AtOpt = None,
     out: OutFig = None,
     force: ForceOpt = False,
     quiet: QuietOpt = False,
@@ -87,11 +86,11 @@ def plot_surface(
         chosen = {**centre, **analysis.nearest_levels(grid.levels, wanted)}
         number = plots.number
         moved = [f"{p}={number(wanted[p])} -> {number(chosen[p])}" for p in wanted if wanted[p] != chosen[p]]
-        note = ("nearest grid level used: " + ", ".join(moved)) if moved else ""
+        snapped = ("nearest grid level used: " + ", ".join(moved)) if moved else ""
         fig = plots.surface(analysis.load_slice(file, x, y, [z, *lift], chosen), x, y, z, chosen, requested=wanted)
         finish_plot(fig, path, force)
-        if note:
-            note(note)
+        if snapped:
+            note(snapped)
 
 
 @plot_app.command("effects")
@@ -213,9 +212,7 @@ def plot_carpet(
         str | None,
         typer.Option(help="Two swept parameters, A,B: lines of constant A and of constant B [default: k1,b1]."),
     ] = None,
-    at: Annotated[
-        str | None, typer.Option(help="Levels of the other swept parameters, e.g. mu=40 [default: centre].")
-    ] = None,
+    at: AtOpt = None,
     out: OutFig = None,
     force: ForceOpt = False,
     data: DataOpt = None,

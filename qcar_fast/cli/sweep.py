@@ -27,7 +27,18 @@ from qcar_fast.cli.common import (
     progress_bar,
     user_errors,
 )
-from qcar_fast.cli.options import AXES, ConfigOpt, FromFileOpt, Method, Road, SweepOptions, axis_options, sweep_inputs
+from qcar_fast.cli.options import (
+    AXES,
+    ConfigOpt,
+    ForceOpt,
+    FromFileOpt,
+    Method,
+    Road,
+    SummaryQuietOpt,
+    SweepOptions,
+    axis_options,
+    sweep_inputs,
+)
 from qcar_fast.model import PAPER_DT, PAPER_MIDDLE, PAPER_T_END, ROAD_AXES, VEHICLE_AXES, ParameterError
 
 STUDY_OPTIONS = ("n", "road", "tire", "road_class", "road_seed", "road_file", "out", "dt", "t_end", "method", "metrics")
@@ -47,57 +58,65 @@ def _study(
     return study_mod.resolve(command, study_mod.from_options({**given, **axes}), config, from_file)
 
 
+NOpt = Annotated[int, typer.Option("-n", "--n", min=1, help="Points per swept range (ends included).")]
+MethodOpt = Annotated[
+    Method,  # type: ignore[valid-type]
+    typer.Option(
+        case_sensitive=False, help="; ".join(f"{k}: {m.description}" for k, m in engine.METHODS.items()) + "."
+    ),
+]
+MetricsOpt = Annotated[
+    str,
+    typer.Option(
+        metavar="SET",
+        autocompletion=complete_metrics,
+        help="Metric columns: basic (the default set), iso2631 (basic plus the ISO 2631-1 weighted comfort "
+        "metrics and RMS values, about 1.75x the run time) or a comma list of sets and names: "
+        + ", ".join(metrics_mod.ISO2631)
+        + ".",
+    ),
+]
+GridOutOpt = Annotated[
+    str | None,
+    typer.Option(
+        "-o",
+        "--out",
+        help="Parquet file to write [default: qcar_grid_n<N>.parquet], or a folder (DIR/, or an existing "
+        "folder) for a partitioned dataset: one file per partition plus a manifest; or an fsspec URL "
+        "(s3://bucket/sweep/, needs that store's package, e.g. s3fs) for a dataset written there.",
+    ),
+]
+ProgressOpt = Annotated[bool | None, typer.Option(help="Progress bar on stderr [default: when stderr is a terminal].")]
+ResumeOpt = Annotated[
+    bool,
+    typer.Option(help="Dataset: continue the one in --out DIR/ (the same grid), computing only what is missing."),
+]
+PartitionRowsOpt = Annotated[
+    int, typer.Option(help=f"Dataset: grid rows per partition file, a multiple of {sweep.CHUNK_ROWS}.")
+]
+DaskOpt = Annotated[
+    str | None,
+    typer.Option(help="Dataset: compute partitions on Dask, local:N (N worker processes) or tcp://HOST:8786."),
+]
+
+
 @axis_options()
 def grid(
     ctx: typer.Context,
-    n: Annotated[int, typer.Option("-n", "--n", min=1, help="Points per swept range (ends included).")] = 3,
+    n: NOpt = 3,
     axes: SweepOptions = AXES,
     t_end: Annotated[float, typer.Option(help="Simulated time [s].")] = PAPER_T_END,
     dt: Annotated[float, typer.Option(help="Time step [s].")] = PAPER_DT,
-    method: Annotated[
-        Method,  # type: ignore[valid-type]
-        typer.Option(
-            case_sensitive=False, help="; ".join(f"{k}: {m.description}" for k, m in engine.METHODS.items()) + "."
-        ),
-    ] = Method.auto,  # type: ignore[attr-defined]
-    metrics: Annotated[
-        str,
-        typer.Option(
-            metavar="SET",
-            autocompletion=complete_metrics,
-            help="Metric columns: basic (the default set), iso2631 (basic plus the ISO 2631-1 weighted comfort "
-            "metrics and RMS values, about 1.75x the run time) or a comma list of sets and names: "
-            + ", ".join(metrics_mod.ISO2631)
-            + ".",
-        ),
-    ] = "basic",
-    out: Annotated[
-        str | None,
-        typer.Option(
-            "-o",
-            "--out",
-            help="Parquet file to write [default: qcar_grid_n<N>.parquet], or a folder (DIR/, or an existing "
-            "folder) for a partitioned dataset: one file per partition plus a manifest; or an fsspec URL "
-            "(s3://bucket/sweep/, needs that store's package, e.g. s3fs) for a dataset written there.",
-        ),
-    ] = None,
-    force: Annotated[bool, typer.Option("-f", "--force", help="Overwrite --out if it exists.")] = False,
+    method: MethodOpt = Method.auto,  # type: ignore[attr-defined]
+    metrics: MetricsOpt = "basic",
+    out: GridOutOpt = None,
+    force: ForceOpt = False,
     threads: Annotated[int | None, typer.Option(help="Worker threads [default: all cores].")] = None,
-    progress: Annotated[
-        bool | None, typer.Option(help="Progress bar on stderr [default: when stderr is a terminal].")
-    ] = None,
-    quiet: Annotated[bool, typer.Option("-q", "--quiet", help="No progress output; the summary only.")] = False,
-    resume: Annotated[
-        bool,
-        typer.Option(help="Dataset: continue the one in --out DIR/ (the same grid), computing only what is missing."),
-    ] = False,
-    partition_rows: Annotated[
-        int, typer.Option(help=f"Dataset: grid rows per partition file, a multiple of {sweep.CHUNK_ROWS}.")
-    ] = dataset.PARTITION_ROWS,
-    dask: Annotated[
-        str | None,
-        typer.Option(help="Dataset: compute partitions on Dask, local:N (N worker processes) or tcp://HOST:8786."),
-    ] = None,
+    progress: ProgressOpt = None,
+    quiet: SummaryQuietOpt = False,
+    resume: ResumeOpt = False,
+    partition_rows: PartitionRowsOpt = dataset.PARTITION_ROWS,
+    dask: DaskOpt = None,
     config: ConfigOpt = None,
     from_file: FromFileOpt = None,
 ) -> None:
@@ -133,20 +152,21 @@ def grid(
             target = out if remote.is_url(out) else path
             _grid_dataset(spec, target, solver, force, threads, resume, partition_rows, dask, show, record)
             return
-        dataset_only = {
-            "--resume": resume,
-            "--dask": dask,
-            "--partition-rows": partition_rows != dataset.PARTITION_ROWS,
-        }
-        for flag, value in dataset_only.items():
-            if value:
-                raise ParameterError(f"{flag} needs a dataset: give --out a folder, e.g. --out {path.stem}/")
+        _refuse_dataset_options(path, resume=resume, dask=dask, partition_rows=partition_rows)
         with progress_bar(spec.size, show) as advance:
             summary = sweep.write_grid(
                 spec, path, solver, force=force, threads=threads, command=command_line(), progress=advance,
                 study=record, starting=_long_run_notice(spec, solver, threads),
             )  # fmt: skip
     _print_summary(summary)
+
+
+def _refuse_dataset_options(path: Path, **given: object) -> None:
+    """The options of a dataset (``grid --out DIR/``) refused for one file."""
+    for name, value in given.items():
+        if value if name != "partition_rows" else value != dataset.PARTITION_ROWS:
+            flag = "--" + name.replace("_", "-")
+            raise ParameterError(f"{flag} needs a dataset: give --out a folder, e.g. --out {path.stem}/")
 
 
 def _grid_dataset(
@@ -331,7 +351,7 @@ def bench(
     out: Annotated[
         Path | None, typer.Option("-o", "--out", help="Write the records as JSON here (.json) as well as the table.")
     ] = None,
-    force: Annotated[bool, typer.Option("-f", "--force", help="Overwrite --out if it exists.")] = False,
+    force: ForceOpt = False,
     check: Annotated[
         bool,
         typer.Option(help="Exit 1 if engine-rk4 is below 5x numba-naive (median over the run's processes; CI)."),
@@ -390,16 +410,14 @@ FREQUENCY_ROAD = (
 @axis_options(FREQUENCY_ROAD, extras=("road_class", "road_file"))
 def frequency(
     ctx: typer.Context,
-    n: Annotated[int, typer.Option("-n", "--n", min=1, help="Points per swept range (ends included).")] = 3,
+    n: NOpt = 3,
     axes: SweepOptions = AXES,
     out: Annotated[
         Path | None, typer.Option("-o", "--out", help="Parquet file to write [default: qcar_frequency_n<N>.parquet].")
     ] = None,
-    force: Annotated[bool, typer.Option("-f", "--force", help="Overwrite --out if it exists.")] = False,
-    progress: Annotated[
-        bool | None, typer.Option(help="Progress bar on stderr [default: when stderr is a terminal].")
-    ] = None,
-    quiet: Annotated[bool, typer.Option("-q", "--quiet", help="No progress output; the summary only.")] = False,
+    force: ForceOpt = False,
+    progress: ProgressOpt = None,
+    quiet: SummaryQuietOpt = False,
     config: ConfigOpt = None,
     from_file: FromFileOpt = None,
 ) -> None:
