@@ -4,7 +4,7 @@ This module imports nothing heavy, so that the handlers are in place before numb
 typer load: SIGTERM and SIGHUP then end a run exactly as Ctrl-C does (an exception that every
 ``finally`` sees, so temporary files are removed), with one line on stderr and exit code
 128 + the signal's number, and an interrupt while the program is still importing exits quietly
-too.  It holds no command logic (``cli.py``).
+too.  It holds no command logic (``cli``).
 """
 
 from __future__ import annotations

@@ -258,7 +258,6 @@ def _print_summary(s: sweep.GridSummary) -> None:
 
 @axis_options(middle=True)
 def simulate(
-    ctx: typer.Context,
     n: Annotated[int, typer.Option("-n", "--n", min=1, help="Points per swept range.")] = 3,
     axes: SweepOptions = AXES,
     t_end: Annotated[float, typer.Option(help="Simulated time [s].")] = 2.0,
