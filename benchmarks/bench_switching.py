@@ -25,6 +25,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
 
+from force_laws import ForceLaws  # noqa: E402
 from reference import reference, reference_metrics  # noqa: E402
 from test_switching import (  # noqa: E402
     DTS,
@@ -40,7 +41,6 @@ from test_switching import (  # noqa: E402
 from qcar_fast import engine  # noqa: E402
 from qcar_fast.engine import Physics, SolverConfig  # noqa: E402
 from qcar_fast.grid import GridSpec  # noqa: E402
-from qcar_fast.laws import ForceLaws  # noqa: E402
 from qcar_fast.metrics import BASIC, STEP_ONLY  # noqa: E402
 from qcar_fast.road import StepRoad  # noqa: E402
 

@@ -7,8 +7,9 @@ on its arguments, with no numba import and no branch on array values, so the sam
 on Python floats, on numpy arrays (element-wise) and, jitted by the kernel module, on the lanes of
 a SIMD block.  No float literal appears in the arithmetic: float32 arguments give float32 results.
 
-It is not for validation of user input beyond ``ForceLaws`` (``model.py``), nor for integration
-(the kernels) nor for roads (``road.py``).
+It is not for validation of user input (``model.py``), nor for integration (the kernels) nor for
+roads (``road.py``).  The force laws with their parameters, as the tests' reference, are
+tests/force_laws.py.
 
 Coordinates (issue 8, section 3): x1 body and x2 wheel displacement, w the road, all upwards from
 static equilibrium; s = x1 - x2 the suspension travel (negative: compressed)::
@@ -39,14 +40,11 @@ and pushes the wheel down).
 
 from __future__ import annotations
 
-import math
 import types
 from collections.abc import Callable
-from dataclasses import dataclass
 
-from qcar_fast.model import G, ParameterError
+from qcar_fast.model import G
 
-TIRE_LAWS = ("linear", "contact")  # names of the tire laws (L2), (L3)
 # The functions a kernel jits (``compile_with``); the later ones call the earlier ones.
 LAW_FUNCTIONS = (
     "static_tire_load",
@@ -152,7 +150,7 @@ def stop_force(s, stop_gap, stop_k):
     """Bump-stop force S(s) [N], equation (L5): k_stop*(-s - gap) when -s > gap, else 0.
 
     S >= 0 pushes body and wheel apart.  ``stop_gap`` must be finite: "no stop" is
-    ``stop_k = 0`` (``ForceLaws.stop_terms`` gives the pair to pass).
+    ``stop_k = 0``.
 
     Parameters
     ----------
@@ -391,68 +389,3 @@ def compile_with(jit: Callable) -> types.SimpleNamespace:
         clone.__doc__ = plain.__doc__
         namespace[name] = jit(clone)
     return types.SimpleNamespace(**{name: namespace[name] for name in LAW_FUNCTIONS})
-
-
-@dataclass(frozen=True)
-class ForceLaws:
-    """Which tire, damper and stop laws a run uses, with their parameters.
-
-    Parameters
-    ----------
-    tire : str
-        ``"linear"`` (L2, default, the paper's) or ``"contact"`` (L3).
-    rebound_ratio : float
-        Damper rebound ratio r [1], (L4); 1 is the paper's symmetric damper.
-    stop_gap : float or None
-        Bump-stop gap [m], (L5); None (default): no stop.
-    stop_k : float
-        Bump-stop stiffness [N/m]; must be > 0 when a gap is given.
-    """
-
-    tire: str = "linear"
-    rebound_ratio: float = 1.0
-    stop_gap: float | None = None
-    stop_k: float = 0.0
-
-    def __post_init__(self) -> None:
-        if self.tire not in TIRE_LAWS:
-            raise ParameterError(f"tire law {self.tire!r} is unknown; known: {', '.join(TIRE_LAWS)}")
-        r = self.rebound_ratio
-        if not (math.isfinite(r) and r > 0):
-            raise ParameterError(f"rebound_ratio = {r}: must be a finite number > 0")
-        if self.stop_gap is None:
-            if self.stop_k != 0.0:
-                raise ParameterError(f"stop_k = {self.stop_k:g} N/m given without a stop_gap")
-            return
-        if not (math.isfinite(self.stop_gap) and self.stop_gap >= 0):
-            raise ParameterError(f"stop_gap = {self.stop_gap} m: must be a finite number >= 0")
-        if not (math.isfinite(self.stop_k) and self.stop_k > 0):
-            raise ParameterError(f"stop_k = {self.stop_k} N/m: must be a finite number > 0 with a stop")
-
-    @property
-    def contact(self) -> bool:
-        """True for the contact tire (L3)."""
-        return self.tire == "contact"
-
-    @property
-    def has_stop(self) -> bool:
-        """True if a bump stop is fitted."""
-        return self.stop_gap is not None
-
-    @property
-    def is_linear(self) -> bool:
-        """True if (E1)-(E2) are linear: the paper's laws (linear tire, r = 1, no stop)."""
-        return self.tire == "linear" and self.rebound_ratio == 1.0 and not self.has_stop
-
-    def stop_terms(self) -> tuple[float, float]:
-        """(stop_gap [m], stop_k [N/m]) to pass to ``stop_force``: (0, 0) when there is no stop."""
-        return (0.0, 0.0) if self.stop_gap is None else (float(self.stop_gap), float(self.stop_k))
-
-    def describe(self) -> dict[str, object]:
-        """The laws as a JSON-ready dict, for file metadata."""
-        return {
-            "tire": self.tire,
-            "rebound_ratio": self.rebound_ratio,
-            "stop_gap": self.stop_gap,
-            "stop_k": self.stop_k,
-        }

@@ -32,10 +32,10 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from force_laws import ForceLaws
 from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
-from qcar_fast.laws import ForceLaws
 from qcar_fast.model import SETTLING_BAND, G
 from qcar_fast.road import Road, StepRoad
 

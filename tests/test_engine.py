@@ -14,13 +14,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from force_laws import ForceLaws
 from reference import reference, reference_metrics
 
 from conftest import RANDOM_SETS
 from qcar_fast import engine, road
 from qcar_fast.engine import Physics, SolverConfig, compute_metrics
 from qcar_fast.grid import GridSpec
-from qcar_fast.laws import ForceLaws
 from qcar_fast.model import ParameterError
 from qcar_fast.sweep import check, grid_table
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from force_laws import ForceLaws
 
 from conftest import RANDOM_SETS
 from qcar_fast import laws
@@ -21,7 +22,7 @@ def test_defaults_are_model_equations(row: np.ndarray) -> None:
     ms, mu, k1, k2, b1, b2, h = row
     y1, v1, y2, v2 = random_states(np.random.default_rng(1), 50)
     fs = laws.static_tire_load(ms, mu)
-    gap, k_stop = laws.ForceLaws().stop_terms()
+    gap, k_stop = ForceLaws().stop_terms()
     a1, a2 = laws.accelerations(y1 + h, v1, y2 + h, v2, h, 0.0, ms, mu, k1, k2, b1, b2, 1.0, gap, k_stop, fs, False)
     expected = state_matrix(ms, mu, k1, k2, b1, b2) @ np.vstack([y1, v1, y2, v2])
     np.testing.assert_allclose(a1, expected[1], rtol=1e-11, atol=1e-11 * np.abs(expected[1]).max())
@@ -131,12 +132,12 @@ def test_step_initial_state() -> None:
 )
 def test_force_laws_validation(kwargs: dict, words: str) -> None:
     with pytest.raises(ParameterError) as info:
-        laws.ForceLaws(**kwargs)
+        ForceLaws(**kwargs)
     assert words in str(info.value) and "\n" not in str(info.value)
 
 
 def test_force_laws_flags() -> None:
-    assert laws.ForceLaws().is_linear and laws.ForceLaws().stop_terms() == (0.0, 0.0)
-    law = laws.ForceLaws(tire="contact", rebound_ratio=2.0, stop_gap=0.02, stop_k=1e5)
+    assert ForceLaws().is_linear and ForceLaws().stop_terms() == (0.0, 0.0)
+    law = ForceLaws(tire="contact", rebound_ratio=2.0, stop_gap=0.02, stop_k=1e5)
     assert law.contact and law.has_stop and not law.is_linear and law.stop_terms() == (0.02, 1e5)
     assert law.describe() == {"tire": "contact", "rebound_ratio": 2.0, "stop_gap": 0.02, "stop_k": 1e5}

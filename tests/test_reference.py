@@ -7,6 +7,7 @@ import math
 
 import numpy as np
 import pytest
+from force_laws import ForceLaws
 from reference import STEP_ONLY, ReferenceSolution, reference, reference_metrics
 from scipy.integrate import cumulative_simpson
 from scipy.signal import lsim
@@ -14,7 +15,6 @@ from scipy.signal import lsim
 from conftest import RANDOM_SETS
 from qcar_fast import laws as plain_laws
 from qcar_fast.exact import exact_states, metrics_from_states
-from qcar_fast.laws import ForceLaws
 from qcar_fast.metrics import BASIC as METRIC_NAMES  # the metrics every run writes
 from qcar_fast.model import PAPER_AXES, PAPER_PARAMS, G, state_matrix
 from qcar_fast.road import BumpRoad, ProfileRoad, Road, SineRoad, StepRoad

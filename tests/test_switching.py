@@ -14,12 +14,12 @@ import math
 
 import numpy as np
 import pytest
+from force_laws import ForceLaws
 from reference import reference, reference_metrics
 
 from qcar_fast import engine
 from qcar_fast.engine import Physics, SolverConfig
 from qcar_fast.kernels import cpu
-from qcar_fast.laws import ForceLaws
 from qcar_fast.metrics import BASIC, STEP_ONLY
 from qcar_fast.model import PAPER_AXES, PAPER_PARAMS, G
 from qcar_fast.road import BumpRoad, Road, SineRoad, StepRoad
