@@ -366,3 +366,44 @@ def test_curve_from_a_file(tmp_path) -> None:
     np.testing.assert_allclose(
         laws.damper_force([-2.0, -0.2, 0.05, 2.0], 0.0, 0.0), [-2000 - 1100 / 0.7, -650, 400, 3500 + 1700 / 0.7]
     )
+
+
+def brute_force_rk4(laws: ForceLaws, road: Road, b2: float, n_steps: int, sub: int) -> np.ndarray:
+    """Fixed-step RK4, step DT/sub, on the laws' definitions (force_laws.py), no switch located: (n + 1, 4) samples."""
+    h = DT / sub
+    t = np.arange(2 * n_steps * sub + 1) * (h / 2)
+    w, w_dot = (a.tolist() for a in road.evaluate(t))
+    const = (MIDDLE["ms"], MIDDLE["mu"], MIDDLE["k1"], MIDDLE["k2"], MIDDLE["b1"], b2, 295.0 * 9.80665)
+
+    def slopes(y: np.ndarray, i: int) -> np.ndarray:
+        a1, a2 = laws.accelerations(*y, w[i], w_dot[i], *const)
+        return np.array([y[1], float(a1), y[3], float(a2)])
+
+    y = np.array(road.initial_state(MIDDLE["mu"], b2), dtype=np.float64)
+    out = np.empty((n_steps + 1, 4))
+    out[0] = y
+    for j in range(n_steps * sub):
+        i = 2 * j
+        k1 = slopes(y, i)  # 1.
+        k2 = slopes(y + h / 2 * k1, i + 1)  # 2.
+        k3 = slopes(y + h / 2 * k2, i + 1)  # 3.
+        k4 = slopes(y + h * k3, i + 2)  # 4.
+        y = y + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        if (j + 1) % sub == 0:
+            out[(j + 1) // sub] = y
+    return out
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("case", ["skyhook", "all"])
+def test_reference_is_the_limit_of_brute_force_rk4(case: str) -> None:
+    # the definitions integrated blindly across their kinks converge to the reference
+    laws, b2, road, _ = CASES[case]
+    n = 200  # 0.2 s: the bump or pothole and the first swing, where the switches are
+    ref = states(solve(case))[: n + 1]
+    errors = []
+    for sub in (20, 80):  # steps of 50 and 12.5 us
+        brute = brute_force_rk4(laws, road, b2, n, sub)
+        errors.append((np.abs(brute - ref).max(axis=0) / np.abs(ref).max(axis=0)).max())
+    # measured 2.1e-6 -> 5.3e-8 (skyhook), 1.1e-6 -> 4.0e-8 (all): order 2.4 to 2.7 across the kinks
+    assert errors[1] < 2e-7 and errors[1] < errors[0] / 8, errors
