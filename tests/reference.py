@@ -1,8 +1,8 @@
 """Event-located reference solution of the general quarter car, and its metrics, for the tests.
 
-Independent of the engine and of ``qcar_fast.laws``: the equations (issue 8, section 3, and the
-laws of tests/force_laws.py) are written out here again, in absolute coordinates from static
-equilibrium, state (x1, v1, x2, v2)::
+Independent of the engine and of ``qcar_fast.laws``: the equations (those of ``qcar_fast.laws``
+and the new laws of tests/force_laws.py) are written out here again, in absolute coordinates
+from static equilibrium, state (x1, v1, x2, v2)::
 
     ms*x1'' = -k1*s - D + S(s) - T(s)
     mu*x2'' =  k1*s + D - S(s) + T(s) + F - Fs,      s = x1 - x2,  Fs = (ms + mu)*g
@@ -118,8 +118,8 @@ class ReferenceSolution:
         """Gauss-Legendre nodes over (0, t_stop] (default t_end): GAUSS_NODES on every solver step of every piece.
 
         Each piece is one mode on one smooth piece of road and each solver step one polynomial of
-        the dense output, so an integrand smooth in (t, state) within a mode is integrated to
-        rounding: ``sum(weights * f(t, states))``.
+        the dense output, so an integrand smooth in (t, state) within a mode is integrated far
+        below the solver's tolerance: ``sum(weights * f(t, states))``.
 
         Returns
         -------
@@ -483,7 +483,7 @@ def _piece_of(t: float, edges: np.ndarray) -> tuple[float, float]:
 
 
 def reference_metrics(sol: ReferenceSolution, road: Road, timing: str = "samples") -> dict[str, float]:
-    """The README's metrics (and issue 8's and 19's new ones) from the samples k = 1..N, by their definitions.
+    """The README's metrics and those of the switching laws, from the samples k = 1..N, by their definitions.
 
     ``body_overshoot`` = max(x1)/h - 1 and ``settling_time`` (first sample time from which
     |x1 - h| <= 0.02*h holds to the end; NaN if never) are defined for a step road only and are

@@ -1,4 +1,4 @@
-"""The event-located reference (tests/reference.py) on the laws of issue 19, checked by itself.
+"""The event-located reference (tests/reference.py) on the new damper and stop laws, checked by itself.
 
 The laws are a measured damper curve (times damper_scale), the skyhook and groundhook dampers
 clipped to [c_min, c_max], the progressive bump stop (k3*d^3) and the top-out stop; their
