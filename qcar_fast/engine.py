@@ -1,9 +1,11 @@
 """The engine: solver settings, the integration methods, the physics a run uses, and the checks
 that refuse a run before it starts; it turns columns of parameters into columns of metrics.
 
-``METHODS`` maps each method's name to a ``Method`` object (what it computes, in which
-precision, which roads and laws it supports, whether RK4's stability check applies), so a new
-method is one object here and its kernel.  ``Physics`` is what a run simulates beyond the
+``METHODS`` maps each method's name to a ``Method`` object that owns its behaviour: what it
+computes, in which precision, which roads and laws it takes (``refusal``), how it runs (its
+kernel), its stability polynomial (a Butcher tableau) and when ``--method auto`` chooses it
+(``auto_rank``, ``suits``); a new method is one object here (a new subclass if it needs a new
+kernel) and its kernel.  ``Physics`` is what a run simulates beyond the
 parameter values: road kind, tire law, and which of the optional laws are on (compile-time
 flags of the kernels).  This module knows no grid (``grid.py``), writes nothing (``sweep.py``,
 ``store.py``) and contains no kernel (``kernels/``).
@@ -19,15 +21,18 @@ from pathlib import Path
 import numpy as np
 
 from qcar_fast import metrics, road
+from qcar_fast.kernel_flags import KernelFlags
 from qcar_fast.model import (
     LAW_AXES,
     PAPER_DT,
     PAPER_T_END,
     PARAMETERS,
+    RK4,
     ROAD_AXES,
     SETTLING_BAND,
     TIRE_LAWS,
     VEHICLE_AXES,
+    ButcherTableau,
     G,
     ParameterError,
     SpectrumBound,
@@ -109,10 +114,10 @@ class Physics:
     def step(self) -> bool:
         return self.road == "step"
 
-    @property
-    def flags(self) -> tuple[bool, bool, bool, bool]:
-        """(contact, asym, stop, road): the compile-time constants of the kernel entry point."""
-        return (self.tire == "contact", self.asym, self.stop, not self.step)
+    def kernel_flags(self, iso: bool = False, located: bool = False) -> KernelFlags:
+        """The compile-time switches of the kernel entry point for this physics, with the ISO
+        2631-1 filter (``iso``) and switch location (``located``) as the run asks."""
+        return KernelFlags(self.tire == "contact", self.asym, self.stop, not self.step, iso, located)
 
     @property
     def linear(self) -> bool:
@@ -147,7 +152,9 @@ def _profile(path: str) -> road.ProfileRoad:
 
 @dataclass(frozen=True)
 class Method:
-    """An integration method of the engine.
+    """An integration method of the engine: what it computes and how it runs (its kernel), which
+    runs it can take, and its stability polynomial.  Subclasses are the kinds of kernel
+    (``StagedRK``, ``StepMatrix``, ``AutoMethod``); ``METHODS`` holds the instances by name.
 
     Parameters
     ----------
@@ -155,92 +162,145 @@ class Method:
         As the CLI lists them.
     dtype : numpy dtype
         Arithmetic precision.
-    general : bool
-        Supports every road and force law; otherwise the step road with linear laws only (a
-        step-matrix method needs a linear, autonomous system).
-    stability : bool
-        RK4's stability region limits dt (not so for the exact exponential).
-    located : bool
-        RK4 with every switch of the force laws located inside its step (``kernels.cpu.locate_step``).
-    any_road : bool
-        A step-matrix method (not ``general``) that also takes roads other than the step.
+    tableau : model.ButcherTableau or None
+        The explicit RK method whose stability region limits dt (its polynomial,
+        ``ButcherTableau.amplification``); None: no limit (the exact exponential).
+    auto_rank : int or None
+        Preference of ``--method auto`` (lowest first) among the methods that suit a run
+        (``suits``); None: auto never chooses it.
     """
 
     name: str
     description: str
-    dtype: type
-    general: bool
-    stability: bool
-    located: bool = False
-    any_road: bool = False
+    dtype: type = np.float64
+    tableau: ButcherTableau | None = RK4
+    auto_rank: int | None = None
 
     def resolve(self, physics: Physics, weighted: bool = False) -> Method:
         """The method that actually runs for this physics: itself (``AutoMethod`` chooses)."""
         return self
 
+    def refusal(self, physics: Physics, weighted: bool = False) -> str | None:
+        """Why this method cannot simulate the physics (or the weighted metrics), or None."""
+        return None
+
+    def suits(self, physics: Physics, weighted: bool = False) -> bool:
+        """``--method auto`` may choose this method for the run (it can simulate it)."""
+        return self.refusal(physics, weighted) is None
+
     def check(self, physics: Physics, weighted: bool = False) -> None:
         """Refuse physics (or weighted metrics) this method cannot simulate, with the reason."""
-        if self.general:
-            return
-        if weighted:
-            raise ParameterError(
-                f"--method {self.name} computes the basic metrics only; use rk4 or rk4-f32 for --metrics iso2631"
-            )
-        if not physics.step and not self.any_road:
-            raise ParameterError(
-                f"--method {self.name} integrates the step road only (its step matrix is exact for a constant "
-                f"road); use rk4 or rk4-f32 for the {physics.road} road"
-            )
-        if not physics.linear:
-            raise ParameterError(
-                f"--method {self.name} needs linear laws (linear tire, rebound ratio 1, no bump stop): a step "
-                "matrix describes a linear system only; use rk4 or rk4-f32"
-            )
+        reason = self.refusal(physics, weighted)
+        if reason is not None:
+            raise ParameterError(reason)
+
+    def check_solver(self, dt: float, t_end: float, bound: SpectrumBound, worst: str) -> int:
+        """``model.check_solver`` with this method's stability polynomial; N steps."""
+        n_steps = check_solver(dt, t_end, bound, worst, stability=self.tableau)
+        if self.dtype is np.float32 and n_steps >= F32_MAX_STEPS:
+            raise ParameterError(f"{n_steps:,} steps: {self.name} counts samples exactly only below {F32_MAX_STEPS:,}")
+        return n_steps
 
     def run(self, cols: Mapping[str, np.ndarray], tables: tuple[np.ndarray, np.ndarray] | None, solver: SolverConfig,
             physics: Physics, out: np.ndarray, kernel: Callable[..., None] | None = None) -> None:  # fmt: skip
         """Fill ``out`` (shape (metrics.N_OUT, n), n a multiple of BLOCK) for the padded columns
-        ``cols`` (``KERNEL_AXES``), the road's stage tables (None for the step)."""
-        n_steps = solver.n_steps
-        if not self.general:
-            exact = self.name == "exact"
-            args = [cols[name] for name in (*VEHICLE_AXES, "step_height")]
-            cpu = _cpu()
-            if tables is None:
-                cpu.sweep_linear(*args, solver.dt, exact, n_steps, SETTLING_BAND, G, out)
-            else:  # any_road: RK4's matrix form with the road's stage tables as input
-                cpu.sweep_linear_road(*args, *tables, solver.dt, n_steps, SETTLING_BAND, G, out)
-            return
+        ``cols`` (``KERNEL_AXES``), the road's stage tables (None for the step); ``kernel``
+        replaces the compiled entry point (benchmarks pass a fresh copy)."""
+        raise NotImplementedError
+
+
+@dataclass(frozen=True)
+class StagedRK(Method):
+    """RK4 by its four stages (``kernels.cpu.sweep_kernel``): every road and force law.
+
+    Parameters
+    ----------
+    located : bool
+        Every switch of the force laws located inside its step (``kernels.cpu.locate_step``);
+        auto chooses it only where there are switches (a law that is not linear).
+    """
+
+    located: bool = False
+
+    def suits(self, physics: Physics, weighted: bool = False) -> bool:
+        return not self.located or not physics.linear
+
+    def run(self, cols: Mapping[str, np.ndarray], tables: tuple[np.ndarray, np.ndarray] | None, solver: SolverConfig,
+            physics: Physics, out: np.ndarray, kernel: Callable[..., None] | None = None) -> None:  # fmt: skip
         t = self.dtype
         rw, rv = tables if tables is not None else (np.zeros(1, t), np.zeros(1, t))
         cpu = _cpu()
-        sweep = kernel or cpu.sweep_kernel(*physics.flags, solver.weighted, self.located)
+        sweep = kernel or cpu.sweep_kernel(physics.kernel_flags(solver.weighted, self.located))
         args = [np.ascontiguousarray(cols[name], dtype=t) for name in KERNEL_AXES]
         wk = _wk_coefficients(solver.dt).astype(t) if solver.weighted else np.zeros(cpu.N_WK, t)
         dts = (t(solver.dt), t(solver.dt / 2), t(solver.dt / 6))
-        sweep(*args, rw, rv, wk, *dts, n_steps, t(SETTLING_BAND), t(G), out)
+        sweep(*args, rw, rv, wk, *dts, solver.n_steps, t(SETTLING_BAND), t(G), out)
+
+
+@dataclass(frozen=True)
+class StepMatrix(Method):
+    """Each combination advanced by its own step matrix (``kernels.cpu.sweep_linear``): linear
+    laws only, basic metrics only.
+
+    Parameters
+    ----------
+    exponential : bool
+        The matrix is exp(A*dt) (no truncation error) instead of RK4's R(A*dt).
+    any_road : bool
+        Also roads other than the step (RK4's matrix form with the road's stage values as
+        input, ``kernels.cpu.sweep_linear_road``).
+    """
+
+    exponential: bool = False
+    any_road: bool = False
+
+    def refusal(self, physics: Physics, weighted: bool = False) -> str | None:
+        if weighted:
+            return f"--method {self.name} computes the basic metrics only; use rk4 or rk4-f32 for --metrics iso2631"
+        if not physics.step and not self.any_road:
+            return (
+                f"--method {self.name} integrates the step road only (its step matrix is exact for a constant "
+                f"road); use rk4 or rk4-f32 for the {physics.road} road"
+            )
+        if not physics.linear:
+            return (
+                f"--method {self.name} needs linear laws (linear tire, rebound ratio 1, no bump stop): a step "
+                "matrix describes a linear system only; use rk4 or rk4-f32"
+            )
+        return None
+
+    def run(self, cols: Mapping[str, np.ndarray], tables: tuple[np.ndarray, np.ndarray] | None, solver: SolverConfig,
+            physics: Physics, out: np.ndarray, kernel: Callable[..., None] | None = None) -> None:  # fmt: skip
+        args = [cols[name] for name in (*VEHICLE_AXES, "step_height")]
+        cpu = _cpu()
+        if tables is None:
+            cpu.sweep_linear(*args, solver.dt, self.exponential, solver.n_steps, SETTLING_BAND, G, out)
+        else:  # any_road: RK4's matrix form with the road's stage tables as input
+            cpu.sweep_linear_road(*args, *tables, solver.dt, solver.n_steps, SETTLING_BAND, G, out)
 
 
 @dataclass(frozen=True)
 class AutoMethod(Method):
-    """The fastest method at least as accurate as RK4 for the laws and road (issue 19, part 3).
+    """The fastest method at least as accurate as RK4 for the laws and road: of the methods with
+    an ``auto_rank``, the first that ``suits`` the run.
 
-    Linear laws on the step road: ``exact`` (no truncation error at the samples, and the fastest);
-    linear laws on another road: ``rk4-matrix`` (RK4's numbers to rounding, in matrix form); with
-    the weighted metrics, which the step-matrix kernels do not compute, ``rk4``; any switching law
-    (contact tire, rebound ratio, bump stop): ``rk4-located`` (order 4 across the switches, where
-    plain RK4 drops to 1-2.7).  Files record the method that ran (``resolve``).
+    With the ranks of ``METHODS``: linear laws on the step road, ``exact`` (no truncation error at
+    the samples, and the fastest); linear laws on another road, ``rk4-matrix`` (RK4's numbers to
+    rounding, in matrix form); with the weighted metrics, which the step-matrix kernels do not
+    compute, ``rk4``; any switching law (contact tire, rebound ratio, bump stop), ``rk4-located``
+    (order 4 across the switches, where plain RK4 drops to 1-2.7).  Files record the method that
+    ran (``resolve``).
     """
 
     def resolve(self, physics: Physics, weighted: bool = False) -> Method:
-        if not physics.linear:
-            return METHODS["rk4-located"]
-        if weighted:
-            return METHODS["rk4"]
-        return METHODS["exact"] if physics.step else METHODS["rk4-matrix"]
+        ranked = sorted((m for m in METHODS.values() if m.auto_rank is not None), key=lambda m: m.auto_rank)
+        return next(m for m in ranked if m.suits(physics, weighted))
 
-    def check(self, physics: Physics, weighted: bool = False) -> None:
-        self.resolve(physics, weighted).check(physics, weighted)
+    def refusal(self, physics: Physics, weighted: bool = False) -> str | None:
+        return self.resolve(physics, weighted).refusal(physics, weighted)
+
+    def check_solver(self, dt: float, t_end: float, bound: SpectrumBound, worst: str) -> int:
+        raise TypeError("resolve auto first: the method it chooses checks the solver")
 
     def run(self, cols: Mapping[str, np.ndarray], tables: tuple[np.ndarray, np.ndarray] | None, solver: SolverConfig,
             physics: Physics, out: np.ndarray, kernel: Callable[..., None] | None = None) -> None:  # fmt: skip
@@ -260,8 +320,8 @@ def _wk_coefficients(dt: float) -> np.ndarray:
     return out
 
 
-# Integration methods: name -> Method.  "auto" is the CLI's default (it picks one of the others,
-# ``AutoMethod``); "rk4" is the library's default and the reference method.
+# Integration methods: name -> Method.  "auto" is the CLI's default (it picks one of the others
+# by their auto_rank, ``AutoMethod``); "rk4" is the library's default and the reference method.
 METHODS: dict[str, Method] = {
     m.name: m
     for m in (
@@ -270,42 +330,29 @@ METHODS: dict[str, Method] = {
             "the fastest method at least as accurate as rk4: exact for linear laws on the step road, rk4-matrix "
             "on other roads, rk4-located for switching laws (contact tire, rebound ratio, bump stop), rk4 for "
             "--metrics iso2631 with linear laws; files record the one used",
-            np.float64,
-            True,
-            True,
         ),
-        Method("rk4", "classical RK4, four stages per step, float64", np.float64, True, True),
-        Method(
-            "rk4-f32",
-            "classical RK4, four stages per step, float32 (relative error about 1e-5)",
-            np.float32,
-            True,
-            True,
-        ),
-        Method(
+        StagedRK("rk4", "classical RK4, four stages per step, float64", auto_rank=3),
+        StagedRK("rk4-f32", "classical RK4, four stages per step, float32 (relative error about 1e-5)", np.float32),
+        StagedRK(
             "rk4-located",
             "classical RK4, float64, each step split where a switch of the force laws (tire contact, rebound, "
             "bump stop) falls inside it: order 4 across switches, airborne and stop times from the located instants",
-            np.float64,
-            True,
-            True,
+            auto_rank=2,
             located=True,
         ),
-        Method(
+        StepMatrix(
             "rk4-matrix",
             "RK4 as its exact step matrix R(A*dt) per combination, float64 (same method, 16 FMAs a step; "
             "on other roads 40, with the road's stage values as input; linear laws)",
-            np.float64,
-            False,
-            True,
+            auto_rank=1,
             any_road=True,
         ),
-        Method(
+        StepMatrix(
             "exact",
             "exp(A*dt) per combination, float64: no truncation error at any dt (step road, linear laws)",
-            np.float64,
-            False,
-            False,
+            tableau=None,
+            auto_rank=0,
+            exponential=True,
         ),
     )
 }
@@ -340,7 +387,7 @@ def check(
     if unknown:
         raise ParameterError(f"unknown metric {unknown[0]!r}; metrics: {', '.join(metrics.METRIC_NAMES)}")
     bound, worst = spectrum_bound(lo, hi)
-    n_steps = check_solver(solver.dt, solver.t_end, bound, worst, stability=m.stability)
+    n_steps = m.check_solver(solver.dt, solver.t_end, bound, worst)
     if solver.weighted:
         from qcar_fast import iso2631  # scipy.signal: only runs that ask for the weighted metrics pay
 
@@ -348,8 +395,6 @@ def check(
             iso2631.check_dt(solver.dt)
         except ValueError as err:
             raise ParameterError(str(err)) from None
-    if m.dtype is np.float32 and n_steps >= F32_MAX_STEPS:
-        raise ParameterError(f"{n_steps:,} steps: rk4-f32 counts samples exactly only below {F32_MAX_STEPS:,}")
     if roads is not None:
         for r in roads():
             r.check_horizon(solver.t_end)

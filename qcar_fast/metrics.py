@@ -12,7 +12,7 @@ tire law (compression positive), Fs = (ms + mu)*g the static tire load (``laws.p
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -20,70 +20,157 @@ import numpy as np
 from qcar_fast.model import SETTLING_BAND
 
 
+def _settling_time(rows: Mapping[str, np.ndarray], n_steps: int, dt: float) -> np.ndarray:
+    last_out = rows["last_outside_step"]
+    return np.where(last_out >= n_steps, np.nan, (last_out + 1.0) * dt)
+
+
+def _airborne_time(rows: Mapping[str, np.ndarray], n_steps: int, dt: float) -> np.ndarray:
+    return rows["airborne_samples"] * dt
+
+
+def _aw_rms(rows: Mapping[str, np.ndarray], n_steps: int, dt: float) -> np.ndarray:
+    return np.sqrt(rows["aw_sq_sum"] / n_steps)
+
+
 @dataclass(frozen=True)
 class Metric:
-    """One metric column."""
+    """One metric column: what it means, and how it comes from a sweep kernel's output rows.
+
+    ``derive(rows, n_steps, dt)`` gives the column from the rows (``KERNEL_ROWS`` names ->
+    arrays), N samples and the step [s]; None: the kernel row of the metric's own name.  So a
+    metric computed from the rows the kernels already write is this one declaration.
+    """
 
     unit: str
     description: str
     step_only: bool = False  # defined for the step road only; NaN for every other road
     flag: bool = False  # a boolean column
     group: str = "basic"  # "basic" (always computed) or "iso2631" (on request: the Wk filter runs)
+    label: str = ""  # words for a figure's axis (plots.PRETTY); "" shows the column's name
+    derive: Callable[[Mapping[str, np.ndarray], int, float], np.ndarray] | None = None
+
+    def column(self, name: str, rows: Mapping[str, np.ndarray], n_steps: int, dt: float) -> np.ndarray:
+        """This metric's column (called ``name``) from the kernel's output rows."""
+        return rows[name] if self.derive is None else self.derive(rows, n_steps, dt)
 
 
 METRICS: dict[str, Metric] = {
-    "body_acc_peak": Metric("m/s^2", "max |x1''| over the samples (comfort)"),
-    "body_acc_rms": Metric("m/s^2", "RMS of x1'' over the samples (comfort)"),
-    "susp_travel_peak": Metric("m", "max |x1 - x2| (rattle space)"),
+    "body_acc_peak": Metric("m/s^2", "max |x1''| over the samples (comfort)", label="peak body acceleration"),
+    "body_acc_rms": Metric("m/s^2", "RMS of x1'' over the samples (comfort)", label="RMS body acceleration"),
+    "susp_travel_peak": Metric("m", "max |x1 - x2| (rattle space)", label="peak suspension travel"),
     "tire_defl_peak": Metric(
-        "m", "max |x2 - w|; for an ideal step ~h just after t = 0 (see tire_rebound_peak); step road only", True
+        "m",
+        "max |x2 - w|; for an ideal step ~h just after t = 0 (see tire_rebound_peak); step road only",
+        True,
+        label="peak tire deflection",
     ),
-    "tire_defl_rms": Metric("m", "RMS of x2 - w (road holding)"),
-    "tire_rebound_peak": Metric("m", "max of x2 - w, the largest tire unloading (rebound) deflection (road holding)"),
+    "tire_defl_rms": Metric("m", "RMS of x2 - w (road holding)", label="RMS tire deflection"),
+    "tire_rebound_peak": Metric(
+        "m",
+        "max of x2 - w, the largest tire unloading (rebound) deflection (road holding)",
+        label="peak tire rebound deflection",
+    ),
     "tire_load_ratio_peak": Metric(
         "1",
         "max of (Fs - F)/Fs: peak dynamic unloading as a fraction of the static tire load Fs = (ms + mu)*g, "
         "with the model's own tire force F (at most 1 with the contact tire)",
+        label="peak dynamic tire load / static load",
     ),
-    "lifts_off": Metric("1", "airborne_time > 0: the wheel leaves the ground (linear tire: it would)", flag=True),
+    "lifts_off": Metric(
+        "1",
+        "airborne_time > 0: the wheel leaves the ground (linear tire: it would)",
+        flag=True,
+        derive=lambda rows, n_steps, dt: _airborne_time(rows, n_steps, dt) > 0.0,
+    ),
     "airborne_time": Metric(
-        "s", "sampled time with F <= 0: off the ground (contact tire), or the glued tire pulling (linear tire)"
+        "s",
+        "sampled time with F <= 0: off the ground (contact tire), or the glued tire pulling (linear tire)",
+        label="time off the ground",
+        derive=_airborne_time,
     ),
-    "stop_contact_time": Metric("s", "sampled time with the suspension on its bump stop (-s > stop_gap)"),
-    "body_overshoot": Metric("1", "max(x1)/h - 1; step road only", True),
+    "stop_contact_time": Metric(
+        "s",
+        "sampled time with the suspension on its bump stop (-s > stop_gap)",
+        derive=lambda rows, n_steps, dt: rows["stop_samples"] * dt,
+    ),
+    "body_overshoot": Metric("1", "max(x1)/h - 1; step road only", True, label="body overshoot"),
     "settling_time": Metric(
-        "s", "first sample time from which |x1 - h| <= 0.02*h holds to the end; NaN if never; step road only", True
+        "s",
+        "first sample time from which |x1 - h| <= 0.02*h holds to the end; NaN if never; step road only",
+        True,
+        label="settling time (2 %)",
+        derive=_settling_time,
     ),
     # ISO 2631-1 (vertical, seated: the Wk weighting of Annex A; iso2631.py), and two more RMS values
     "body_acc_wk_rms": Metric(
-        "m/s^2", "a_w: RMS of the Wk-weighted body acceleration (ISO 2631-1 eq. 1)", group="iso2631"
+        "m/s^2",
+        "a_w: RMS of the Wk-weighted body acceleration (ISO 2631-1 eq. 1)",
+        group="iso2631",
+        label="weighted body acceleration a_w",
+        derive=_aw_rms,
     ),
     "body_vdv": Metric(
-        "m/s^1.75", "vibration dose value (sum a_w^4 dt)^(1/4), the fourth power (ISO 2631-1 eq. 5)", group="iso2631"
+        "m/s^1.75",
+        "vibration dose value (sum a_w^4 dt)^(1/4), the fourth power (ISO 2631-1 eq. 5)",
+        group="iso2631",
+        label="vibration dose value (ISO 2631-1)",
+        derive=lambda rows, n_steps, dt: (rows["aw4_sum"] * dt) ** 0.25,
     ),
-    "body_acc_wk_peak": Metric("m/s^2", "max |a_w|, the weighted body acceleration's peak", group="iso2631"),
-    "crest_factor": Metric("1", "body_acc_wk_peak / body_acc_wk_rms (ISO 2631-1 6.2.1)", group="iso2631"),
+    "body_acc_wk_peak": Metric(
+        "m/s^2",
+        "max |a_w|, the weighted body acceleration's peak",
+        group="iso2631",
+        derive=lambda rows, n_steps, dt: rows["aw_peak"],
+    ),
+    "crest_factor": Metric(
+        "1",
+        "body_acc_wk_peak / body_acc_wk_rms (ISO 2631-1 6.2.1)",
+        group="iso2631",
+        derive=lambda rows, n_steps, dt: rows["aw_peak"] / _aw_rms(rows, n_steps, dt),
+    ),
     "mtvv": Metric(
         "m/s^2",
         "maximum transient vibration value: max running RMS of a_w, tau = 1 s (ISO 2631-1 eq. 3, 4)",
         group="iso2631",
+        derive=lambda rows, n_steps, dt: np.sqrt(rows["mtvv_sq"]),
     ),
     "tire_load_ratio_rms": Metric(
-        "1", "RMS of (Fs - F)/Fs, the dynamic tire load over the static (road holding)", group="iso2631"
+        "1",
+        "RMS of (Fs - F)/Fs, the dynamic tire load over the static (road holding)",
+        group="iso2631",
+        label="RMS dynamic tire load / static load",
+        derive=lambda rows, n_steps, dt: np.sqrt(rows["load_ratio_sq_sum"] / n_steps),
     ),
-    "susp_travel_rms": Metric("m", "RMS of x1 - x2 (working space)", group="iso2631"),
+    "susp_travel_rms": Metric(
+        "m",
+        "RMS of x1 - x2 (working space)",
+        group="iso2631",
+        label="RMS suspension travel",
+        derive=lambda rows, n_steps, dt: np.sqrt(rows["susp_travel_sq_sum"] / n_steps),
+    ),
 }
 METRIC_NAMES: tuple[str, ...] = tuple(METRICS)
 
 # Columns of `qcar-fast frequency` files (frequency.py): modes and transmissibility of the linear
 # model, and stationary RMS values on an ISO 8608 road, in closed form.
 MODE_METRICS: dict[str, Metric] = {
-    "body_freq": Metric("Hz", "natural frequency |lambda|/(2*pi) of the slower mode (body bounce), linear model"),
-    "body_damping_ratio": Metric(
-        "1", "damping ratio -Re(lambda)/|lambda| of the body mode (> 1: overdamped, from its two real poles)"
+    "body_freq": Metric(
+        "Hz",
+        "natural frequency |lambda|/(2*pi) of the slower mode (body bounce), linear model",
+        label="body mode frequency",
     ),
-    "wheel_freq": Metric("Hz", "natural frequency |lambda|/(2*pi) of the faster mode (wheel hop), linear model"),
-    "wheel_damping_ratio": Metric("1", "damping ratio of the wheel-hop mode"),
+    "body_damping_ratio": Metric(
+        "1",
+        "damping ratio -Re(lambda)/|lambda| of the body mode (> 1: overdamped, from its two real poles)",
+        label="body mode damping ratio",
+    ),
+    "wheel_freq": Metric(
+        "Hz",
+        "natural frequency |lambda|/(2*pi) of the faster mode (wheel hop), linear model",
+        label="wheel-hop mode frequency",
+    ),
+    "wheel_damping_ratio": Metric("1", "damping ratio of the wheel-hop mode", label="wheel-hop mode damping ratio"),
     "body_acc_trans_peak": Metric(
         "1/s^2", "max over 0.1-100 Hz of |x1''/w|, body acceleration per road displacement (steady sine)"
     ),
@@ -106,7 +193,9 @@ ROAD_METRICS: dict[str, Metric] = {
         "1", "stationary RMS of (Fs - F)/Fs over n <= 2.83 cycles/m, Fs = (ms + mu)*g (finite for b2 > 0 too)"
     ),
     "lift_off_fraction": Metric(
-        "1", "0.5*erfc(1/(sqrt2*tire_load_ratio_rms)): share of time a Gaussian dynamic load exceeds Fs"
+        "1",
+        "0.5*erfc(1/(sqrt2*tire_load_ratio_rms)): share of time a Gaussian dynamic load exceeds Fs",
+        label="time share off the ground (Gaussian)",
     ),
 }
 FREQUENCY_METRICS: dict[str, Metric] = {**MODE_METRICS, **ROAD_METRICS}
@@ -114,7 +203,8 @@ STEP_ONLY = tuple(m for m, spec in METRICS.items() if spec.step_only)
 BASIC = tuple(m for m, spec in METRICS.items() if spec.group == "basic")  # what a default run writes
 ISO2631 = tuple(m for m, spec in METRICS.items() if spec.group == "iso2631")
 
-# Rows of a sweep kernel's output array, in this order (``kernels.cpu`` writes them).
+# Rows of a sweep kernel's output array, in this order (``kernels.cpu`` writes them; its O_* row
+# constants are their positions here, looked up by name).  A metric's ``derive`` reads them by name.
 KERNEL_ROWS = (
     "body_acc_peak",  # [m/s^2]
     "body_acc_rms",  # [m/s^2]
@@ -179,25 +269,15 @@ def finish(
     dict of ndarray, shape (n,)
         The columns ``names``.
     """
-    raw = dict(zip(KERNEL_ROWS, out, strict=True))
-    last_out = raw.pop("last_outside_step")
-    raw["settling_time"] = np.where(last_out >= n_steps, np.nan, (last_out + 1.0) * dt)
-    raw["airborne_time"] = raw.pop("airborne_samples") * dt
-    raw["stop_contact_time"] = raw.pop("stop_samples") * dt
-    raw["lifts_off"] = raw["airborne_time"] > 0.0
-    if not step:
-        for name in STEP_ONLY:
-            raw[name] = np.full(out.shape[1], np.nan)
-    if any(name in ISO2631 for name in names):
-        aw_rms = np.sqrt(raw["aw_sq_sum"] / n_steps)
-        raw["body_acc_wk_rms"] = aw_rms
-        raw["body_vdv"] = (raw["aw4_sum"] * dt) ** 0.25
-        raw["body_acc_wk_peak"] = raw["aw_peak"]
-        raw["crest_factor"] = raw["aw_peak"] / aw_rms
-        raw["mtvv"] = np.sqrt(raw["mtvv_sq"])
-        raw["tire_load_ratio_rms"] = np.sqrt(raw["load_ratio_sq_sum"] / n_steps)
-        raw["susp_travel_rms"] = np.sqrt(raw["susp_travel_sq_sum"] / n_steps)
-    return {name: raw[name] for name in names}
+    rows = dict(zip(KERNEL_ROWS, out, strict=True))
+    columns = {}
+    for name in names:
+        spec = METRICS[name]
+        if spec.step_only and not step:
+            columns[name] = np.full(out.shape[1], np.nan)
+        else:
+            columns[name] = spec.column(name, rows, n_steps, dt)
+    return columns
 
 
 def from_samples(

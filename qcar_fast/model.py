@@ -1,8 +1,11 @@
-"""The quarter-car model: parameters, their units, defaults and bounds, and input validation.
+"""The quarter-car model: parameters, their units, defaults and bounds, and input validation;
+the state matrix (the one copy of the linear model, jitted by the kernels) and the checks of a
+solver's step against an explicit method's stability polynomial (``ButcherTableau``).
 
 This module says what the numbers mean and which of them are acceptable; it does not
-integrate anything (``kernels/``), defines no metric (``metrics.py``) or road (``road.py``), and
-writes no files (``store.py``).  The equations and force laws are in ``laws.py``.
+integrate anything (``kernels/``), defines no metric (``metrics.py``) and writes no files
+(``store.py``).  Each road declares its own axes (``road.Road.axes``); ``PARAMETERS`` and
+``ROAD_AXES`` collect them.  The equations and force laws are in ``laws.py``.
 
 Equations of motion of the paper's model (its Section 2, with the sign of its b2 term fixed)::
 
@@ -22,8 +25,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from fractions import Fraction
+from functools import cached_property
 
 import numpy as np
+
+from qcar_fast.parameter import Parameter, ParameterError
+from qcar_fast.road import ROADS
 
 G = 9.80665  # standard gravity [m/s^2] (ISO 80000-3), for the static tire load
 SETTLING_BAND = 0.02  # settling band, fraction of the step height (the usual 2 % criterion)
@@ -31,59 +39,71 @@ RK4_STEPS_PER_PERIOD = 20  # fewest RK4 steps per period of the fastest mode we 
 RESOLUTION_LIMIT = 2.0 * math.pi / RK4_STEPS_PER_PERIOD  # largest dt*|lambda| accepted
 
 
-@dataclass(frozen=True)
-class Parameter:
-    """One axis of a sweep: a column of every grid file."""
-
-    unit: str  # SI unit
-    description: str
-    lo: float  # inclusive physical bounds [unit]: beyond them a value is a typo or a unit slip
-    hi: float
-    rule: str  # "positive" (> 0), "nonneg" (>= 0) or "nonzero"
-    default: tuple[float, ...]  # one value, or the ends of the default range (the paper's grid)
-
-
 # Every parameter a sweep can have, with generous physical bounds: far beyond any road vehicle (a
 # bicycle wheel to a mining truck), yet they keep every product in the kernels finite and away
-# from subnormals.  Values outside are refused (1e300, 1e-320, mm for m).
+# from subnormals.  Values outside are refused (1e300, 1e-320, mm for m).  The vehicle's and the
+# laws' are declared here, each road's by its class (``road.Road.axes``), collected below.
 PARAMETERS: dict[str, Parameter] = {
     # vehicle (the paper's)
-    "ms": Parameter("kg", "sprung (quarter body) mass", 1e-3, 1e6, "positive", (255.0,)),
-    "mu": Parameter("kg", "unsprung (wheel) mass", 1e-3, 1e6, "positive", (35.0, 45.0)),
-    "k1": Parameter("N/m", "suspension spring stiffness", 1e-3, 1e9, "positive", (16000.0, 24000.0)),
-    "k2": Parameter("N/m", "tire stiffness", 1e-3, 1e9, "positive", (170000.0,)),
-    "b1": Parameter("N*s/m", "suspension damping coefficient (compression)", 0.0, 1e9, "nonneg", (1000.0, 1800.0)),
-    "b2": Parameter("N*s/m", "tire damping coefficient", 0.0, 1e9, "nonneg", (0.0,)),
+    "ms": Parameter("kg", "sprung (quarter body) mass", 1e-3, 1e6, "positive", (255.0,), label="sprung mass ms"),
+    "mu": Parameter("kg", "unsprung (wheel) mass", 1e-3, 1e6, "positive", (35.0, 45.0), label="unsprung mass mu"),
+    "k1": Parameter(
+        "N/m", "suspension spring stiffness", 1e-3, 1e9, "positive", (16000.0, 24000.0), label="suspension stiffness k1"
+    ),
+    "k2": Parameter("N/m", "tire stiffness", 1e-3, 1e9, "positive", (170000.0,), label="tire stiffness k2"),
+    "b1": Parameter(
+        "N*s/m",
+        "suspension damping coefficient (compression)",
+        0.0,
+        1e9,
+        "nonneg",
+        (1000.0, 1800.0),
+        label="suspension damping b1",
+    ),
+    "b2": Parameter("N*s/m", "tire damping coefficient", 0.0, 1e9, "nonneg", (0.0,), label="tire damping b2"),
     # force laws (laws.py)
     "rebound_ratio": Parameter(
-        "1", "damper rebound over compression coefficient r (1: symmetric)", 0.01, 100.0, "positive", (1.0,)
+        "1",
+        "damper rebound over compression coefficient r (1: symmetric)",
+        0.01,
+        100.0,
+        "positive",
+        (1.0,),
+        label="damper rebound ratio r",
     ),
-    "stop_gap": Parameter("m", "suspension compression at which the bump stop engages", 0.0, 1.0, "nonneg", (0.0,)),
-    "stop_k": Parameter("N/m", "bump-stop stiffness (0: no stop)", 0.0, 1e9, "nonneg", (0.0,)),
-    # roads (road.py)
-    "step_height": Parameter("m", "height h of the ideal road step at t = 0", 1e-6, 1.0, "positive", (0.1,)),
-    "bump_height": Parameter("m", "height H of the 1 - cos bump (negative: pothole)", -1.0, 1.0, "nonzero", (0.05,)),
-    "bump_length": Parameter("m", "length L of the bump along the road", 1e-3, 1e3, "positive", (0.5,)),
-    "speed": Parameter("m/s", "driving speed V", 1e-3, 200.0, "positive", (10.0,)),
-    "road_delay": Parameter("s", "time t0 at which the wheel reaches the bump", 0.0, 1e4, "nonneg", (0.0,)),
-    "sine_amplitude": Parameter("m", "amplitude A of the sine road", 1e-6, 1.0, "positive", (0.01,)),
-    "sine_freq": Parameter("Hz", "frequency f of the sine road", 1e-3, 1e3, "positive", (1.0,)),
-    "gd0": Parameter("m^3", "ISO 8608 displacement PSD Gd(n0) at n0 = 0.1 cycles/m", 1e-9, 1.0, "positive", (256e-6,)),
+    "stop_gap": Parameter(
+        "m", "suspension compression at which the bump stop engages", 0.0, 1.0, "nonneg", (0.0,), label="bump-stop gap"
+    ),
+    "stop_k": Parameter(
+        "N/m", "bump-stop stiffness (0: no stop)", 0.0, 1e9, "nonneg", (0.0,), label="bump-stop stiffness"
+    ),
 }
 VEHICLE_AXES = ("ms", "mu", "k1", "k2", "b1", "b2")  # in grid order
 LAW_AXES = ("rebound_ratio", "stop_gap", "stop_k")
-# Road kind -> its axes.  A road's axes vary slowest in the grid, so that consecutive rows (a
-# kernel block) share one road profile; the vehicle and law axes follow, the last fastest.
-ROAD_AXES: dict[str, tuple[str, ...]] = {
-    "step": ("step_height",),
-    "bump": ("bump_height", "bump_length", "speed", "road_delay"),
-    "sine": ("sine_amplitude", "sine_freq"),
-    "iso8608": ("gd0", "speed"),
-    "profile": ("speed",),
-}
-ROAD_DEFAULTS: dict[str, dict[str, tuple[float, ...]]] = {  # where a road's default differs
-    "iso8608": {"speed": (20.0,)},
-}
+# Road kind -> its axes, each road class's ``axes`` (``road.ROADS``).  A road's axes vary slowest
+# in the grid, so that consecutive rows (a kernel block) share one road profile; the vehicle and
+# law axes follow, the last fastest.
+ROAD_AXES: dict[str, tuple[str, ...]] = {}
+ROAD_DEFAULTS: dict[str, dict[str, tuple[float, ...]]] = {}  # where a road's default differs from PARAMETERS'
+
+
+def add_road(cls: type) -> None:
+    """Collect road class ``cls`` (a ``road.Road`` subclass: ``kind``, ``axes``) into ``road.ROADS``,
+    ``PARAMETERS``, ``ROAD_AXES`` and ``ROAD_DEFAULTS``.  An axis several roads share (``speed``)
+    is one parameter: every road must declare it alike but for its default."""
+    for name, spec in cls.axes.items():
+        known = PARAMETERS.setdefault(name, spec)
+        if known.default != spec.default:
+            ROAD_DEFAULTS.setdefault(cls.kind, {})[name] = spec.default
+        if (known.unit, known.lo, known.hi, known.rule) != (spec.unit, spec.lo, spec.hi, spec.rule):
+            raise ValueError(f"road {cls.kind!r} declares axis {name!r} unlike another road: {spec} vs {known}")
+    ROADS[cls.kind] = cls
+    ROAD_AXES[cls.kind] = tuple(cls.axes)
+
+
+for _cls in tuple(ROADS.values()):  # the roads of road.py, in its order
+    add_road(_cls)
+
 TIRE_LAWS = ("linear", "contact")  # laws.py (L2), (L3)
 STEP_TOLERANCE = 1e-6  # t_end/dt may differ from a whole number of steps by this fraction of a step
 MAX_STEPS = 100_000_000  # steps per run accepted (1e8: a day of kernel time for a large grid)
@@ -110,10 +130,6 @@ PAPER_AXES: dict[str, tuple[float, ...]] = {name: PARAMETERS[name].default for n
 PAPER_MIDDLE: dict[str, float] = {name: sum(values) / len(values) for name, values in PAPER_AXES.items()}
 PAPER_T_END = 5.0  # simulated time [s]
 PAPER_DT = 1e-3  # RK4 step [s]
-
-
-class ParameterError(ValueError):
-    """A parameter, axis or solver setting that cannot give a meaningful run."""
 
 
 def validate_values(name: str, values: np.ndarray) -> None:
@@ -150,22 +166,53 @@ def validate_values(name: str, values: np.ndarray) -> None:
         )
 
 
+def state_matrix_into(ms, mu, k1, k2, b1, b2, out):
+    """Write the state matrix A of ``y' = A y`` for the state ``(y1, v1, y2, v2)`` into ``out``.
+
+    The one copy of the linear model's matrix: plain arithmetic on its arguments, so the kernels
+    jit this same function (``kernels/cpu.py``'s step matrices, ``kernels/frequency.py``) and
+    ``state_matrix`` calls it from Python.
+
+    Parameters
+    ----------
+    ms, mu : float
+        Sprung and unsprung mass [kg].
+    k1, k2 : float
+        Suspension and tire stiffness [N/m].
+    b1, b2 : float
+        Suspension and tire damping [N*s/m].
+    out : ndarray, shape (4, 4)
+        Overwritten; units [1/s] and [1/s^2] as the state's rows dictate.
+    """
+    out[0, 0] = 0.0
+    out[0, 1] = 1.0
+    out[0, 2] = 0.0
+    out[0, 3] = 0.0
+    out[1, 0] = -k1 / ms
+    out[1, 1] = -b1 / ms
+    out[1, 2] = k1 / ms
+    out[1, 3] = b1 / ms
+    out[2, 0] = 0.0
+    out[2, 1] = 0.0
+    out[2, 2] = 0.0
+    out[2, 3] = 1.0
+    out[3, 0] = k1 / mu
+    out[3, 1] = b1 / mu
+    out[3, 2] = -(k1 + k2) / mu
+    out[3, 3] = -(b1 + b2) / mu
+
+
 def state_matrix(ms: float, mu: float, k1: float, k2: float, b1: float, b2: float) -> np.ndarray:
-    """State matrix A of ``y' = A y`` for the state ``(y1, v1, y2, v2)``.
+    """State matrix A of ``y' = A y`` for the state ``(y1, v1, y2, v2)`` (``state_matrix_into``).
 
     Returns
     -------
     a : ndarray, shape (4, 4)
         Units [1/s] and [1/s^2] as the state's rows dictate.
     """
-    return np.array(
-        [
-            [0.0, 1.0, 0.0, 0.0],
-            [-k1 / ms, -b1 / ms, k1 / ms, b1 / ms],
-            [0.0, 0.0, 0.0, 1.0],
-            [k1 / mu, b1 / mu, -(k1 + k2) / mu, -(b1 + b2) / mu],
-        ]
-    )
+    a = np.empty((4, 4))
+    state_matrix_into(ms, mu, k1, k2, b1, b2, a)
+    return a
 
 
 def initial_state(mu: float, b2: float, step_height: float) -> np.ndarray:
@@ -182,9 +229,56 @@ def _lambda_max_2x2(a: float, b: float, d: float) -> float:
     return 0.5 * (a + d) + math.hypot(0.5 * (a - d), b)
 
 
-def rk4_amplification(z: np.ndarray) -> np.ndarray:
-    """|R(z)| for RK4, R(z) = 1 + z + z^2/2 + z^3/6 + z^4/24 with z = dt*lambda."""
-    return np.abs(1.0 + z * (1.0 + z / 2.0 * (1.0 + z / 3.0 * (1.0 + z / 4.0))))
+@dataclass(frozen=True)
+class ButcherTableau:
+    """An explicit Runge-Kutta method by its Butcher tableau, entries as exact literals ("1/6").
+
+    Its stability polynomial follows from the tableau alone: for y' = lambda*y one step is
+    y <- R(z) y with z = dt*lambda and R(z) = 1 + sum_k (b^T A^(k-1) e) z^k, k = 1..s (A strictly
+    lower triangular, so A^s = 0 and R is a polynomial of degree s), computed in exact fractions.
+
+    Parameters
+    ----------
+    name : str
+        As messages name the method ("RK4").
+    a : tuple of tuple of str
+        Rows of the strictly lower triangle: row i has the i coefficients a_i0 .. a_i,i-1.
+    b : tuple of str
+        Weights b_0 .. b_(s-1).
+    """
+
+    name: str
+    a: tuple[tuple[str, ...], ...]
+    b: tuple[str, ...]
+
+    def __post_init__(self) -> None:
+        if len(self.a) != len(self.b) or any(len(row) != i for i, row in enumerate(self.a)):
+            raise ValueError(f"{self.name}: an explicit tableau has rows of 0, 1, .. s - 1 entries and s weights")
+
+    @cached_property
+    def stability_coefficients(self) -> tuple[float, ...]:
+        """Coefficients of R(z) in ascending powers, 1, b^T e, b^T A e, .. (exact, then rounded)."""
+        s = len(self.b)
+        a = [[Fraction(x) for x in row] + [Fraction(0)] * (s - len(row)) for row in self.a]
+        b = [Fraction(x) for x in self.b]
+        v = [Fraction(1)] * s  # A^(k-1) e
+        coefficients = [Fraction(1)]
+        for _ in range(s):
+            coefficients.append(sum((bi * vi for bi, vi in zip(b, v, strict=True)), Fraction(0)))
+            v = [sum((a[i][j] * v[j] for j in range(s)), Fraction(0)) for i in range(s)]
+        return tuple(float(c) for c in coefficients)
+
+    def amplification(self, z: np.ndarray) -> np.ndarray:
+        """|R(z)| at z = dt*lambda (complex array), by Horner."""
+        coefficients = self.stability_coefficients
+        r = np.full(np.shape(z), coefficients[-1], dtype=complex)
+        for c in coefficients[-2::-1]:
+            r = r * z + c
+        return np.abs(r)
+
+
+# Classical RK4: its stability polynomial is 1 + z + z^2/2 + z^3/6 + z^4/24.
+RK4 = ButcherTableau("RK4", a=((), ("1/2",), ("0", "1/2"), ("0", "0", "1")), b=("1/6", "1/3", "1/3", "1/6"))
 
 
 @dataclass(frozen=True)
@@ -233,18 +327,18 @@ class SpectrumBound:
         real = np.linspace(-self.c_max, 0.0, n).astype(complex)
         return np.concatenate([arc, arc.conj(), wall, axis, real])
 
-    def rk4_stable(self, dt: float, boundary: np.ndarray | None = None) -> bool:
-        """|R(dt*lambda)| <= 1 on the whole enclosure."""
+    def stable(self, dt: float, method: ButcherTableau, boundary: np.ndarray | None = None) -> bool:
+        """|R(dt*lambda)| <= 1 on the whole enclosure, R the stability polynomial of ``method``."""
         points = self.boundary() if boundary is None else boundary
-        return bool(rk4_amplification(dt * points).max() <= 1.0 + 1e-12)
+        return bool(method.amplification(dt * points).max() <= 1.0 + 1e-12)
 
-    def dt_stability(self) -> float:
-        """Largest dt [s] for which RK4 is stable on the whole enclosure (bisection)."""
+    def dt_stability(self, method: ButcherTableau) -> float:
+        """Largest dt [s] for which ``method`` is stable on the whole enclosure (bisection)."""
         points = self.boundary()
         lo, hi = 0.0, 3.0 / self.radius
         for _ in range(50):
             mid = 0.5 * (lo + hi)
-            lo, hi = (mid, hi) if self.rk4_stable(mid, points) else (lo, mid)
+            lo, hi = (mid, hi) if self.stable(mid, method, points) else (lo, mid)
         return lo
 
     def dt_resolution(self) -> float:
@@ -252,7 +346,9 @@ class SpectrumBound:
         return RESOLUTION_LIMIT / self.radius
 
 
-def check_solver(dt: float, t_end: float, bound: SpectrumBound, worst: str, stability: bool = True) -> int:
+def check_solver(
+    dt: float, t_end: float, bound: SpectrumBound, worst: str, stability: ButcherTableau | None = RK4
+) -> int:
     """Refuse a step or horizon that cannot give trustworthy metrics; return N = round(t_end/dt).
 
     Parameters
@@ -265,8 +361,9 @@ def check_solver(dt: float, t_end: float, bound: SpectrumBound, worst: str, stab
         Eigenvalue enclosure of the grid.
     worst : str
         Words naming the grid corner the bound comes from, for the message.
-    stability : bool
-        Check RK4's stability region (not needed by the exact exponential method).
+    stability : ButcherTableau or None
+        The method whose stability region limits dt; None for a method without a limit (the
+        exact exponential).
     """
     for name, value in (("dt", dt), ("t_end", t_end)):
         if not math.isfinite(value) or value <= 0:
@@ -284,10 +381,10 @@ def check_solver(dt: float, t_end: float, bound: SpectrumBound, worst: str, stab
             f"t_end/dt = {steps:.3g} steps: more than 1e8 steps per run; shorten --t-end or lengthen --dt"
         )
     n_steps = round(steps)
-    if stability and not bound.rk4_stable(dt):  # one check; the bisection only for the message
-        dt_stab = bound.dt_stability()
+    if stability is not None and not bound.stable(dt, stability):  # one check; the bisection only for the message
+        dt_stab = bound.dt_stability(stability)
         raise ParameterError(
-            f"dt = {dt:g} s is too large: RK4 is unstable for the fastest mode "
+            f"dt = {dt:g} s is too large: {stability.name} is unstable for the fastest mode "
             f"(|lambda| <= {bound.radius:.4g} 1/s at {worst}); stability needs dt <= {dt_stab:.4g} s"
         )
     dt_res = bound.dt_resolution()

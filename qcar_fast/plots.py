@@ -36,6 +36,7 @@ from qcar_fast.analysis import (  # noqa: E402
     middle_level,
     unit,
 )
+from qcar_fast.metrics import FREQUENCY_METRICS, METRICS  # noqa: E402
 from qcar_fast.model import PARAMETERS, ParameterError  # noqa: E402
 from qcar_fast.road import iso8608_class  # noqa: E402
 
@@ -45,45 +46,12 @@ SCATTER_MAX_POINTS = 20_000  # above this the conflict diagram shows point densi
 AIRBORNE_LABEL = "tire force F <= 0: off the ground (glued tire: would be)"
 LINESTYLES = ("-", "--", ":", "-.")  # so overlaid curves differ without colour too
 
+# Axis words of every parameter and metric column, from their registries (``label``).
 PRETTY = {
-    "ms": "sprung mass ms",
-    "mu": "unsprung mass mu",
-    "k1": "suspension stiffness k1",
-    "k2": "tire stiffness k2",
-    "b1": "suspension damping b1",
-    "b2": "tire damping b2",
-    "step_height": "step height h",
-    # the road's other operating conditions and the laws' parameters (model.PARAMETERS)
-    "speed": "driving speed V",
-    "sine_freq": "sine road frequency f",
-    "sine_amplitude": "sine road amplitude A",
-    "bump_height": "bump height H",
-    "bump_length": "bump length L",
-    "road_delay": "bump arrival time t0",
-    "gd0": "road roughness Gd(n0)",
-    "rebound_ratio": "damper rebound ratio r",
-    "stop_gap": "bump-stop gap",
-    "stop_k": "bump-stop stiffness",
-    "body_acc_peak": "peak body acceleration",
-    "body_acc_rms": "RMS body acceleration",
-    "susp_travel_peak": "peak suspension travel",
-    "tire_defl_peak": "peak tire deflection",
-    "tire_defl_rms": "RMS tire deflection",
-    "tire_rebound_peak": "peak tire rebound deflection",
-    "tire_load_ratio_peak": "peak dynamic tire load / static load",
-    "body_overshoot": "body overshoot",
-    "settling_time": "settling time (2 %)",
-    # the conflict diagram's other metrics: ISO 2631-1 and the frequency domain (carpet, pareto)
-    "airborne_time": "time off the ground",
-    "body_acc_wk_rms": "weighted body acceleration a_w",  # RMS of the ISO 2631-1 Wk-weighted x1''
-    "body_vdv": "vibration dose value (ISO 2631-1)",
-    "tire_load_ratio_rms": "RMS dynamic tire load / static load",
-    "susp_travel_rms": "RMS suspension travel",
-    "lift_off_fraction": "time share off the ground (Gaussian)",
-    "body_freq": "body mode frequency",
-    "wheel_freq": "wheel-hop mode frequency",
-    "body_damping_ratio": "body mode damping ratio",
-    "wheel_damping_ratio": "wheel-hop mode damping ratio",
+    name: spec.label
+    for registry in (PARAMETERS, FREQUENCY_METRICS, METRICS)
+    for name, spec in registry.items()
+    if spec.label
 }
 
 

@@ -7,8 +7,9 @@ t + dt as well (``stage_table`` evaluates them on the half-step grid for a kerne
 there; ``jump`` and ``initial_state`` give the state at t = 0+ (every road starts from rest at
 static equilibrium with w = 0 before t = 0); ``describe()`` is a JSON-ready dict for file metadata
 from which ``road_from_description`` rebuilds the same road.  Parameters are validated in
-``__post_init__`` with one-line ``ParameterError`` messages.  A new road is one more class here
-and one entry in ``ROADS``.
+``__post_init__`` with one-line ``ParameterError`` messages.  Each kind declares its sweep axes
+(``Road.axes``), which ``model.py`` collects into ``PARAMETERS`` and ``ROAD_AXES``: a new road is
+one more class here and one entry in ``ROADS``.
 
 Conventions: t is in seconds from the start of the run; for t < 0, w = w' = 0; at a breakpoint
 the functions return the right limit (so at t = 0, the values at 0+).
@@ -22,13 +23,13 @@ from __future__ import annotations
 
 import hashlib
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import ClassVar
 
 import numpy as np
 
-from qcar_fast.model import ParameterError
+from qcar_fast.parameter import Parameter, ParameterError
 
 # ISO 8608:2016, Table 1: the geometric mean of Gd(n0) for road classes A..H [m^3], at the
 # reference spatial frequency N0.  Each class spans a factor 4 (class limits are the geometric
@@ -41,6 +42,8 @@ ISO_N_MAX = 2.83  # highest spatial frequency of the realisation [cycles/m]
 ISO_COMPONENTS = 256  # sinusoids in a realisation: one per log-spaced band, 2.2 % wide each
 MAX_PROFILE_RISE = 10_000.0  # [m] a measured profile's heights stay this close to its first (any road on land)
 ISO_PERIOD = 10_000.0  # frequencies are multiples of 1/ISO_PERIOD [cycles/m]: the road repeats every 10 km
+# The driving speed, an axis of every road driven over (bump, ISO 8608, profile): one parameter.
+SPEED = Parameter("m/s", "driving speed V", 1e-3, 200.0, "positive", (10.0,), label="driving speed V")
 
 
 def _check_finite(name: str, value: float, unit: str, rule: str = "any") -> float:
@@ -87,9 +90,21 @@ def iso8608_band_power(n_lo: np.ndarray | float, n_hi: np.ndarray | float, gd0: 
 
 
 class Road:
-    """Interface of every road kind (subclasses are frozen dataclasses)."""
+    """Interface of every road kind (subclasses are frozen dataclasses).
+
+    A road kind declares its sweep axes in ``axes`` (name -> ``Parameter``: unit, description,
+    physical bounds, rule, default, figure label), each also a field of the dataclass; they
+    become columns of its grids, CLI options and ``model.PARAMETERS`` entries (``model.add_road``),
+    and ``check_axes`` and ``describe`` read them.
+    """
 
     kind: ClassVar[str] = ""
+    axes: ClassVar[dict[str, Parameter]] = {}
+
+    def check_axes(self) -> None:
+        """Refuse a value of an axis that is not finite or breaks its rule (one-line errors)."""
+        for name, spec in self.axes.items():
+            _check_finite(name, getattr(self, name), spec.unit, spec.rule)
 
     def height(self, t: np.ndarray | float) -> np.ndarray:
         """Road height w(t) [m] at times t [s] (any shape); 0 for t < 0, right limit at breakpoints."""
@@ -145,8 +160,9 @@ class Road:
         return w.astype(dtype), w_dot.astype(dtype)
 
     def describe(self) -> dict[str, object]:
-        """JSON-ready description of the road (``road_from_description`` rebuilds it)."""
-        raise NotImplementedError
+        """JSON-ready description of the road (``road_from_description`` rebuilds it): its kind
+        and axis values."""
+        return {"kind": self.kind, **{name: getattr(self, name) for name in self.axes}}
 
 
 @dataclass(frozen=True)
@@ -163,10 +179,15 @@ class StepRoad(Road):
     """
 
     kind: ClassVar[str] = "step"
+    axes: ClassVar[dict[str, Parameter]] = {
+        "step_height": Parameter(
+            "m", "height h of the ideal road step at t = 0", 1e-6, 1.0, "positive", (0.1,), label="step height h"
+        ),
+    }
     step_height: float = 0.1
 
     def __post_init__(self) -> None:
-        _check_finite("step_height", self.step_height, "m", "positive")
+        self.check_axes()
 
     def height(self, t: np.ndarray | float) -> np.ndarray:
         return np.where(_times(t) >= 0, self.step_height, 0.0)
@@ -177,9 +198,6 @@ class StepRoad(Road):
     @property
     def jump(self) -> float:
         return float(self.step_height)
-
-    def describe(self) -> dict[str, object]:
-        return {"kind": self.kind, "step_height": self.step_height}
 
 
 @dataclass(frozen=True)
@@ -202,16 +220,25 @@ class BumpRoad(Road):
     """
 
     kind: ClassVar[str] = "bump"
+    axes: ClassVar[dict[str, Parameter]] = {
+        "bump_height": Parameter(
+            "m", "height H of the 1 - cos bump (negative: pothole)", -1.0, 1.0, "nonzero", (0.05,), "bump height H"
+        ),
+        "bump_length": Parameter(
+            "m", "length L of the bump along the road", 1e-3, 1e3, "positive", (0.5,), label="bump length L"
+        ),
+        "speed": SPEED,
+        "road_delay": Parameter(
+            "s", "time t0 at which the wheel reaches the bump", 0.0, 1e4, "nonneg", (0.0,), label="bump arrival time t0"
+        ),
+    }
     bump_height: float = 0.05
     bump_length: float = 0.5
     speed: float = 10.0
     road_delay: float = 0.0
 
     def __post_init__(self) -> None:
-        _check_finite("bump_height", self.bump_height, "m", "nonzero")
-        _check_finite("bump_length", self.bump_length, "m", "positive")
-        _check_finite("speed", self.speed, "m/s", "positive")
-        _check_finite("road_delay", self.road_delay, "s", "nonneg")
+        self.check_axes()
 
     @property
     def duration(self) -> float:
@@ -236,15 +263,6 @@ class BumpRoad(Road):
         times = np.array([self.road_delay, self.road_delay + self.duration])
         return times[(times > 0) & (times < t_end)]
 
-    def describe(self) -> dict[str, object]:
-        return {
-            "kind": self.kind,
-            "bump_height": self.bump_height,
-            "bump_length": self.bump_length,
-            "speed": self.speed,
-            "road_delay": self.road_delay,
-        }
-
 
 @dataclass(frozen=True)
 class SineRoad(Road):
@@ -261,12 +279,19 @@ class SineRoad(Road):
     """
 
     kind: ClassVar[str] = "sine"
+    axes: ClassVar[dict[str, Parameter]] = {
+        "sine_amplitude": Parameter(
+            "m", "amplitude A of the sine road", 1e-6, 1.0, "positive", (0.01,), label="sine road amplitude A"
+        ),
+        "sine_freq": Parameter(
+            "Hz", "frequency f of the sine road", 1e-3, 1e3, "positive", (1.0,), label="sine road frequency f"
+        ),
+    }
     sine_amplitude: float = 0.01
     sine_freq: float = 1.0
 
     def __post_init__(self) -> None:
-        _check_finite("sine_amplitude", self.sine_amplitude, "m", "positive")
-        _check_finite("sine_freq", self.sine_freq, "Hz", "positive")
+        self.check_axes()
 
     def height(self, t: np.ndarray | float) -> np.ndarray:
         t = _times(t)
@@ -276,9 +301,6 @@ class SineRoad(Road):
         t = _times(t)
         omega = 2.0 * np.pi * self.sine_freq
         return np.where(t >= 0, self.sine_amplitude * omega * np.cos(omega * t), 0.0)
-
-    def describe(self) -> dict[str, object]:
-        return {"kind": self.kind, "sine_amplitude": self.sine_amplitude, "sine_freq": self.sine_freq}
 
 
 @dataclass(frozen=True)
@@ -315,6 +337,18 @@ class Iso8608Road(Road):
     """
 
     kind: ClassVar[str] = "iso8608"
+    axes: ClassVar[dict[str, Parameter]] = {
+        "gd0": Parameter(
+            "m^3",
+            "ISO 8608 displacement PSD Gd(n0) at n0 = 0.1 cycles/m",
+            1e-9,
+            1.0,
+            "positive",
+            (256e-6,),
+            label="road roughness Gd(n0)",
+        ),
+        "speed": replace(SPEED, default=(20.0,)),
+    }
     gd0: float = ISO8608_CLASSES["C"]
     speed: float = 20.0
     seed: int = 0
@@ -328,8 +362,7 @@ class Iso8608Road(Road):
     phases: np.ndarray = field(init=False, repr=False, compare=False)  # phi_i [rad]
 
     def __post_init__(self) -> None:
-        _check_finite("gd0", self.gd0, "m^3", "positive")
-        _check_finite("speed", self.speed, "m/s", "positive")
+        self.check_axes()
         if not isinstance(self.seed, (int, np.integer)) or isinstance(self.seed, bool) or self.seed < 0:
             raise ParameterError(f"road_seed = {self.seed!r}: must be an integer >= 0")
         if not isinstance(self.n_components, (int, np.integer)) or not 1 <= self.n_components <= 100_000:
@@ -437,6 +470,7 @@ class ProfileRoad(Road):
     """
 
     kind: ClassVar[str] = "profile"
+    axes: ClassVar[dict[str, Parameter]] = {"speed": SPEED}
     x: np.ndarray = field(repr=False)
     z: np.ndarray = field(repr=False)
     speed: float = 10.0
@@ -468,7 +502,7 @@ class ProfileRoad(Road):
             raise ParameterError(
                 f"{name}: x must increase strictly, but x[{i}] = {x[i]:g} m follows x[{i - 1}] = {x[i - 1]:g} m"
             )
-        _check_finite("speed", self.speed, "m/s", "positive")
+        self.check_axes()
         x.flags.writeable = False
         z.flags.writeable = False
         object.__setattr__(self, "x", x)
@@ -567,7 +601,7 @@ def _is_number(text: str) -> bool:
 
 ROADS: dict[str, type[Road]] = {
     cls.kind: cls for cls in (StepRoad, BumpRoad, SineRoad, Iso8608Road, ProfileRoad)
-}  # kind -> class: a new road is one class above and one entry here
+}  # kind -> class: a new road is one class above (with its axes) and one entry here
 
 
 def road_from_description(description: dict[str, object]) -> Road:

@@ -86,7 +86,7 @@ def simulate(spec: GridSpec, solver: SolverConfig) -> tuple[np.ndarray, list[dic
             "combinations (grid computes metrics of any number)"
         )
     physics = spec.physics
-    trajectory = cpu.trajectory_kernel(*physics.flags)
+    trajectory = cpu.trajectory_kernel(physics.kernel_flags())
     cols = spec.columns(0, spec.size)
     t = np.arange(n_steps + 1) * solver.dt
     runs = []

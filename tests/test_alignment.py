@@ -23,6 +23,7 @@ import pytest
 
 from conftest import RANDOM_SETS
 from qcar_fast import engine
+from qcar_fast.kernel_flags import KernelFlags
 from qcar_fast.kernels import cpu as kernels
 from qcar_fast.metrics import N_OUT
 from qcar_fast.model import SETTLING_BAND, G
@@ -112,7 +113,7 @@ IDS = ["rk4-f64", "rk4-f32", "rk4-all-laws-road-wk", "linear", "rk4-located-all-
 
 
 def _kernel(kernel: str, flags: tuple[bool, ...] | None):
-    return kernels.sweep_kernel(*flags) if kernel == "sweep_kernel" else getattr(kernels, kernel)
+    return kernels.sweep_kernel(KernelFlags(*flags)) if kernel == "sweep_kernel" else getattr(kernels, kernel)
 
 
 def _args(kernel: str, flags: tuple[bool, ...] | None, dtype: type) -> tuple:

@@ -144,7 +144,7 @@ def _kernel_loads() -> tuple[int, int]:
     this process, and how many signatures it holds."""
     from qcar_fast.kernels import cpu
 
-    kernel = cpu.sweep_kernel(*SPEC.physics.flags, SOLVER.weighted)
+    kernel = cpu.sweep_kernel(SPEC.physics.kernel_flags(SOLVER.weighted))
     return sum(kernel.stats.cache_hits.values()) + sum(kernel.stats.cache_misses.values()), len(kernel.signatures)
 
 

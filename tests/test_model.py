@@ -8,10 +8,11 @@ import pytest
 from conftest import RANDOM_SETS
 from qcar_fast.kernels import cpu as kernels
 from qcar_fast.model import (
+    RK4,
+    ButcherTableau,
     ParameterError,
     SpectrumBound,
     check_solver,
-    rk4_amplification,
     state_matrix,
     validate_values,
 )
@@ -60,14 +61,24 @@ def test_box_bound_covers_interior_points() -> None:
         assert np.abs(lam).max() <= bound.radius * (1 + 1e-12)
 
 
+def test_rk4_tableau_gives_the_taylor_polynomial() -> None:
+    # RK4's stability polynomial is exp's Taylor polynomial of degree 4; Heun's (2 stages) of degree 2
+    assert RK4.stability_coefficients == (1.0, 1.0, 0.5, 1.0 / 6.0, 1.0 / 24.0)
+    heun = ButcherTableau("Heun", a=((), ("1",)), b=("1/2", "1/2"))
+    assert heun.stability_coefficients == (1.0, 1.0, 0.5)
+    z = np.array([-2.0, -1.0 + 1.0j, 0.3j])
+    np.testing.assert_allclose(RK4.amplification(z), np.abs(1 + z + z**2 / 2 + z**3 / 6 + z**4 / 24), rtol=1e-15)
+    assert 2.78 < SpectrumBound(c_max=0.0, k_max=1.0).dt_stability(RK4) < 2.83  # RK4 reaches 2*sqrt(2) on the axis
+
+
 def test_stability_limit_is_safe_and_not_far_off() -> None:
     # at the bound's dt, RK4 is stable for the real eigenvalues; the true limit is not much larger
     ms, mu, k1, k2, b1, b2 = 255.0, 35.0, 24000.0, 170000.0, 1800.0, 0.0
     lam = np.linalg.eigvals(state_matrix(ms, mu, k1, k2, b1, b2))
     bound = SpectrumBound.for_box(ms, mu, k1, k2, b1, b2)
-    dt = bound.dt_stability()
-    assert rk4_amplification(dt * lam).max() <= 1.0
-    true_limit = next(d for d in np.linspace(dt, 3 * dt, 2001) if rk4_amplification(d * lam).max() > 1)
+    dt = bound.dt_stability(RK4)
+    assert RK4.amplification(dt * lam).max() <= 1.0
+    true_limit = next(d for d in np.linspace(dt, 3 * dt, 2001) if RK4.amplification(d * lam).max() > 1)
     assert true_limit < 1.3 * dt
 
 
@@ -75,7 +86,7 @@ def test_refused_dt_really_diverges() -> None:
     # the check is not just paperwork: RK4 well past the limit blows up
     row = [255.0, 35.0, 24000.0, 170000.0, 1800.0, 0.0, 0.1]
     bound = SpectrumBound.for_box(*row[:6])
-    dt = 1.3 * bound.dt_stability()
+    dt = 1.3 * bound.dt_stability(RK4)
     with pytest.raises(ParameterError, match="unstable"):
         check_solver(dt, 5.0, bound, "here")
     out = np.empty((2001, len(kernels.TRAJECTORY_COLUMNS)))
@@ -105,5 +116,5 @@ def test_paper_grid_limits() -> None:
     bound = SpectrumBound.for_box(255.0, 35.0, 24000.0, 170000.0, 1800.0, 0.0)
     assert check_solver(1e-3, 5.0, bound, "") == 5000
     # wheel hop ~ sqrt((k1 + k2)/mu) = 74 rad/s: stability near 2.6/74 s, resolution 0.31/74 s
-    assert 0.030 < bound.dt_stability() < 0.040
+    assert 0.030 < bound.dt_stability(RK4) < 0.040
     assert 0.0035 < bound.dt_resolution() < 0.0045

@@ -47,11 +47,11 @@ def physics_of(road: Road, laws: ForceLaws) -> Physics:
 def trajectory(params: dict, road: Road, laws: ForceLaws, dt: float, n: int, located: bool) -> np.ndarray:
     """States (x1, v1, x2, v2) at t_k = k*dt, k = 0..n, absolute coordinates, from the trajectory kernel."""
     phys = physics_of(road, laws)
-    kernel = cpu.trajectory_kernel(*phys.flags, located)
+    kernel = cpu.trajectory_kernel(phys.kernel_flags(located=located))
     gap, k_stop = laws.stop_terms()
     h = road.step_height if isinstance(road, StepRoad) else 0.0
     lane = [params[k] for k in ("ms", "mu", "k1", "k2", "b1", "b2")] + [h, laws.rebound_ratio, gap, k_stop]
-    rw, rv = road.stage_table(dt, n) if phys.flags[3] else (np.zeros(1), np.zeros(1))
+    rw, rv = road.stage_table(dt, n) if phys.kernel_flags().road else (np.zeros(1), np.zeros(1))
     out = np.empty((n + 1, 8))
     kernel(np.array(lane), rw, rv, dt, n, G, out)
     states = out[:, :4].copy()

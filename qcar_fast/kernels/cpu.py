@@ -12,8 +12,8 @@ model since the beginning); for every other road c = 0 and the road's height and
 as tables at the RK4 stage times, ``road.Road.stage_table``: rows 2k, 2k + 1 and 2k + 2 serve
 step k, the same arrays for every lane of a call (the engine groups combinations by road).
 
-Force laws are compile-time constants: ``sweep_kernel(contact, asym, stop, road)`` returns the
-jitted entry point for that combination (cached on disk like every kernel), so a law that is
+Force laws are compile-time constants: ``sweep_kernel(KernelFlags(contact, asym, stop, road, ...))``
+returns the jitted entry point for that combination (cached on disk like every kernel), so a law that is
 off costs nothing; with every flag off the arithmetic is, operation for operation, the paper's
 linear kernel, whose results it reproduces bit for bit.
 
@@ -52,7 +52,8 @@ import functools
 import numpy as np
 from numba import njit, prange
 
-from qcar_fast import laws
+from qcar_fast import laws, model
+from qcar_fast.kernel_flags import PAPER_LAWS, KernelFlags
 from qcar_fast.metrics import KERNEL_ROWS
 
 # One place for numba options.  fastmath: no NaN/inf/signed-zero semantics (vector max),
@@ -71,16 +72,32 @@ LANE_PAD = ALIGN // 4  # spare columns per row: enough to shift a float32 (4-byt
 ROW_LANES = BLOCK + LANE_PAD  # columns per row: 384 bytes in float64, 192 in float32, both k*ALIGN
 NO_STOP_GAP = 1e30  # [m] gap of a lane without a bump stop: never reached, and finite (fastmath ninf)
 
-# Rows of the sweep kernels' working array.
-Y1, V1, Y2, V2 = 0, 1, 2, 3  # state in the shifted frame: body and wheel [m], velocities [m/s]
-KA, CA, KB, CB, TB, TC = 4, 5, 6, 7, 8, 9  # k1/ms, b1/ms, k1/mu, b1/mu, k2/mu, b2/mu
-RR, GAP, KSA, KSB, FSM = 10, 11, 12, 13, 14  # rebound ratio, stop gap [m], k_stop/ms, k_stop/mu, Fs/mu
-BAND = 15  # settling band half-width [m]
-ACC_MAX, ACC_SQ, TRAVEL_MAX, DEFL_MAX, DEFL_MIN, DEFL_SQ = 16, 17, 18, 19, 20, 21
-LOAD_MAX, Y1_MAX, LAST_OUT, AIR, ON_STOP = 22, 23, 24, 25, 26
-W0 = 27  # ISO 2631-1 Wk: rows W0 .. W0 + 7 hold the states of its four second-order sections
-AW_SQ, AW_4, AW_MAX, MT_E, MT_MAX, LOAD_SQ, TRAVEL_SQ = 35, 36, 37, 38, 39, 40, 41
-N_WORK = 42
+# Rows of the sweep kernels' working array, declared once by name; the row constants below are
+# positions in this tuple (module-level integers, so numba compiles them as constants) and a new
+# row is one more name here, without renumbering.
+WORK_ROWS = (
+    "y1", "v1", "y2", "v2",  # state in the shifted frame: body and wheel [m], velocities [m/s]
+    "ka", "ca", "kb", "cb", "tb", "tc",  # k1/ms, b1/ms, k1/mu, b1/mu, k2/mu, b2/mu
+    "rr", "gap", "ksa", "ksb", "fsm",  # rebound ratio, stop gap [m], k_stop/ms, k_stop/mu, Fs/mu
+    "band",  # settling band half-width [m]
+    "acc_max", "acc_sq", "travel_max", "defl_max", "defl_min", "defl_sq",  # the metrics' accumulators
+    "load_max", "y1_max", "last_out", "air", "on_stop",
+    *(f"wk{i}" for i in range(8)),  # ISO 2631-1 Wk: the states of its four second-order sections
+    "aw_sq", "aw_4", "aw_max", "mt_e", "mt_max", "load_sq", "travel_sq",
+)  # fmt: skip
+_ROW = {name: i for i, name in enumerate(WORK_ROWS)}
+Y1, V1, Y2, V2 = _ROW["y1"], _ROW["v1"], _ROW["y2"], _ROW["v2"]
+KA, CA, KB, CB, TB, TC = _ROW["ka"], _ROW["ca"], _ROW["kb"], _ROW["cb"], _ROW["tb"], _ROW["tc"]
+RR, GAP, KSA, KSB, FSM = _ROW["rr"], _ROW["gap"], _ROW["ksa"], _ROW["ksb"], _ROW["fsm"]
+BAND = _ROW["band"]
+ACC_MAX, ACC_SQ, TRAVEL_MAX = _ROW["acc_max"], _ROW["acc_sq"], _ROW["travel_max"]
+DEFL_MAX, DEFL_MIN, DEFL_SQ = _ROW["defl_max"], _ROW["defl_min"], _ROW["defl_sq"]
+LOAD_MAX, Y1_MAX, LAST_OUT = _ROW["load_max"], _ROW["y1_max"], _ROW["last_out"]
+AIR, ON_STOP = _ROW["air"], _ROW["on_stop"]
+W0 = _ROW["wk0"]  # rows W0 .. W0 + 7 hold the Wk sections' states
+AW_SQ, AW_4, AW_MAX, MT_E, MT_MAX = _ROW["aw_sq"], _ROW["aw_4"], _ROW["aw_max"], _ROW["mt_e"], _ROW["mt_max"]
+LOAD_SQ, TRAVEL_SQ = _ROW["load_sq"], _ROW["travel_sq"]
+N_WORK = len(WORK_ROWS)
 N_WK = 22  # the Wk tuple: 4 sections x (b0, b1, b2, a1, a2), then alpha = exp(-dt/tau), 1 - alpha
 P0 = N_WORK  # sweep_linear: rows P0 .. P0 + 15 hold the lane's step matrix, row-major
 N_WORK_LINEAR = N_WORK + 16
@@ -99,27 +116,15 @@ MAX_SPLITS = 8  # sub-steps one located step may take (each ends at a switch); t
 ROOT_ITERATIONS = 60  # Illinois iterations bound for one switch instant (converges in ~10)
 ROOT_TOL = 1e-14  # switch instant located to this fraction of the sub-step
 
-# Output rows (metrics.KERNEL_ROWS), as compile-time constants.
-(
-    O_ACC_PEAK,
-    O_ACC_RMS,
-    O_TRAVEL,
-    O_DEFL_PEAK,
-    O_DEFL_RMS,
-    O_REBOUND,
-    O_LOAD,
-    O_OVERSHOOT,
-    O_LAST_OUT,
-    O_AIR,
-    O_STOP,
-    O_AW_SQ,
-    O_AW_4,
-    O_AW_MAX,
-    O_MT_MAX,
-    O_LOAD_SQ,
-    O_TRAVEL_SQ,
-) = range(len(KERNEL_ROWS))
-assert KERNEL_ROWS[O_STOP] == "stop_samples" and KERNEL_ROWS[O_TRAVEL_SQ] == "susp_travel_sq_sum"
+# Output rows, as compile-time constants: positions of the names in metrics.KERNEL_ROWS.
+_OUT = {name: i for i, name in enumerate(KERNEL_ROWS)}
+O_ACC_PEAK, O_ACC_RMS, O_TRAVEL = _OUT["body_acc_peak"], _OUT["body_acc_rms"], _OUT["susp_travel_peak"]
+O_DEFL_PEAK, O_DEFL_RMS, O_REBOUND = _OUT["tire_defl_peak"], _OUT["tire_defl_rms"], _OUT["tire_rebound_peak"]
+O_LOAD, O_OVERSHOOT, O_LAST_OUT = _OUT["tire_load_ratio_peak"], _OUT["body_overshoot"], _OUT["last_outside_step"]
+O_AIR, O_STOP = _OUT["airborne_samples"], _OUT["stop_samples"]
+O_AW_SQ, O_AW_4, O_AW_MAX, O_MT_MAX = _OUT["aw_sq_sum"], _OUT["aw4_sum"], _OUT["aw_peak"], _OUT["mtvv_sq"]
+O_LOAD_SQ, O_TRAVEL_SQ = _OUT["load_ratio_sq_sum"], _OUT["susp_travel_sq_sum"]
+O_ISO = (O_AW_SQ, O_AW_4, O_AW_MAX, O_MT_MAX, O_LOAD_SQ, O_TRAVEL_SQ)  # rows written only with the Wk filter
 
 # lane_slopes and record are compiled as functions of their own and marked alwaysinline for LLVM
 # (numba's forceinline), so LLVM inlines them into the lane loop before it vectorises (their
@@ -133,6 +138,7 @@ lane_slopes = njit(forceinline=True, **NUMBA_OPTS)(laws.lane_slopes)
 lane_mode = njit(forceinline=True, **NUMBA_OPTS)(laws.lane_mode)
 lane_switches = njit(forceinline=True, **NUMBA_OPTS)(laws.lane_switches)
 mode_slopes = njit(forceinline=True, **NUMBA_OPTS)(laws.mode_slopes)
+state_matrix_into = njit(inline="always", **NUMBA_OPTS)(model.state_matrix_into)  # the step matrices' A
 NO_WK = (0.0,) * N_WK  # the Wk tuple of a kernel without the weighted metrics
 
 
@@ -256,7 +262,7 @@ def finish_block(work, o, base, ms, mu, h, n_steps, g, out, step, contact, iso):
             out[O_LOAD_SQ, i] = work[LOAD_SQ, jj] * scale * scale
             out[O_TRAVEL_SQ, i] = work[TRAVEL_SQ, jj]
         else:  # not computed: zeros, so that the whole output is always defined
-            for r in range(O_AW_SQ, O_TRAVEL_SQ + 1):
+            for r in O_ISO:
                 out[r, i] = 0.0
 
 
@@ -299,7 +305,8 @@ def advance_rk4(
     w1, d1, w2, d2, w4, d4 : float
         Road height [m] and rate [m/s] (shifted frame) at t_k, t_k + dt/2 and t_k + dt.
     flags : tuple of bool
-        (contact, asym, stop, road, iso): compile-time constants, like with_record and with_step.
+        The laws' flags (contact, asym, stop, road, iso) of ``KernelFlags``: compile-time
+        constants, like with_record and with_step.
     wq : tuple of float
         The Wk filter's coefficients (``N_WK`` of them), used when iso.
     """
@@ -620,27 +627,18 @@ def locate_block(work, o, rt, dt, flags, src, dst):
                 locate_step(work, o + j, rt, dt, flags, src, dst)
 
 
-def sweep_kernel(
-    contact: bool = False,
-    asym: bool = False,
-    stop: bool = False,
-    road: bool = False,
-    iso: bool = False,
-    located: bool = False,
-):
+def sweep_kernel(flags: KernelFlags = PAPER_LAWS):
     """The RK4 sweep entry point for one combination of force laws, compiled on first use.
 
     Parameters
     ----------
-    contact, asym, stop, road : bool
-        Tire that can leave the ground (L3), damper with rebound ratio != 1 (L4), bump stop
-        (L5), a road given by stage tables instead of the step.
-    iso : bool
-        Also the ISO 2631-1 weighted metrics (the Wk filter on the body acceleration).
-    located : bool
-        Switch-located RK4 (``locate_block``): every step in which some lane crosses a switch of
-        its laws is taken again for that lane, split at the crossing; float64 only.  False is
-        the plain RK4 kernel, its arithmetic unchanged.
+    flags : KernelFlags
+        contact, asym, stop, road: tire that can leave the ground (L3), damper with rebound
+        ratio != 1 (L4), bump stop (L5), a road given by stage tables instead of the step; iso:
+        also the ISO 2631-1 weighted metrics (the Wk filter on the body acceleration); located:
+        switch-located RK4 (``locate_block``), every step in which some lane crosses a switch of
+        its laws taken again for that lane, split at the crossing, float64 only (False is the
+        plain RK4 kernel, its arithmetic unchanged).
 
     Returns
     -------
@@ -671,16 +669,20 @@ def sweep_kernel(
         out : ndarray, shape (N_OUT, n), float64
             Overwritten in place, rows as in metrics.KERNEL_ROWS.
     """
-    return _sweep_kernel(bool(contact), bool(asym), bool(stop), bool(road), bool(iso), bool(located))
+    return _sweep_kernel(KernelFlags(*(bool(f) for f in flags)))
 
 
 @functools.cache
-def _sweep_kernel(contact: bool, asym: bool, stop: bool, road: bool, iso: bool, located: bool):
+def _sweep_kernel(flags: KernelFlags):
     """``sweep_kernel``'s entry point, one per combination of flags however they were passed
-    (one dispatcher, so a process loads each kernel from numba's cache once)."""
-    flags = (contact, asym, stop, road, iso)
-    if located:
+    (one dispatcher, so a process loads each kernel from numba's cache once).
+
+    The named flags are unpacked here into plain booleans, the closure's compile-time constants;
+    the stage functions get the laws' as the tuple ``law_flags`` (contact, asym, stop, road, iso)."""
+    if flags.located:
         return _located_sweep(flags)
+    contact, road, iso = flags.contact, flags.road, flags.iso
+    law_flags = (flags.contact, flags.asym, flags.stop, flags.road, flags.iso)
 
     @njit(parallel=True, **NUMBA_OPTS)
     def sweep(ms, mu, k1, k2, b1, b2, h, rr, gap, kstop, rw, rv, wk, dt, hdt, sdt, n_steps, settling_band, g, out):
@@ -693,34 +695,39 @@ def _sweep_kernel(contact: bool, asym: bool, stop: bool, road: bool, iso: bool, 
             work, o = block_work(N_WORK, ms.dtype)
             init_block(work, o, base, ms, mu, k1, k2, b1, b2, h, rr, gap, kstop, settling_band, g)
             w1 = d1 = w2 = d2 = w4 = d4 = zero
-            if flags[3]:
+            if road:
                 w1, d1, w2, d2, w4, d4 = rw[0], rv[0], rw[1], rv[1], rw[2], rv[2]
             for j in range(BLOCK):  # step 1 starts at t = 0+, which is not a sample
-                advance_rk4(work, o + j, 0.0, w1, d1, w2, d2, w4, d4, dt, hdt, sdt, one, zero, flags, wq, False, True)
+                advance_rk4(
+                    work, o + j, 0.0, w1, d1, w2, d2, w4, d4, dt, hdt, sdt, one, zero, law_flags, wq, False, True
+                )
             for k in range(1, n_steps):
                 fk = float(k)
-                if flags[3]:
+                if road:
                     w1, d1, w2, d2 = rw[2 * k], rv[2 * k], rw[2 * k + 1], rv[2 * k + 1]
                     w4, d4 = rw[2 * k + 2], rv[2 * k + 2]
                 for j in range(BLOCK):  # innermost: LLVM vectorises across the lanes
-                    advance_rk4(work, o + j, fk, w1, d1, w2, d2, w4, d4, dt, hdt, sdt, one, zero, flags, wq, True, True)
-            if flags[3]:
+                    advance_rk4(
+                        work, o + j, fk, w1, d1, w2, d2, w4, d4, dt, hdt, sdt, one, zero, law_flags, wq, True, True
+                    )
+            if road:
                 w1, d1 = rw[2 * n_steps], rv[2 * n_steps]
             for j in range(BLOCK):  # the last sample: record only
-                advance_rk4(
-                    work, o + j, float(n_steps), w1, d1, w1, d1, w1, d1, dt, hdt, sdt, one, zero, flags, wq, True, False
-                )
-            finish_block(work, o, base, ms, mu, h, n_steps, g, out, not flags[3], flags[0], flags[4])
+                advance_rk4(work, o + j, float(n_steps), w1, d1, w1, d1, w1, d1, dt, hdt, sdt, one, zero, law_flags, wq,
+                            True, False)  # fmt: skip
+            finish_block(work, o, base, ms, mu, h, n_steps, g, out, not road, contact, iso)
 
     return sweep
 
 
 @njit(inline="always", **NUMBA_OPTS)
-def located_block_step(work, o, k, rw, rv, dt, hdt, sdt, one, zero, flags, wq, with_record, src, dst):
+def located_block_step(work, o, k, rw, rv, dt, hdt, sdt, one, zero, law_flags, wq, with_record, src, dst):
     """Step k of a block in the located kernel: every lane's RK4 step from rows src to rows dst
-    (vectorised), recording sample k when with_record, then the lanes that switched again."""
+    (vectorised), recording sample k when with_record, then the lanes that switched again;
+    ``law_flags`` = (contact, asym, stop, road, iso) as for ``advance_rk4``."""
+    road = law_flags[3]
     w1 = d1 = w2 = d2 = w4 = d4 = zero
-    if flags[3]:
+    if road:
         w1, d1, w2, d2 = rw[2 * k], rv[2 * k], rw[2 * k + 1], rv[2 * k + 1]
         w4, d4 = rw[2 * k + 2], rv[2 * k + 2]
     fk = float(k)
@@ -740,7 +747,7 @@ def located_block_step(work, o, k, rw, rv, dt, hdt, sdt, one, zero, flags, wq, w
             sdt,
             one,
             zero,
-            flags,
+            law_flags,
             wq,
             with_record,
             True,
@@ -748,16 +755,18 @@ def located_block_step(work, o, k, rw, rv, dt, hdt, sdt, one, zero, flags, wq, w
             src,
             dst,
         )
-    locate_block(work, o, (w1, d1, w2, d2, w4, d4), dt, flags, src, dst)  # the few lanes that switched
+    locate_block(work, o, (w1, d1, w2, d2, w4, d4), dt, law_flags, src, dst)  # the few lanes that switched
 
 
-def _located_sweep(flags: tuple[bool, ...]):
+def _located_sweep(flags: KernelFlags):
     """``sweep_kernel(..., located=True)``: the same entry point, switch-located (float64).
 
     The two state copies alternate (A: rows Y1 .. V2, B: rows B ..): step 0 and every even step
     read A and write B, odd steps read B and write A, so the loop runs two steps at a time, each
     with its rows as constants (LLVM then proves they do not overlap and vectorises, as in the
     plain kernel)."""
+    contact, road, iso = flags.contact, flags.road, flags.iso
+    law_flags = (flags.contact, flags.asym, flags.stop, flags.road, flags.iso)
 
     @njit(parallel=True, **NUMBA_OPTS)
     def sweep(ms, mu, k1, k2, b1, b2, h, rr, gap, kstop, rw, rv, wk, dt, hdt, sdt, n_steps, settling_band, g, out):
@@ -770,27 +779,27 @@ def _located_sweep(flags: tuple[bool, ...]):
             work, o = block_work(N_WORK_LOCATED, ms.dtype)
             init_block(work, o, base, ms, mu, k1, k2, b1, b2, h, rr, gap, kstop, settling_band, g)
             # step 0 (from t = 0+, not a sample) A -> B; then odd steps B -> A, even steps A -> B
-            located_block_step(work, o, 0, rw, rv, dt, hdt, sdt, one, zero, flags, wq, False, 0, B)
+            located_block_step(work, o, 0, rw, rv, dt, hdt, sdt, one, zero, law_flags, wq, False, 0, B)
             k = 1
             while k + 1 < n_steps:
-                located_block_step(work, o, k, rw, rv, dt, hdt, sdt, one, zero, flags, wq, True, B, 0)
-                located_block_step(work, o, k + 1, rw, rv, dt, hdt, sdt, one, zero, flags, wq, True, 0, B)
+                located_block_step(work, o, k, rw, rv, dt, hdt, sdt, one, zero, law_flags, wq, True, B, 0)
+                located_block_step(work, o, k + 1, rw, rv, dt, hdt, sdt, one, zero, law_flags, wq, True, 0, B)
                 k += 2
             if k < n_steps:
-                located_block_step(work, o, k, rw, rv, dt, hdt, sdt, one, zero, flags, wq, True, B, 0)
+                located_block_step(work, o, k, rw, rv, dt, hdt, sdt, one, zero, law_flags, wq, True, B, 0)
             w1 = d1 = zero
-            if flags[3]:
+            if road:
                 w1, d1 = rw[2 * n_steps], rv[2 * n_steps]
             fn = float(n_steps)
             if n_steps % 2 == 0:  # the last sample, in A (n even) or B: record only
                 for j in range(BLOCK):
-                    advance_rk4(work, o + j, fn, w1, d1, w1, d1, w1, d1, dt, hdt, sdt, one, zero, flags, wq, True,
+                    advance_rk4(work, o + j, fn, w1, d1, w1, d1, w1, d1, dt, hdt, sdt, one, zero, law_flags, wq, True,
                                 False, False, 0, 0)  # fmt: skip
             else:
                 for j in range(BLOCK):
-                    advance_rk4(work, o + j, fn, w1, d1, w1, d1, w1, d1, dt, hdt, sdt, one, zero, flags, wq, True,
+                    advance_rk4(work, o + j, fn, w1, d1, w1, d1, w1, d1, dt, hdt, sdt, one, zero, law_flags, wq, True,
                                 False, False, B, B)  # fmt: skip
-            finish_block(work, o, base, ms, mu, h, n_steps, g, out, not flags[3], flags[0], flags[4])
+            finish_block(work, o, base, ms, mu, h, n_steps, g, out, not road, contact, iso)
 
     return sweep
 
@@ -822,17 +831,8 @@ def step_matrix(ms, mu, k1, k2, b1, b2, dt, exact, scratch):
         Work space; scratch[0] is the result.
     """
     z = scratch[1]
-    z[:, :] = 0.0
-    z[0, 1] = dt  # rows as in model.state_matrix, times dt
-    z[1, 0] = -k1 / ms * dt
-    z[1, 1] = -b1 / ms * dt
-    z[1, 2] = k1 / ms * dt
-    z[1, 3] = b1 / ms * dt
-    z[2, 3] = dt
-    z[3, 0] = k1 / mu * dt
-    z[3, 1] = b1 / mu * dt
-    z[3, 2] = -(k1 + k2) / mu * dt
-    z[3, 3] = -(b1 + b2) / mu * dt
+    state_matrix_into(ms, mu, k1, k2, b1, b2, z)
+    z[:, :] *= dt
     squarings = 0
     terms = 4
     if exact:
@@ -926,17 +926,8 @@ def road_step_matrices(ms, mu, k1, k2, b1, b2, dt, scratch):
     scratch : ndarray, shape (4, 10)
         Overwritten.
     """
-    a = np.zeros((4, 4))
-    a[0, 1] = 1.0
-    a[1, 0] = -k1 / ms
-    a[1, 1] = -b1 / ms
-    a[1, 2] = k1 / ms
-    a[1, 3] = b1 / ms
-    a[2, 3] = 1.0
-    a[3, 0] = k1 / mu
-    a[3, 1] = b1 / mu
-    a[3, 2] = -(k1 + k2) / mu
-    a[3, 3] = -(b1 + b2) / mu
+    a = np.empty((4, 4))
+    state_matrix_into(ms, mu, k1, k2, b1, b2, a)
     bw = k2 / mu  # x2'' gains k2/mu*w + b2/mu*w'
     bd = b2 / mu
     hdt = 0.5 * dt
@@ -1038,11 +1029,9 @@ TRAJECTORY_COLUMNS = ("z1", "v1", "z2", "v2", "body_acc", "unload", "tire_defl",
 
 
 @functools.cache
-def trajectory_kernel(
-    contact: bool = False, asym: bool = False, stop: bool = False, road: bool = False, located: bool = False
-):
-    """RK4 for one combination (float64), keeping the whole time history; laws as for
-    ``sweep_kernel``, the same arithmetic.
+def trajectory_kernel(flags: KernelFlags = PAPER_LAWS):
+    """RK4 for one combination (float64), keeping the whole time history; laws (and ``located``)
+    as for ``sweep_kernel``, the same arithmetic (``flags.iso`` is ignored: no metrics here).
 
     Returns
     -------
@@ -1052,7 +1041,8 @@ def trajectory_kernel(
         ``sweep_kernel``, and ``out`` of shape (n_steps + 1, 8), overwritten:
         row k at t = k*dt (row 0 at t = 0+), columns as in TRAJECTORY_COLUMNS (shifted frame).
     """
-    flags = (contact, asym, stop, road, False)
+    contact, asym, stop, road, located = flags.contact, flags.asym, flags.stop, flags.road, flags.located
+    law_flags = (contact, asym, stop, road, False)
     n_rows = N_WORK_LOCATED if located else N_WORK
 
     @njit(**NUMBA_OPTS)
@@ -1067,7 +1057,7 @@ def trajectory_kernel(
         sdt = dt / 6.0
         for k in range(n_steps + 1):
             w1 = d1 = w2 = d2 = w4 = d4 = 0.0
-            if flags[3]:
+            if road:
                 w1, d1 = rw[2 * k], rv[2 * k]
                 if k < n_steps:
                     w2, d2, w4, d4 = rw[2 * k + 1], rv[2 * k + 1], rw[2 * k + 2], rv[2 * k + 2]
@@ -1078,7 +1068,7 @@ def trajectory_kernel(
             a1, _, unload, defl, comp = lane_slopes(
                 z1, v1, z2, v2, w1, d1, work[KA, o], work[CA, o], work[KB, o], work[CB, o], work[TB, o],
                 work[TC, o], work[RR, o], work[GAP, o], work[KSA, o], work[KSB, o], work[FSM, o], 0.0,
-                flags[0], flags[1], flags[2], flags[3],
+                contact, asym, stop, road,
             )  # fmt: skip
             out[k, 0] = z1
             out[k, 1] = v1
@@ -1104,7 +1094,7 @@ def trajectory_kernel(
                     sdt,
                     1.0,
                     0.0,
-                    flags,
+                    law_flags,
                     NO_WK,
                     False,
                     True,
@@ -1113,6 +1103,6 @@ def trajectory_kernel(
                 if located and work[SWITCHED, o] > 0.0:
                     for q in range(4):  # the step's start state, for locate_step (one lane: no alternation)
                         work[B + q, o] = out[k, q]
-                    locate_step(work, o, (w1, d1, w2, d2, w4, d4), dt, flags, B, 0)
+                    locate_step(work, o, (w1, d1, w2, d2, w4, d4), dt, law_flags, B, 0)
 
     return trajectory

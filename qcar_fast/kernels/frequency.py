@@ -3,13 +3,11 @@ quarter car, its modes, the peaks of two transmissibilities, and the stationary 
 its responses to white road velocity, in closed form.
 
 Kernel only: flat float64 arrays in, a preallocated output overwritten; no validation (the
-caller checks that the laws are linear and the values physical).  It lives beside the sweep
-kernels' package rather than in ``kernels/`` only because that package is another engineer's;
-it may move there unchanged.
+caller checks that the laws are linear and the values physical).
 
 Notation (``model.py``): x1, x2 body and wheel, w the road, u = w' the road velocity, Laplace
 variable s.  With y1 = x1 - w, y2 = x2 - w and the state (y1, v1, y2, v2) the quarter car is
-y' = A y + B u with A = ``model.state_matrix`` and B = (-1, 0, -1, b2/mu).  Its characteristic
+y' = A y + B u with A = ``model.state_matrix_into`` (jitted here) and B = (-1, 0, -1, b2/mu).  Its characteristic
 polynomial (det(M s^2 + C s + K)) and the transfer functions used here::
 
     D(s)   = ms*mu*s^4 + (ms*(b1 + b2) + mu*b1)*s^3 + (ms*(k1 + k2) + mu*k1 + b1*b2)*s^2
@@ -36,7 +34,10 @@ import math
 import numpy as np
 from numba import njit, prange
 
+from qcar_fast import model
+
 NUMBA_OPTS = {"nogil": True, "cache": True, "error_model": "numpy"}  # no fastmath: closed forms, 1e-6 tests
+state_matrix_into = njit(inline="always", **NUMBA_OPTS)(model.state_matrix_into)  # A of the Lyapunov equation
 
 # Output rows of ``frequency_sweep``.
 (
@@ -451,7 +452,7 @@ def frequency_sweep(ms, mu, k1, k2, b1, b2, q, omega_c, fs, omega_grid, wk_poles
         gw = np.empty(2)
         res = np.empty(4)
         work = np.empty((2, omega_grid.size))
-        a = np.zeros((4, 4))
+        a = np.empty((4, 4))
         bvec = np.empty(4)
         p = np.empty((4, 4))
         idx = np.empty((4, 4), dtype=np.int64)
@@ -499,16 +500,7 @@ def frequency_sweep(ms, mu, k1, k2, b1, b2, q, omega_c, fs, omega_grid, wk_poles
                 for row in range(O_ACC_VAR, N_OUT):
                     out[row, i] = np.nan
                 continue
-            a[0, 1] = 1.0
-            a[1, 0] = -c1 / m_s
-            a[1, 1] = -d1 / m_s
-            a[1, 2] = c1 / m_s
-            a[1, 3] = d1 / m_s
-            a[2, 3] = 1.0
-            a[3, 0] = c1 / m_u
-            a[3, 1] = d1 / m_u
-            a[3, 2] = -(c1 + c2) / m_u
-            a[3, 3] = -(d1 + d2) / m_u
+            state_matrix_into(m_s, m_u, c1, c2, d1, d2, a)
             sq = math.sqrt(q[i])
             bvec[0] = -sq
             bvec[1] = 0.0
