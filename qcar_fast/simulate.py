@@ -19,9 +19,8 @@ from typing import Any
 
 import numpy as np
 import pyarrow as pa
-import pyarrow.parquet as pq
 
-from qcar_fast import store, sweep
+from qcar_fast import store, sweep, tables
 from qcar_fast.engine import KERNEL_AXES, SolverConfig
 from qcar_fast.grid import GridSpec
 from qcar_fast.kernels import cpu
@@ -86,7 +85,7 @@ def simulate(spec: GridSpec, solver: SolverConfig) -> tuple[np.ndarray, list[dic
             "combinations (grid computes metrics of any number)"
         )
     physics = spec.physics
-    trajectory = cpu.trajectory_kernel(*physics.flags)
+    trajectory = cpu.trajectory_kernel(physics.kernel_flags())
     cols = spec.columns(0, spec.size)
     t = np.arange(n_steps + 1) * solver.dt
     runs = []
@@ -182,8 +181,4 @@ def write_histories(table: pa.Table, path: Path, force: bool) -> None:
     ``force``."""
     store.check_suffix(path, HISTORY_SUFFIXES, "histories")
     store.check_writable(path, force)
-    with store.atomic_path(path, force) as tmp:
-        if path.suffix.lower() == ".parquet":
-            pq.write_table(table, tmp)
-        else:
-            store.write_csv(table, tmp)
+    tables.write_table(table, path, force)
