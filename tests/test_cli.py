@@ -249,3 +249,14 @@ def test_progress_without_a_terminal_is_a_line_every_ten_percent(tmp_path: Path)
     assert not [line for line in quiet.output.splitlines() if line.startswith("grid: ")]
     again = runner.invoke(app, ["grid", "-n", "8", "--t-end", "0.05", "-o", str(tmp_path / "q.parquet"), "-f"])
     assert again.exit_code == 0 and "wrote" in again.output
+
+
+def test_progress_lines_name_their_command(capsys: pytest.CaptureFixture[str]) -> None:
+    from qcar_fast.cli.common import progress_lines
+
+    advance = progress_lines(20, "evaluate")
+    for done in (10, 20):
+        advance(done)
+    lines = capsys.readouterr().err.splitlines()
+    assert [line.split("%")[0] for line in lines] == ["evaluate:  50 ", "evaluate: 100 "]
+    assert "of 20 combinations" in lines[-1]

@@ -249,14 +249,15 @@ PROGRESS_LINES = 10  # without a terminal: a plain line at every 10 % of the com
 
 
 @contextmanager
-def progress_bar(total: int, show: bool) -> Iterator[sweep.ProgressFn | None]:
+def progress_bar(total: int, show: bool, command: str = "grid") -> Iterator[sweep.ProgressFn | None]:
     """Progress on stderr: a bar with %, combinations/s, elapsed time and ETA on a terminal, a
-    plain line every 10 % otherwise (logs, CI), nothing if not ``show``."""
+    plain line every 10 % otherwise (logs, CI) starting with the ``command``'s name, nothing if
+    not ``show``."""
     if not show:
         yield None
         return
     if not sys.stderr.isatty():
-        yield progress_lines(total)
+        yield progress_lines(total, command)
         return
     from rich.console import Console
     from rich.progress import (
@@ -281,7 +282,7 @@ def progress_bar(total: int, show: bool) -> Iterator[sweep.ProgressFn | None]:
         console=Console(stderr=True),
         transient=True,
     ) as bar:
-        task = bar.add_task("grid", total=total, rate="")
+        task = bar.add_task(command, total=total, rate="")
         t0 = time.perf_counter()
 
         def advance(done: int) -> None:
@@ -291,7 +292,7 @@ def progress_bar(total: int, show: bool) -> Iterator[sweep.ProgressFn | None]:
         yield advance
 
 
-def progress_lines(total: int) -> sweep.ProgressFn:
+def progress_lines(total: int, command: str = "grid") -> sweep.ProgressFn:
     t0 = time.perf_counter()
     shown = [0]
 
@@ -304,7 +305,7 @@ def progress_lines(total: int) -> sweep.ProgressFn:
         rate = done / elapsed if elapsed > 0 else math.inf
         eta = (total - done) / rate if rate > 0 else math.inf
         typer.echo(
-            f"grid: {100 * done / max(total, 1):3.0f} % ({done:,} of {total:,} combinations), {elapsed:.1f} s "
+            f"{command}: {100 * done / max(total, 1):3.0f} % ({done:,} of {total:,} combinations), {elapsed:.1f} s "
             f"elapsed, ETA {eta:.1f} s, {rate:,.0f} combinations/s",
             err=True,
         )

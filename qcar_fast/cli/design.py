@@ -157,7 +157,7 @@ def evaluate(
             raise ParameterError(f"{clash[0]} is a column of {points_file} and an option: give one")
         extra = {"design": run["design"], "points_file": str(points_file)} if "design" in run else None
         n = len(next(iter(cols.values())))
-        with progress_bar(n, not quiet) as advance:
+        with progress_bar(n, not quiet, "evaluate") as advance:
             summary = points.write_points(setting, cols, out, force=force, command=command_line(), extra=extra,
                                           progress=advance)  # fmt: skip
     typer.echo(f"{summary.rows:,} points in {summary.wall_s:.2f} s ({setting.domain} domain)")

@@ -450,7 +450,7 @@ def frequency(
         freq_mod.check(spec)
         path = Path(study.out) if study.out is not None else Path(f"qcar_frequency_n{n}.parquet")
         show = not quiet and (sys.stderr.isatty() if progress is None else progress)
-        with progress_bar(spec.size, show) as advance:
+        with progress_bar(spec.size, show, "frequency") as advance:
             summary = freq_mod.write_frequency(
                 spec, path, force=force, command=command_line(), progress=advance, study=study.record()
             )
