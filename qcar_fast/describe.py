@@ -48,10 +48,7 @@ class Description:
             "solver": run.get("solver"),
             "road": {"words": report.road_words(run), **road},
             "laws": run.get("laws", DEFAULT_LAWS),
-            "axes": {
-                name: {"unit": analysis.unit(name), "swept": len(axes[name]) > 1, "levels": list(axes[name])}
-                for name in store.axis_order(run)
-            },
+            "axes": {name: self._axis(name) for name in store.axis_order(run)},
             "lift_off": {"column": flag, "rows": self.lifts}
             if flag
             else {"column": None, "rows": None, "words": report.gaussian_lift_off(self.file)},
@@ -61,6 +58,13 @@ class Description:
             ],
             "study": study.get("toml") if isinstance(study, dict) and isinstance(study.get("toml"), str) else None,
         }
+
+    def _axis(self, name: str) -> dict[str, object]:
+        """One axis for ``as_dict``: a grid's levels, or the [min, max] a points file's values span."""
+        values = list(self.run["axes"][name])
+        if self.run.get("kind") == "points" and len(values) > 1:
+            return {"unit": analysis.unit(name), "swept": True, "levels": None, "range": values}
+        return {"unit": analysis.unit(name), "swept": len(values) > 1, "levels": values}
 
     def lines(self) -> list[str]:
         """The text for people, one line each (unescaped)."""
@@ -75,11 +79,12 @@ class Description:
         order = store.axis_order(run)
         for name in (n for n in order if len(axes[n]) > 1):
             values = axes[name]
+            label = f"{name} [{store.unit_label(analysis.unit(name))}]"
+            if run.get("kind") == "points":  # evaluate's axes are each variable's [min, max], not levels
+                out.append(f"varied {label}: {values[0]:g} .. {values[-1]:g} over the {rows:,} points")
+                continue
             listed = f" ({', '.join(f'{v:g}' for v in values)})" if len(values) <= LISTED_LEVELS else ""
-            out.append(
-                f"swept  {name} [{store.unit_label(analysis.unit(name))}]: "
-                f"{len(values)} levels, {values[0]:g} .. {values[-1]:g}{listed}"
-            )
+            out.append(f"swept  {label}: {len(values)} levels, {values[0]:g} .. {values[-1]:g}{listed}")
         out.append("fixed  " + ", ".join(f"{n} = {axes[n][0]:g}{_unit_suffix(n)}" for n in order if len(axes[n]) == 1))
         share = f"{self.lifts:,} of {rows:,} rows ({100 * self.lifts / max(rows, 1):.1f} %)"
         gaussian = None if self.flag else report.gaussian_lift_off(self.file)  # a frequency file's lift_off_fraction

@@ -119,6 +119,19 @@ def test_cli_evaluate_writes_the_grid_values_and_refuses_bad_points(tmp_path: Pa
     run = json.loads(pq.read_schema(out).metadata[b"qcar_fast"])
     assert run["kind"] == "points" and run["rows"] == 4
     assert runner.invoke(app, ["evaluate", str(pts), "-q", "-o", str(out)]).exit_code == 2  # exists, no -f
+    # the axes of a points file are each variable's [min, max] over the points, not two levels
+    k1 = reference["k1"].to_numpy()[rows]
+    text = runner.invoke(app, ["describe", str(out)]).stdout
+    assert f"varied k1 [N/m]: {k1.min():g} .. {k1.max():g} over the 4 points" in text and "swept" not in text
+    axes = json.loads(runner.invoke(app, ["describe", str(out), "--format", "json"]).stdout)["axes"]
+    assert axes["k1"]["levels"] is None and axes["k1"]["range"] == [k1.min(), k1.max()]
+    for args in (
+        ["plot", "surface", str(out), "--x", "k1", "--y", "b1", "-o", str(tmp_path / "fig.png")],
+        ["sensitivity", str(out)],
+        ["report", str(out), "-o", str(tmp_path / "r")],
+    ):
+        refused = runner.invoke(app, args)
+        assert refused.exit_code == 2 and "points (evaluate), not a full-factorial grid" in refused.output, args
     bad = {
         "dir": (tmp_path, "is a folder, not a file"),
         "latin1.csv": ("k1\n2\xe9\n".encode("latin-1"), "not UTF-8"),
