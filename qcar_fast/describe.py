@@ -124,7 +124,8 @@ def read_description(file: Path) -> Description:
     flag = next((name for name in LIFT_FLAGS if name in schema.names), None)
     lifts = 0
     for batch in store.iter_batches(file, [flag]) if flag else ():
-        lifts += int(np.count_nonzero(batch.column(0).to_numpy(zero_copy_only=False)))
+        column = batch.column(0)  # a boolean column counted by pyarrow: its to_numpy would load pandas
+        lifts += column.true_count if pa.types.is_boolean(column.type) else int(np.count_nonzero(column))
     return Description(Path(file), run, schema, store.count_rows(file), flag, lifts)
 
 

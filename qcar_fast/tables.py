@@ -16,26 +16,17 @@ import json
 import math
 import sys
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
-from enum import Enum
 from pathlib import Path
 
 import pyarrow as pa
 import pyarrow.parquet as pq
 
 from qcar_fast import escape, store
+from qcar_fast.formats import Format  # re-exported: tables.Format is the text formats' enum
 from qcar_fast.metrics import FREQUENCY_METRICS, METRICS
 from qcar_fast.model import PARAMETERS
 
 TEXT_ROWS = 4096  # rows turned into CSV or JSON text at a time (bounds the text held in memory)
-
-
-class Format(str, Enum):
-    """How rows are written as text."""
-
-    table = "table"
-    csv = "csv"
-    json = "json"
-    ndjson = "ndjson"  # one JSON object per line (JSON Lines): jq, DuckDB's read_json, pandas lines=True
 
 
 # A file's suffix -> the text format written there (.parquet is binary: ``write_table``).

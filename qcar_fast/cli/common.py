@@ -15,15 +15,20 @@ import time
 from collections.abc import Iterable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
-import pyarrow as pa
 import typer
 
-from qcar_fast import analysis, escape, store, sweep, tables
+from qcar_fast import escape
 from qcar_fast import grid as grid_mod
 from qcar_fast import metrics as metrics_mod
+from qcar_fast.formats import Format
 from qcar_fast.model import PARAMETERS, ParameterError
+
+if TYPE_CHECKING:  # the file layers load inside the commands that read or write (a light --help)
+    import pyarrow as pa
+
+    from qcar_fast import sweep
 
 EXIT_BAD_INPUT = 2  # click's code for usage errors; ours for every refused input
 EXIT_INTERRUPTED = 130  # 128 + SIGINT, as shells report it
@@ -157,6 +162,8 @@ def figures():  # matplotlib is imported only by the commands that draw
 
 def check_figure(out: Path, force: bool) -> None:
     """Refuse a figure name before any work: wrong extension, existing file, missing folder."""
+    from qcar_fast import store
+
     store.check_suffix(out, store.FIGURE_SUFFIXES, "figures")
     store.check_writable(out, force)
 
@@ -196,6 +203,8 @@ def _completion_files(ctx: typer.Context) -> list[Path]:
 def _file_names(ctx: typer.Context, pick: str) -> tuple[str, ...] | None:
     """``pick`` ("columns", "metrics" or "swept") of the file on the command line; None without
     one, or if it cannot be read (completion must never fail)."""
+    from qcar_fast import analysis, store
+
     for file in _completion_files(ctx):
         try:
             if pick == "metrics":
@@ -319,13 +328,15 @@ def _echo(text: str) -> None:
 def emit(
     batches: Iterable[pa.RecordBatch],
     names: list[str],
-    fmt: tables.Format,
+    fmt: Format,
     table_rows: int | None = None,
     units: dict[str, str] | None = None,
     plain_header: bool = False,
 ) -> None:
     """Print rows as ``tables.emit`` writes them (their count as a note after a table); a
     reader that goes away (``| head``) ends the output quietly, as Unix tools do."""
+    from qcar_fast import tables
+
     try:
         total = tables.emit(batches, names, fmt, table_rows, units, plain_header, write=_echo)
     except BrokenPipeError:
@@ -334,5 +345,5 @@ def emit(
         except (OSError, ValueError, io.UnsupportedOperation):
             pass
         return
-    if fmt is tables.Format.table:
+    if fmt is Format.table:
         note(f"({total} rows)", err=True)

@@ -10,18 +10,20 @@ from __future__ import annotations
 
 from enum import Enum
 from pathlib import Path
-from typing import Annotated, Any
+from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
-from qcar_fast import points, store, tables
 from qcar_fast.cli.common import QuietOpt as NoteQuietOpt
 from qcar_fast.cli.common import check_figure, command_line, figures, finish_plot, note, progress_bar, user_errors
-from qcar_fast.cli.options import AXES, ForceOpt, Road, SweepOptions, axis_options
+from qcar_fast.cli.options import AXES, DOMAINS, ForceOpt, Road, SweepOptions, axis_options
 from qcar_fast.cli.options import SummaryQuietOpt as QuietOpt
 from qcar_fast.model import PAPER_DT, PAPER_T_END, ParameterError
 
-Domain = Enum("Domain", {name: name for name in points.DOMAINS}, type=str)
+if TYPE_CHECKING:  # the library loads inside the commands (a light --help)
+    from qcar_fast import points
+
+Domain = Enum("Domain", {name: name for name in DOMAINS}, type=str)
 DesignName = Enum("DesignName", {n: n for n in ("sobol", "halton", "lhs", "random", "saltelli")}, type=str)
 RoadChoice = Enum("RoadChoice", {r.name: r.value for r in Road}, type=str)  # type: ignore[attr-defined]
 
@@ -84,6 +86,7 @@ def _setting_inputs(
     """The setting and the design variables from the shared options: one value fixes an axis,
     a range a:b (a:b:log) makes it a design variable (``design.Range``)."""
     from qcar_fast import metrics as metrics_mod
+    from qcar_fast import points
     from qcar_fast.design import Range
     from qcar_fast.engine import SolverConfig
 
@@ -143,6 +146,8 @@ def evaluate(
       qcar-fast evaluate design.parquet --domain frequency --road-class C --speed 25 -o f.parquet
       qcar-fast evaluate design.csv --cases study.toml -o cases.parquet
     """
+    from qcar_fast import points
+
     with user_errors():
         if cases_file is not None:
             _evaluate_cases(points_file, cases_file, axes.given(), out, force)
@@ -167,7 +172,7 @@ def evaluate(
 def _evaluate_cases(points_file: Path, cases_file: Path, given: dict, out: Path, force: bool) -> None:
     import numpy as np
 
-    from qcar_fast import cases
+    from qcar_fast import cases, points, store, tables
     from qcar_fast.design import Range
 
     if given:
@@ -274,6 +279,7 @@ def optimize(
       qcar-fast optimize --cases study.toml -o designs.parquet
     """
     from qcar_fast import optimize as optimize_mod
+    from qcar_fast import store, tables
 
     with user_errors():
         store.check_writable(out, force)
@@ -341,7 +347,7 @@ SensitivityMethod = Enum("SensitivityMethod", {n: n for n in ("auto", "anova", "
 def sensitivity_table(file: Path, metrics: list[str] | None, method: Any, second_order: bool, curves: bool) -> Any:
     """``sensitivity --method``: SALib's Sobol' indices (a table) for an evaluated Saltelli design,
     None for the exact ANOVA of a grid file (the command's own path).  ``auto`` picks by the file."""
-    from qcar_fast import design
+    from qcar_fast import design, store
 
     name = _value(method)
     if name not in SensitivityMethod.__members__:
@@ -364,7 +370,7 @@ def plot_front(file: Path, x: str, y: str, out: Path | None, force: bool) -> boo
     import numpy as np
     import pyarrow.parquet as pq
 
-    from qcar_fast import analysis
+    from qcar_fast import analysis, store
 
     if file.is_dir() or file.suffix.lower() != ".parquet" or not file.is_file():
         return False

@@ -30,6 +30,14 @@ Method = Enum("Method", {name.replace("-", "_"): name for name in engine.METHODS
 Road = Enum("Road", {name: name for name in ROAD_AXES}, type=str)
 Tire = Enum("Tire", {name: name for name in TIRE_LAWS}, type=str)
 
+# Library values the options' defaults and help state, written here so that building the
+# command line loads neither pyarrow nor the sweep layers (tests/test_layering.py checks each
+# against the module that owns it).
+DOMAINS = ("time", "frequency")  # points.DOMAINS: what evaluate --domain computes
+PARETO_X = "body_acc_rms"  # analysis.PARETO_X: plot conflict's default x metric
+CHUNK_ROWS = 1 << 16  # sweep.CHUNK_ROWS: combinations per engine call and Parquet row group
+PARTITION_ROWS = 1 << 20  # dataset.PARTITION_ROWS: grid rows per partition file by default
+
 # Every axis option takes a value (255), a range of --n points (16000:24000), of its own count
 # (16000:24000:5) or log-spaced (1e4:1e6:5:log), or a list (16000,20000,24000).
 RANGE = "RANGE"

@@ -12,7 +12,7 @@ from typing import Annotated
 
 import typer
 
-from qcar_fast import analysis, engine, store, tables
+from qcar_fast import engine
 from qcar_fast import grid as grid_mod
 from qcar_fast.cli import design
 from qcar_fast.cli.common import (
@@ -28,7 +28,7 @@ from qcar_fast.cli.common import (
     split_list,
     user_errors,
 )
-from qcar_fast.cli.options import AXES, FileArg, SweepOptions, axis_options
+from qcar_fast.cli.options import AXES, PARETO_X, FileArg, SweepOptions, axis_options
 from qcar_fast.model import PAPER_MIDDLE, PARAMETERS, VEHICLE_AXES, ParameterError
 
 plot_app = typer.Typer(
@@ -67,6 +67,8 @@ def plot_surface(
       qcar-fast plot surface g.parquet --x k1 --y b1 --z body_acc_rms --at mu=40
       qcar-fast plot surface g.parquet --z tire_load_ratio_peak --out load.svg
     """
+    from qcar_fast import analysis
+
     with user_errors():
         analysis.require_metric(z, "--z", file)
         wanted = parse_at(at)
@@ -112,6 +114,8 @@ def plot_effects(
       qcar-fast plot effects g.parquet
       qcar-fast plot effects g.parquet --metrics body_acc_rms,airborne_time --out effects.pdf
     """
+    from qcar_fast import analysis
+
     with user_errors():
         chosen = split_list(metrics) or analysis.default_effect_metrics(file)
         for m in chosen:
@@ -127,6 +131,8 @@ def _conflict_inputs(
 ) -> tuple[str, str, dict[str, float], Path]:
     """plot pareto's and plot carpet's inputs checked before any work: the two metrics of the
     file, the carpet's two parameters, --at, the figure and --data names; (a, b, at, figure)."""
+    from qcar_fast import analysis
+
     if x == y:
         raise ParameterError(
             f"--x and --y are both {x!r}: comfort against road holding needs two different metrics, "
@@ -144,9 +150,7 @@ def _conflict_inputs(
 @plot_app.command("pareto")
 def plot_pareto(
     file: FileArg,
-    x: Annotated[
-        str, typer.Option(help="Comfort metric (minimised).", autocompletion=complete_metric)
-    ] = analysis.PARETO_X,
+    x: Annotated[str, typer.Option(help="Comfort metric (minimised).", autocompletion=complete_metric)] = PARETO_X,
     y: Annotated[
         str, typer.Option(help="Road-holding metric (minimised).", autocompletion=complete_metric)
     ] = "tire_defl_rms",
@@ -245,6 +249,8 @@ def plot_carpet(
 
 def _finish_conflict(drawn: object, path: Path, force: bool, data: Path | None, wanted: dict[str, float]) -> None:
     """Save a conflict diagram, and its points to ``data`` if given."""
+    from qcar_fast import tables
+
     finish_plot(drawn.fig, path, force)  # type: ignore[attr-defined]
     if data is not None and drawn.table is not None:  # type: ignore[attr-defined]
         tables.write_table(drawn.table, data, force)  # type: ignore[attr-defined]
@@ -261,6 +267,8 @@ def _carpet_lines(text: str | None) -> tuple[str, str]:
 
 def _check_data(path: Path | None, force: bool) -> None:
     """Refuse a --data name before any work: wrong extension, existing file, missing folder."""
+    from qcar_fast import store
+
     if path is not None:
         store.check_suffix(path, DATA_SUFFIXES, "figure data")
         store.check_writable(path, force)
@@ -301,8 +309,8 @@ def plot_transmissibility(
     """
     import numpy as np
 
+    from qcar_fast import analysis, iso2631
     from qcar_fast import frequency as freq_mod
-    from qcar_fast import iso2631
 
     with user_errors():
         texts = {p: axes.texts[p] if axes.texts[p] is not None else repr(PAPER_MIDDLE[p]) for p in VEHICLE_AXES}

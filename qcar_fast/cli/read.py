@@ -8,12 +8,11 @@ import json
 from collections.abc import Iterator, Sequence
 from enum import Enum
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
-import pyarrow as pa
 import typer
 
-from qcar_fast import analysis, escape, store, tables
+from qcar_fast import escape
 from qcar_fast.cli import design
 from qcar_fast.cli.common import (
     QuietOpt,
@@ -26,8 +25,11 @@ from qcar_fast.cli.common import (
     user_errors,
 )
 from qcar_fast.cli.options import FileArg
+from qcar_fast.formats import Format
 from qcar_fast.model import ParameterError
-from qcar_fast.tables import Format
+
+if TYPE_CHECKING:  # pyarrow and the readers load inside the commands (a light --help)
+    import pyarrow as pa
 
 TABLE_ROWS = 50  # query --format table prints at most this many rows, then says how many more there are
 
@@ -66,6 +68,8 @@ def _out_format(out: Path | None, fmt: Format | None, suffixes: Sequence[str], w
     """The format of ``-o FILE`` by its extension (None for .parquet), refusing one that is not
     in ``suffixes`` or that contradicts an explicit ``--format``; with no ``-o``, ``--format``
     (table by default).  Asked before any work."""
+    from qcar_fast import store, tables
+
     if out is None:
         return fmt or Format.table
     store.check_suffix(out, suffixes, what)
@@ -135,6 +139,10 @@ def query(
       qcar-fast query g.parquet --best body_acc_rms --where "tire_load_ratio_peak < 2" --format json
       qcar-fast query g.parquet --where "b1 >= 1400" -o rows.csv
     """
+    import pyarrow as pa
+
+    from qcar_fast import analysis, store, tables
+
     with user_errors():
         chosen = _out_format(out, fmt, (".csv", ".json", ".ndjson", ".jsonl"), "query rows")  # before the query
         if out is not None:
@@ -194,6 +202,8 @@ def sensitivity(
       qcar-fast sensitivity g.parquet --metrics body_acc_rms,airborne_time --format csv
       qcar-fast sensitivity g.parquet --curves -o curves.parquet
     """
+    from qcar_fast import analysis, store, tables
+
     with user_errors():
         chosen = split_list(metrics)
         fmt_out = _out_format(out, fmt, (".csv", ".json", ".parquet"), "sensitivity tables")  # before any work
@@ -240,6 +250,8 @@ def describe(
       qcar-fast describe g.parquet --format json | jq '.columns[] | [.name, .unit]'
       qcar-fast simulate -o h.parquet && qcar-fast describe h.parquet
     """
+    import pyarrow as pa
+
     from qcar_fast import describe as describe_mod
 
     with user_errors():

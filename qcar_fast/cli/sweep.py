@@ -7,14 +7,13 @@ from __future__ import annotations
 import json
 import sys
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
 
-from qcar_fast import analysis, dataset, engine, remote, store, sweep
+from qcar_fast import engine
 from qcar_fast import grid as grid_mod
 from qcar_fast import metrics as metrics_mod
-from qcar_fast import study as study_mod
 from qcar_fast.cli.common import (
     QuietOpt,
     check_figure,
@@ -29,6 +28,8 @@ from qcar_fast.cli.common import (
 )
 from qcar_fast.cli.options import (
     AXES,
+    CHUNK_ROWS,
+    PARTITION_ROWS,
     ConfigOpt,
     ForceOpt,
     FromFileOpt,
@@ -41,6 +42,10 @@ from qcar_fast.cli.options import (
 )
 from qcar_fast.model import PAPER_DT, PAPER_MIDDLE, PAPER_T_END, ROAD_AXES, VEHICLE_AXES, ParameterError
 
+if TYPE_CHECKING:  # the sweep layers load inside the commands (a light --help)
+    from qcar_fast import study as study_mod
+    from qcar_fast import sweep
+
 STUDY_OPTIONS = ("n", "road", "tire", "road_class", "road_seed", "road_file", "out", "dt", "t_end", "method", "metrics")
 
 
@@ -49,6 +54,8 @@ def _study(
 ) -> study_mod.Study:
     """The run's study: the stored one (--from-file), the --config file, then the options the
     user gave (click's parameter source tells a given option from its default)."""
+    from qcar_fast import study as study_mod
+
     options = {name: ctx.params[name] for name in STUDY_OPTIONS if name in ctx.params}
     given = {
         name: value
@@ -92,7 +99,7 @@ ResumeOpt = Annotated[
     typer.Option(help="Dataset: continue the one in --out DIR/ (the same grid), computing only what is missing."),
 ]
 PartitionRowsOpt = Annotated[
-    int, typer.Option(help=f"Dataset: grid rows per partition file, a multiple of {sweep.CHUNK_ROWS}.")
+    int, typer.Option(help=f"Dataset: grid rows per partition file, a multiple of {CHUNK_ROWS}.")
 ]
 DaskOpt = Annotated[
     str | None,
@@ -115,7 +122,7 @@ def grid(
     progress: ProgressOpt = None,
     quiet: SummaryQuietOpt = False,
     resume: ResumeOpt = False,
-    partition_rows: PartitionRowsOpt = dataset.PARTITION_ROWS,
+    partition_rows: PartitionRowsOpt = PARTITION_ROWS,
     dask: DaskOpt = None,
     config: ConfigOpt = None,
     from_file: FromFileOpt = None,
@@ -137,6 +144,8 @@ def grid(
       qcar-fast grid --road iso8608 --road-class C --speed 10:30:5 --t-end 20 -o iso.parquet
       qcar-fast grid --config study.toml -n 100 -o study.parquet
     """
+    from qcar_fast import dataset, remote, sweep
+
     with user_errors():
         study = _study(ctx, "grid", axes.texts, config, from_file)
         physics, texts = sweep_inputs(
@@ -163,6 +172,8 @@ def grid(
 
 def _refuse_dataset_options(path: Path, **given: object) -> None:
     """The options of a dataset (``grid --out DIR/``) refused for one file."""
+    from qcar_fast import dataset
+
     for name, value in given.items():
         if value if name != "partition_rows" else value != dataset.PARTITION_ROWS:
             flag = "--" + name.replace("_", "-")
@@ -182,6 +193,8 @@ def _grid_dataset(
     study: dict | None = None,
 ) -> None:
     """``grid --out DIR/``: a partitioned dataset, computed here or on Dask (dataset.py)."""
+    from qcar_fast import dataset, remote, sweep
+
     if force:
         raise ParameterError("--force does not replace a dataset folder; use --resume, or another folder")
     if partition_rows % sweep.CHUNK_ROWS or partition_rows < 1:
@@ -214,6 +227,7 @@ def _long_run_notice(spec: grid_mod.GridSpec, solver: engine.SolverConfig, threa
     """The ``starting`` callback of a sweep: once every check has passed, one line on stderr if
     the rows to compute are estimated (``sweep.estimate_seconds``) to take longer than
     ``sweep.LONG_RUN_S``; printed with --quiet too: it is a warning, not progress."""
+    from qcar_fast import sweep
 
     def notice(rows: int) -> None:
         if not sweep.may_take_longer(rows, solver, sweep.LONG_RUN_S, threads):
@@ -289,6 +303,7 @@ def simulate(
       qcar-fast simulate --road bump --bump-height=-0.05 --speed 8 --tire contact
       qcar-fast simulate -o h.parquet && qcar-fast query h.parquet --where "t < 0.01"
     """
+    from qcar_fast import analysis, store
     from qcar_fast import simulate as sim
 
     with user_errors():
@@ -373,6 +388,7 @@ def bench(
       qcar-fast bench --quick -o bench.json --check
     """
     from qcar_fast import bench as bench_mod
+    from qcar_fast import store
 
     with user_errors():
         json_path = out
