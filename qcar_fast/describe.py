@@ -37,7 +37,7 @@ class Description:
 
     def as_dict(self) -> dict[str, object]:
         """``describe --format json``: what the text lists, as one JSON-ready object."""
-        run, axes, study, flag = self.run, self.run["axes"], self.run.get("study"), self.flag
+        run, study, flag = self.run, self.run.get("study"), self.flag
         road = run.get("road") if isinstance(run.get("road"), dict) else {}
         return {
             "file": str(self.file),
