@@ -41,7 +41,7 @@ grid), so they are taken over all frequencies, exactly.  ``lift_off_fraction`` i
 P(Fs - F > Fs) = 0.5*erfc(1/(sqrt2*tire_load_ratio_rms)).
 
 This module computes and writes frequency files (through ``store``); it simulates nothing (the
-time-domain engine is ``engine.py``) and draws nothing (``plots.py``).
+time-domain engine is ``engine.py``) and draws nothing (the ``plots`` package).
 """
 
 from __future__ import annotations

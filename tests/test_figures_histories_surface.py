@@ -36,7 +36,7 @@ AXES = {"mu": "35:45:4", "k1": "16000:24000:4", "b1": "1000:1800:5"}  # mu: an e
 
 
 def _runs_spans(t: np.ndarray, flag: np.ndarray) -> list[tuple[float, float]]:
-    """Runs of True, by a plain loop (independent of plots._spans)."""
+    """Runs of True, by a plain loop (independent of plots.time_histories._spans)."""
     out, start = [], None
     for i, f in enumerate(flag):
         if f and start is None:

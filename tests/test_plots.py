@@ -12,6 +12,7 @@ from qcar_fast import analysis, plots
 from qcar_fast.engine import SolverConfig
 from qcar_fast.grid import GridSpec
 from qcar_fast.model import ParameterError
+from qcar_fast.plots import time_histories
 from qcar_fast.simulate import simulate
 from qcar_fast.sweep import write_grid
 
@@ -158,11 +159,11 @@ def test_histories_panels_and_lift_off_level() -> None:
     # every panel: exactly where a run says it is airborne, one legend entry for all
     road = [line for line in fig.axes[3].lines if line.get_label() == "road w"]
     assert len(road) == 1 and np.all(road[0].get_ydata() == 0.1)
-    want = sum(len(plots._spans(t, r["airborne"])) for r in runs)
+    want = sum(len(time_histories._spans(t, r["airborne"])) for r in runs)
     assert want > 0
     for ax in fig.axes:
         assert len(ax.patches) == want
-    first = min(plots._spans(t, runs[0]["airborne"]))
+    first = min(time_histories._spans(t, runs[0]["airborne"]))
     assert t[np.argmax(runs[0]["airborne"])] == first[0]
     names = [text.get_text() for text in fig.legends[0].get_texts()]
     assert names == ["a", "b", plots.LIFT_LABELS["linear"] + " (darker: more runs)", "road w"]
