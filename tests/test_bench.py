@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from qcar_fast import bench
+from qcar_fast import baselines, bench
 from qcar_fast.cli import app
 from qcar_fast.engine import SolverConfig
 
@@ -38,7 +38,7 @@ def test_measure_all_records(monkeypatch: pytest.MonkeyPatch) -> None:
     calls: list[tuple[str, int, int]] = []
     exact = bench.METHODS["engine-exact"][0]
 
-    def stand_in(name: str, sleep_s: float, rel_error: float, ballast_mib: int) -> bench.Method:
+    def stand_in(name: str, sleep_s: float, rel_error: float, ballast_mib: int) -> baselines.Method:
         def run(params: dict[str, np.ndarray], solver: SolverConfig) -> dict[str, np.ndarray]:
             calls.append((name, len(params["ms"]), solver.n_steps))
             first = solver.n_steps != SHORT.n_steps
