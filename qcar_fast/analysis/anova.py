@@ -352,47 +352,67 @@ def stream_sums(
     path = Path(path)
     layout = grid_layout(path, metrics)
     shape = layout.shape
-    d = len(shape)
     per_metric = 16 * sum(layout.rows // n for n in shape) if totals else 8 * sum(shape)
     untrusted.check_memory(per_metric, "the sums of one metric", path)
-    points = _elasticity_points(shape)
-    point_rows = {layout.row(p): p for p in points}
     names = store.read_schema(path).names
     counting = optimum and "lifts_off" in names
     result = GridSums(layout, {}, 0, [np.zeros(n, dtype=np.int64) for n in shape] if counting else None)
     for number, group in enumerate(pass_groups(shape, list(metrics), totals)):
-        first_pass = number == 0
-        extra = [*layout.swept] if first_pass else []
+        swept = [*layout.swept] if number == 0 else []  # the first pass also checks the grid order
         flags = ["lifts_off"] if counting else []
-        columns = [*extra, *flags, *group]
-        if not columns:
+        if not [*swept, *flags, *group]:
             break
-        sums = {m: _Sums(m, shape, totals, points) for m in group}
-        start = 0
-        for values in _row_blocks(path, columns, batch_rows):
-            stop = start + len(values[0])
-            if stop > layout.rows:
-                raise ParameterError(f"{path}: damaged file: more rows than its footer says")
-            rows = np.arange(start, stop, dtype=np.int64)
-            if first_pass:
-                _check_order_batch(path, layout, start, values[:d], rows)
-            levels, level_bins, cells = _block_bins(layout, rows, totals)
-            lifts = values[len(extra)].astype(bool) if flags else None
-            if lifts is not None and first_pass:
-                result.count_lift_off(lifts, levels)
-            here = [(r, p) for r, p in point_rows.items() if start <= r < stop]
-            for j, m in enumerate(group):
-                y = np.asarray(values[len(extra) + len(flags) + j], dtype=np.float64)
-                sums[m].add(y, start, level_bins, cells, optimum, lifts)
-                for r, p in here:
-                    sums[m].points[p] = float(y[r - start])
-            start = stop
-        if start != layout.rows:
-            raise ParameterError(f"{path}: damaged file: its footer says {layout.rows} rows, the columns have {start}")
+        sums = _sum_pass(path, result, group, swept, flags, totals=totals, optimum=optimum, batch_rows=batch_rows)
         for m in group:
             result.metrics[m] = sums[m].finish()
             del sums[m]
     return result
+
+
+def _sum_pass(
+    path: Path,
+    result: GridSums,
+    group: Sequence[str],
+    swept: Sequence[str],
+    flags: Sequence[str],
+    *,
+    totals: bool,
+    optimum: bool,
+    batch_rows: int,
+) -> dict[str, _Sums]:
+    """One read of the file, batch by batch: the running sums of the metrics of ``group``.
+
+    With ``swept`` (the swept columns: the first pass) the grid order is checked and the lift-off
+    flags (``flags``: ``["lifts_off"]`` or none) are counted into ``result``; the values at the
+    grid points ``centre_elasticities`` reads are kept.  A file whose rows disagree with its
+    footer's count is refused (``ParameterError``).
+    """
+    layout = result.layout
+    points = _elasticity_points(layout.shape)
+    point_rows = {layout.row(p): p for p in points}
+    sums = {m: _Sums(m, layout.shape, totals, points) for m in group}
+    start = 0
+    for values in _row_blocks(path, [*swept, *flags, *group], batch_rows):
+        stop = start + len(values[0])
+        if stop > layout.rows:
+            raise ParameterError(f"{path}: damaged file: more rows than its footer says")
+        rows = np.arange(start, stop, dtype=np.int64)
+        if swept:
+            _check_order_batch(path, layout, start, values[: len(swept)], rows)
+        levels, level_bins, cells = _block_bins(layout, rows, totals)
+        lifts = values[len(swept)].astype(bool) if flags else None
+        if lifts is not None and swept:
+            result.count_lift_off(lifts, levels)
+        here = [(r, p) for r, p in point_rows.items() if start <= r < stop]
+        for j, m in enumerate(group):
+            y = np.asarray(values[len(swept) + len(flags) + j], dtype=np.float64)
+            sums[m].add(y, start, level_bins, cells, optimum, lifts)
+            for r, p in here:
+                sums[m].points[p] = float(y[r - start])
+        start = stop
+    if start != layout.rows:
+        raise ParameterError(f"{path}: damaged file: its footer says {layout.rows} rows, the columns have {start}")
+    return sums
 
 
 def _block_bins(layout: GridLayout, rows: np.ndarray, totals: bool) -> tuple[list, list, list]:

@@ -485,20 +485,15 @@ def stream_front(
         bins = DensityBins(ranges[x], ranges[y], gridsize, has_lifts)
     columns = [x, y, *(["lifts_off"] if has_lifts else []), *swept]
     first = 3 if has_lifts else 2  # index of the first parameter column
-    keep: list[np.ndarray] = [np.empty(0), np.empty(0), np.empty(0, dtype=bool), np.empty(0, dtype=np.int64)]
-    keep += [np.empty(0) for _ in swept]  # x, y, lifts, row, parameters of the running front
+    keep = _empty_front(len(swept))
     start = lifted = 0
-    at = dict(at or {})
-    for name in at:
-        if name not in swept:
-            raise ParameterError(f"{name!r} was not swept in this file; swept: {', '.join(swept)}")
+    at = _checked_levels(at, swept)
     for batch in store.iter_batches(path, columns, batch_rows):
         values = [batch.column(i).to_numpy(zero_copy_only=False) for i in range(len(columns))]
         rows = np.arange(start, start + batch.num_rows, dtype=np.int64)
         start += batch.num_rows
-        if at:  # only the rows at the given levels
-            sel = np.logical_and.reduce([np.asarray(values[first + swept.index(p)]) == v for p, v in at.items()])
-            values, rows = [np.asarray(v)[sel] for v in values], rows[sel]
+        if at:
+            values, rows = _rows_at(values, rows, at, [values[first + swept.index(p)] for p in at])
         bx, by = np.asarray(values[0], dtype=np.float64), np.asarray(values[1], dtype=np.float64)
         lifts = np.asarray(values[2], dtype=bool) if has_lifts else np.zeros(len(bx), dtype=bool)
         if has_lifts:
@@ -513,6 +508,31 @@ def stream_front(
         front=np.ones(len(keep[0]), dtype=bool), lifts_off=keep[2] if has_lifts else None,
     )  # fmt: skip
     return ConflictFront(points, keep[3], start, bins, lifted if has_lifts else None)
+
+
+def _empty_front(n_swept: int) -> list[np.ndarray]:
+    """A running front with no point yet: x, y, lift-off flags, row numbers, then the swept
+    parameters' values."""
+    keep: list[np.ndarray] = [np.empty(0), np.empty(0), np.empty(0, dtype=bool), np.empty(0, dtype=np.int64)]
+    return keep + [np.empty(0) for _ in range(n_swept)]
+
+
+def _checked_levels(at: Mapping[str, float] | None, swept: Sequence[str]) -> dict[str, float]:
+    """``at`` as a dict, each of its parameters one of ``swept`` (else ``ParameterError``)."""
+    at = dict(at or {})
+    for name in at:
+        if name not in swept:
+            raise ParameterError(f"{name!r} was not swept in this file; swept: {', '.join(swept)}")
+    return at
+
+
+def _rows_at(
+    values: list[np.ndarray], rows: np.ndarray, at: Mapping[str, float], columns: Sequence[np.ndarray]
+) -> tuple[list[np.ndarray], np.ndarray]:
+    """A batch's columns and row numbers cut to the rows where each column of ``columns`` (the
+    batch's columns of the parameters of ``at``, in its order) has its level in ``at``."""
+    sel = np.logical_and.reduce([np.asarray(c) == v for c, v in zip(columns, at.values(), strict=True)])
+    return [np.asarray(v)[sel] for v in values], rows[sel]
 
 
 def _merged_front(keep: list[np.ndarray], here: list[np.ndarray]) -> list[np.ndarray]:
