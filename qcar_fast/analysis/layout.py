@@ -190,11 +190,6 @@ def _refuse_histories(path: Path, run: Mapping[str, Any]) -> None:
             f"{path}: time histories (simulate --out), one row per sample, not a grid of combinations; "
             "query and describe read it, the grid commands need a grid file or dataset"
         )
-    if run.get("kind") == "points":  # evaluate --out: any point set, its axes hold each one's [min, max]
-        raise ParameterError(
-            f"{path}: points (evaluate), not a full-factorial grid: query and describe read it, "
-            "sensitivity --method sobol an evaluated saltelli design; the grid commands need a grid file or dataset"
-        )
 
 
 def grid_layout(path: str | Path, metrics: Sequence[str] = ()) -> GridLayout:
@@ -204,6 +199,11 @@ def grid_layout(path: str | Path, metrics: Sequence[str] = ()) -> GridLayout:
     path = Path(path)
     run = store.read_run(path)
     _refuse_histories(path, run)
+    if run.get("kind") == "points":  # evaluate --out: any point set, its axes hold each one's [min, max]
+        raise ParameterError(
+            f"{path}: points (evaluate), not a full-factorial grid: query and describe read it, "
+            "sensitivity --method sobol an evaluated saltelli design; the grid commands need a grid file or dataset"
+        )
     names = store.axis_order(run)
     axes = {name: np.asarray(run["axes"][name], dtype=np.float64) for name in names}
     swept = tuple(n for n in names if len(axes[n]) > 1)
