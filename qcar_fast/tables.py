@@ -238,11 +238,14 @@ def write_table(
     store.check_suffix(path, TABLE_SUFFIXES, "tables")
     fmt = suffix_format(path)
     with store.atomic_path(path, force) as tmp:
-        if fmt is None:  # .parquet
-            whole = table.read_all() if isinstance(table, pa.RecordBatchReader) else table
-            pq.write_table(whole, tmp)
-            return whole.num_rows
         batches = table if isinstance(table, pa.RecordBatchReader) else table.to_batches()
+        if fmt is None:  # .parquet, a batch at a time: a reader's rows are never held whole
+            rows = 0
+            with pq.ParquetWriter(tmp, table.schema) as writer:
+                for batch in batches:
+                    writer.write_batch(batch)
+                    rows += batch.num_rows
+            return rows
         with open(tmp, "w", encoding="utf-8", newline="") as handle:
             known = schema_units(table.schema) if units is None else units
             return emit(batches, table.schema.names, fmt, None, known, plain_header, write=handle.write)
