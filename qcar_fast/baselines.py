@@ -118,6 +118,7 @@ def numpy_rk4(params: Params, solver: SolverConfig) -> Metrics:
     y1_max = np.full_like(h, -np.inf)
     last_out = np.zeros_like(h)
     airborne = np.zeros_like(h)
+    power_sq = np.zeros_like(h)  # (D*s')^2 = (b1*s'^2)^2, the damper's dissipated power squared
     band = SETTLING_BAND * h
     fsm = (ms + mu) * G / mu  # static tire load / mu
     for k in range(1, n_steps + 1):
@@ -132,6 +133,7 @@ def numpy_rk4(params: Params, solver: SolverConfig) -> Metrics:
         acc = -ka * (y1 - y2) - ca * (v1 - v2)
         np.maximum(acc_max, np.abs(acc), out=acc_max)
         acc_sq += acc * acc
+        power_sq += (b1 * (v1 - v2) ** 2) ** 2
         np.maximum(travel_max, np.abs(y1 - y2), out=travel_max)
         np.maximum(defl_max, y2, out=defl_max)
         np.minimum(defl_min, y2, out=defl_min)
@@ -153,6 +155,8 @@ def numpy_rk4(params: Params, solver: SolverConfig) -> Metrics:
         "lifts_off": airborne > 0,
         "airborne_time": airborne * dt,
         "stop_contact_time": np.zeros_like(h),
+        "topout_contact_time": np.zeros_like(h),
+        "damper_power_rms": np.sqrt(power_sq / n_steps),
         "body_overshoot": y1_max / h,
         "settling_time": np.where(last_out >= n_steps, np.nan, (last_out + 1.0) * dt),
     }
@@ -200,7 +204,7 @@ def _numba_naive_kernel(ms, mu, k1, k2, b1, b2, h, dt, n_steps, out):
         )
         fsm = (ms[i] + mu[i]) * G / mu[i]
         y1, v1, y2, v2 = -h[i], 0.0, -h[i], b2[i] * h[i] / mu[i]
-        acc_max = acc_sq = travel_max = defl_sq = last_out = airborne = 0.0
+        acc_max = acc_sq = travel_max = defl_sq = last_out = airborne = power_sq = 0.0
         defl_max = load_max = y1_max = -np.inf
         defl_min = np.inf
         for k in range(1, n_steps + 1):
@@ -208,6 +212,8 @@ def _numba_naive_kernel(ms, mu, k1, k2, b1, b2, h, dt, n_steps, out):
             acc = -ka * (y1 - y2) - ca * (v1 - v2)
             acc_max = max(acc_max, abs(acc))
             acc_sq += acc * acc
+            power = b1[i] * (v1 - v2) * (v1 - v2)  # D*s', the damper's dissipated power
+            power_sq += power * power
             travel_max = max(travel_max, abs(y1 - y2))
             defl_max = max(defl_max, y2)
             defl_min = min(defl_min, y2)
@@ -230,6 +236,8 @@ def _numba_naive_kernel(ms, mu, k1, k2, b1, b2, h, dt, n_steps, out):
         out[8, i] = last_out
         out[9, i] = airborne
         out[10, i] = 0.0  # no bump stop
+        out[kernels.O_TOP, i] = 0.0  # no top-out stop
+        out[kernels.O_DPOW, i] = np.sqrt(power_sq / n_steps)
 
 
 def numba_naive(params: Params, solver: SolverConfig) -> Metrics:

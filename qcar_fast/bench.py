@@ -51,14 +51,18 @@ from qcar_fast.metrics import BASIC  # the metrics every run writes
 from qcar_fast.sweep import set_threads
 
 # metrics compared as relative errors (not the flag, the sample counts or settling, a sample time)
-CONTINUOUS = tuple(m for m in BASIC if m not in ("lifts_off", "settling_time", "airborne_time", "stop_contact_time"))
+TIMES = ("lifts_off", "settling_time", "airborne_time", "stop_contact_time", "topout_contact_time")
+CONTINUOUS = tuple(m for m in BASIC if m not in TIMES)
 ERROR_SAMPLE = 6  # combinations per method checked against the exact reference
 
 # Arithmetic per combination-step (add, sub, mul = 1 flop, FMA = 2), counted from the kernel
 # source; comparisons, abs, max and min are not counted.
-FLOPS_RK4_STEP = 102  # stage 1: 12, stages 2-4: 3 x 20, weighted sum: 24, metric sums and airborne count: 6
+FLOPS_RK4_STEP = 110  # stage 1: 12, stages 2-4: 3 x 20, weighted sum: 24, metric sums and airborne count: 6,
+# the damper power D*s' and its square: 8 as written (D/ms in each of the four stages, 4; LLVM drops
+# the three unused ones and shares the first with the stage's c*s', so 3 are executed)
 FMA_CHAIN = 8  # dependent multiply-adds per load in the peak-FLOP kernel
-FLOPS_MATRIX_STEP = 42  # 4x4 matrix-vector: 28, body acceleration and tire force: 8, metric sums and airborne count: 6
+FLOPS_MATRIX_STEP = 48  # 4x4 matrix-vector: 28, body acceleration and tire force: 8, metric sums and
+# airborne count: 6, the damper power b1*s'^2/ms and its square: 6 as written (s' shared: 5 executed)
 SPREAD_PROCESSES = {True: 3, False: 5}  # fresh processes for the spread check, quick and full mode
 SPREAD_REPEATS = 3  # best of this many runs in each of them
 # CI: engine-rk4 / numba-naive, median over the run's processes, must reach this on a CPU with

@@ -71,6 +71,7 @@ def metrics_from_states(
     acc = (-k1 * (y1 - y2) - b1 * (v1 - v2)) / ms  # x1'' from the equation of motion
     ratio = (k2 * y2 + b2 * v2) / ((ms + mu) * G)  # (Fs - F)/Fs, w' = 0 for t > 0
     samples = {"body_acc": acc, "susp_travel": y1 - y2, "tire_defl": y2, "load_ratio": ratio, "x1": y1 + step_height}
+    samples["damper_power"] = b1 * (v1 - v2) ** 2  # D*s' with D = b1*s'
     return metrics.from_samples(samples, dt, step_height)
 
 

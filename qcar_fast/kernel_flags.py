@@ -30,6 +30,13 @@ class KernelFlags(NamedTuple):
     located : bool
         Switch-located RK4: a step in which a lane crosses a switch of its laws is taken again,
         split at the crossing (float64 only).
+    damper : str
+        The damper law other than b1 and r (``model.DAMPER_AXES``): "passive" (b1 and r, with
+        ``asym``), "curve" (a measured curve), "skyhook" or "groundhook".
+    cubic : bool
+        The bump stop's cubic term stop_k3*d^3.
+    topout : bool
+        The top-out (rebound) stop.
     """
 
     contact: bool = False
@@ -38,6 +45,27 @@ class KernelFlags(NamedTuple):
     road: bool = False
     iso: bool = False
     located: bool = False
+    damper: str = "passive"
+    cubic: bool = False
+    topout: bool = False
+
+    @property
+    def semi(self) -> bool:
+        """A semi-active damper (skyhook or groundhook)."""
+        return self.damper in ("skyhook", "groundhook")
+
+    @property
+    def curve(self) -> bool:
+        """A measured damper curve."""
+        return self.damper == "curve"
+
+    def canonical(self) -> KernelFlags:
+        """The same flags as plain booleans and a known damper name (one cache key per kernel)."""
+        if self.damper not in ("passive", "curve", "skyhook", "groundhook"):
+            raise ValueError(f"unknown damper law {self.damper!r}")
+        bools = [bool(f) for f in self]
+        bools[6] = self.damper
+        return KernelFlags(*bools)
 
 
 PAPER_LAWS = KernelFlags()  # every flag off: the paper's linear laws on the step road, basic metrics

@@ -57,6 +57,18 @@ LAW_FUNCTIONS = (
     "accelerations",
     "step_initial_state",
 )
+# The kernels' per-mass lane forms (``kernels.cpu`` jits them with ``compile_with``).
+LANE_FUNCTIONS = (
+    "curve_lane",
+    "curve_frozen",
+    "curve_segment",
+    "semi_active",
+    "semi_frozen",
+    "lane_slopes",
+    "lane_mode",
+    "lane_switches",
+    "mode_slopes",
+)
 
 
 def static_tire_load(ms, mu, g=G):
@@ -227,9 +239,61 @@ def step_initial_state(mu, b2, jump):
     return 0 * jump, 0 * jump, 0 * jump, b2 * jump / mu
 
 
+def curve_lane(r, cv, zero):
+    """Force of a measured damper curve per unit scale [N] at suspension velocity r [m/s], in the
+    hinge form of ``damper_curve.DamperCurve.hinges`` packed as ``cv`` = (f_0 - m_0*v_0, m_0,
+    v_1, m_1 - m_0, v_2, m_2 - m_1, ...): no search, one select per interior knot."""
+    d = cv[0] + cv[1] * r
+    for i in range((len(cv) - 2) // 2):
+        x = r - cv[2 + 2 * i]
+        d = d + cv[3 + 2 * i] * (x if x > zero else zero)
+    return d
+
+
+def curve_frozen(r, cv, seg):
+    """``curve_lane`` with the segment frozen: the first ``seg`` hinges on, the others off,
+    continued beyond the knots (the right-hand side between two switches)."""
+    d = cv[0] + cv[1] * r
+    for i in range(seg):
+        d = d + cv[3 + 2 * i] * (r - cv[2 + 2 * i])
+    return d
+
+
+def curve_segment(r, cv, zero):
+    """The segment of the measured curve velocity r [m/s] is on: how many interior knots lie below it."""
+    seg = 0
+    for i in range((len(cv) - 2) // 2):
+        seg += 1 if r > cv[2 + 2 * i] else 0
+    return seg
+
+
+def semi_active(v1, v2, r, q):
+    """Karnopp's semi-active damper force [N] as the median of c_min*s', h and c_max*s', h =
+    hv1*x1' + hv2*x2' (skyhook: hv1 = c_sky, hv2 = 0; groundhook: hv1 = 0, hv2 = -c_ground), the
+    clip of the definition's c to [c_min, c_max] times s' (docs/switching.md).  ``q`` as for
+    ``lane_slopes``."""
+    h = q[5] * v1 + q[6] * v2
+    lo = q[3] * r
+    hi = q[4] * r
+    low = lo if lo < hi else hi
+    high = hi if lo < hi else lo
+    d = h if h > low else low
+    return d if d < high else high
+
+
+def semi_frozen(v1, v2, r, q, reb, pa, pb):
+    """``semi_active`` with its branch frozen by the signs of s' (``reb``), h - c_min*s' (``pa``)
+    and h - c_max*s' (``pb``): c_min*s', h or c_max*s', continued beyond the switches."""
+    h = q[5] * v1 + q[6] * v2
+    if reb:  # s' > 0: c_min*s' <= c_max*s'
+        return q[3] * r if not pa else (q[4] * r if pb else h)
+    return q[4] * r if not pb else (q[3] * r if pa else h)  # s' < 0: c_max*s' <= c_min*s'
+
+
 def lane_slopes(
-    z1, v1, z2, v2, wt, wd, ka, ca, kb, cb, tb, tc, rr, gap, ksa, ksb, fsm, zero, contact, asym, stop, road
-):
+    z1, v1, z2, v2, wt, wd, ka, ca, kb, cb, tb, tc, rr, gap, ksa, ksb, fsm, q, cv, zero, contact, asym, stop, road,
+    curve, semi, cubic, topout,
+):  # fmt: skip
     """Accelerations of one lane in the kernel's per-mass form, equations (E1)-(E2) divided by
     ms and mu, in a frame shifted by a constant c (z = x - c, road wt = w - c).
 
@@ -248,11 +312,18 @@ def lane_slopes(
         Bump-stop gap [m], k_stop/ms and k_stop/mu [1/s^2] (used if ``stop``).
     fsm : float
         Static tire load over mu, Fs/mu [m/s^2] (used if ``contact``).
+    q : tuple of float
+        The optional laws' lane values: 1/ms, 1/mu [1/kg], damper_scale [1], c_min, c_max [N*s/m],
+        hv1, hv2 [N*s/m] (``semi_active``), stop_k3 [N/m^3], top-out gap [m] and stiffness [N/m].
+    cv : array of float
+        The measured curve in hinge form (``curve_lane``), used if ``curve``.
     zero : float
         0 of the arithmetic's type (no float literal may promote float32).
-    contact, asym, stop, road : bool
+    contact, asym, stop, road, curve, semi, cubic, topout : bool
         Compile-time constants in a kernel: tire law (L3) instead of (L2), damper (L4) with
-        r != 1, bump stop (L5), a road that is not a step.
+        r != 1, bump stop (L5), a road that is not a step; a measured damper curve or a
+        semi-active damper instead of b1 (whose terms are then 0), the stop's cubic term, the
+        top-out stop.
 
     Returns
     -------
@@ -265,6 +336,10 @@ def lane_slopes(
         Tire deflection x2 - w [m].
     comp : float
         Stop compression -s - gap [m] (> 0: on the stop); zero without a stop.
+    dmp : float
+        Damper force over ms, D/ms [m/s^2] (for the damper's power).
+    ext : float
+        Top-out extension s - top-out gap [m] (> 0: on the top-out stop); zero without one.
     """
     s = z1 - z2  # suspension travel x1 - x2
     r = v1 - v2  # its rate s'
@@ -276,48 +351,82 @@ def lane_slopes(
         unload = tb * z2 + tc * v2
     if contact:
         unload = unload if unload < fsm else fsm  # F = max(0, ...): (L3)
+    rd = r
     if asym:
         r = r * rr if r > zero else r  # rebound r*b1*s', compression b1*s': (L4)
     a1 = -ka * s - ca * r  # (E1) / ms
     a2 = kb * s + cb * r - unload  # (E2) / mu
+    dmp = r * ca
     comp = zero
     if stop:
         comp = -s - gap
         push = comp if comp > zero else zero  # (L5): k_stop*(-s - gap) when -s > gap
         a1 = a1 + ksa * push
         a2 = a2 - ksb * push
-    return a1, a2, unload, defl, comp
+        if cubic:
+            f3 = q[7] * (push * push * push)  # stop_k3*d^3 [N]
+            a1 = a1 + q[0] * f3
+            a2 = a2 - q[1] * f3
+    ext = zero
+    if topout:
+        ext = s - q[8]
+        pull = q[9] * (ext if ext > zero else zero)  # top-out force [N], pulls body and wheel together
+        a1 = a1 - q[0] * pull
+        a2 = a2 + q[1] * pull
+    if curve or semi:
+        d = q[2] * curve_lane(rd, cv, zero) if curve else semi_active(v1, v2, rd, q)
+        a1 = a1 - q[0] * d
+        a2 = a2 + q[1] * d
+        dmp = q[0] * d
+    return a1, a2, unload, defl, comp, dmp, ext
 
 
-def lane_mode(z1, v1, z2, v2, wt, wd, tb, tc, rr, gap, fsm, one, zero, contact, asym, stop, road):
-    """Which side of each switch a lane is on, as one number: 1 airborne + 2 rebound + 4 on the stop.
+def lane_mode(
+    z1, v1, z2, v2, wt, wd, tb, tc, rr, gap, fsm, q, cv, one, zero, contact, asym, stop, road, curve, semi, topout
+):
+    """Which side of each switch a lane is on, as one number: 1 airborne + 2 rebound + 4 on the
+    stop + 8 on the top-out stop + 16 above c_min + 32 above c_max + 64 * the curve's segment.
 
     The sides are those ``lane_slopes`` and the kernels' sample counts use: airborne when the
-    unclipped (Fs - F)/mu >= Fs/mu (F <= 0, (L3)), rebound when s' > 0 (L4), on the stop when
-    -s - gap > 0 (L5).  A law that is off (compile-time flag false) adds nothing, nor does the
-    damper of a lane with r = 1 (no kink there).  Two stages of an RK4 step with different codes
-    mean a switch inside the step.
+    unclipped (Fs - F)/mu >= Fs/mu (F <= 0, (L3)), rebound when s' > 0 (L4, and the semi-active
+    damper), on the stop when -s - gap > 0 (L5), on the top-out stop when s > its gap, the
+    semi-active damper's h - c_min*s' > 0 and h - c_max*s' > 0, the curve's knots below s'.  A law
+    that is off (compile-time flag false) adds nothing, nor does the damper of a lane with r = 1
+    (no kink there).  Two stages of an RK4 step with different codes mean a switch inside the step.
 
     Parameters
     ----------
-    z1, v1, z2, v2, wt, wd, tb, tc, rr, gap, fsm, zero, contact, asym, stop, road
+    z1, v1, z2, v2, wt, wd, tb, tc, rr, gap, fsm, q, cv, zero, contact, asym, stop, road, curve, semi, topout
         As for ``lane_slopes``.
     one : float
         1 of the arithmetic's type.
     """
     code = zero
+    r = v1 - v2
     if contact:
         unload = tb * (z2 - wt) + tc * (v2 - wd) if road else tb * z2 + tc * v2
         code = code + (one if unload >= fsm else zero)
     if asym:
-        code = code + (one + one if (v1 - v2 > zero and rr != one) else zero)
+        code = code + (one + one if (r > zero and rr != one) else zero)
     if stop:
         code = code + (4 * one if -(z1 - z2) - gap > zero else zero)
+    if topout:
+        code = code + (8 * one if (z1 - z2) - q[8] > zero else zero)
+    if semi:
+        h = q[5] * v1 + q[6] * v2
+        code = code + (one + one if r > zero else zero)
+        code = code + (16 * one if h - q[3] * r > zero else zero)
+        code = code + (32 * one if h - q[4] * r > zero else zero)
+    if curve:
+        code = code + 64 * one * curve_segment(r, cv, zero)
     return code
 
 
-def lane_switches(z1, v1, z2, v2, wt, wd, tb, tc, gap, fsm, road):
-    """The three switching functions of a lane, each positive on the side ``lane_mode`` counts.
+N_SWITCHES = 8  # lane_switches: tire, damper, stop, top-out, c_min, c_max, knot below, knot above
+
+
+def lane_switches(z1, v1, z2, v2, wt, wd, tb, tc, gap, fsm, q, cv, seg, road):
+    """The switching functions of a lane, each positive on the side ``lane_mode`` counts.
 
     Returns
     -------
@@ -327,50 +436,82 @@ def lane_switches(z1, v1, z2, v2, wt, wd, tb, tc, gap, fsm, road):
         s' = x1' - x2' [m/s]: > 0 rebound, (L4).
     g_stop : float
         -s - gap [m]: > 0 on the bump stop, (L5).
+    g_topout : float
+        s - top-out gap [m]: > 0 on the top-out stop.
+    g_min, g_max : float
+        h - c_min*s', h - c_max*s' [N]: the semi-active damper's branches.
+    g_below, g_above : float
+        The measured curve in segment ``seg``: v_(seg-1) - s' and s' - v_seg [m/s], each > 0 once
+        s' has left the segment that way (-1 where the segment has no knot on that side).
     """
     unload = tb * (z2 - wt) + tc * (v2 - wd) if road else tb * z2 + tc * v2
-    return unload - fsm, v1 - v2, -(z1 - z2) - gap
+    r = v1 - v2
+    h = q[5] * v1 + q[6] * v2
+    m = (len(cv) - 2) // 2
+    below = cv[2 * seg] - r if seg > 0 else -1.0  # knot seg - 1 is cv[2 + 2*(seg - 1)]
+    above = r - cv[2 + 2 * seg] if seg < m else -1.0
+    return unload - fsm, r, -(z1 - z2) - gap, (z1 - z2) - q[8], h - q[3] * r, h - q[4] * r, below, above
 
 
-def mode_slopes(z1, v1, z2, v2, wt, wd, ka, ca, kb, cb, tb, tc, rr, gap, ksa, ksb, fsm, air, reb, on, road):
+def mode_slopes(
+    z1, v1, z2, v2, wt, wd, ka, ca, kb, cb, tb, tc, rr, gap, ksa, ksb, fsm, q, cv, mode, road, curve, semi, cubic
+):
     """Accelerations (x1'', x2'') [m/s^2] with every switch frozen in a mode, (E1)-(E2) / ms, mu.
 
-    Each law is one of its smooth branches, continued beyond its switch: ``air`` the airborne
-    tire (F = 0) instead of (L2), ``reb`` the rebound branch r*b1*s' instead of b1*s', ``on`` the
-    stop's spring k_stop*(-s - gap) (negative beyond the gap) instead of nothing.  This is the
-    right-hand side a switch-located integrator advances between switches; with each mode set
-    to the side the state is on it equals ``lane_slopes``.  Runtime flags: meant for the few
-    lanes that switch, not for the vectorised lane loop.
+    Each law is one of its smooth branches, continued beyond its switch: the airborne tire
+    (F = 0) instead of (L2), the rebound branch r*b1*s' instead of b1*s', the stop's spring
+    (negative beyond the gap) instead of nothing, the top-out's likewise, the semi-active
+    damper's branch and the measured curve's segment.  This is the right-hand side a
+    switch-located integrator advances between switches; with each mode set to the side the
+    state is on it equals ``lane_slopes``.  Runtime modes: meant for the few lanes that switch,
+    not for the vectorised lane loop.
 
     Parameters
     ----------
-    z1, v1, z2, v2, wt, wd, ka, ca, kb, cb, tb, tc, rr, gap, ksa, ksb, fsm, road
+    z1, v1, z2, v2, wt, wd, ka, ca, kb, cb, tb, tc, rr, gap, ksa, ksb, fsm, q, cv, road, curve, semi, cubic
         As for ``lane_slopes``.
-    air, reb, on : bool
-        The mode of the tire, the damper and the stop.
+    mode : tuple
+        (air, reb, on, top, pa, pb, seg): the tire airborne, the damper in rebound (s' > 0), on
+        the stop, on the top-out stop, the semi-active damper above c_min*s' and above c_max*s',
+        the curve's segment (``lane_mode``'s sides).
     """
+    air, reb, on, top, pa, pb, seg = mode
     s = z1 - z2
     r = v1 - v2
+    rd = r
     unload = tb * (z2 - wt) + tc * (v2 - wd) if road else tb * z2 + tc * v2
     if air:
         unload = fsm  # F = 0: (Fs - F)/mu = Fs/mu
     if reb:
-        r = r * rr
+        r = r * rr  # rr is 1 for every damper but b1 and r
     a1 = -ka * s - ca * r  # (E1) / ms
     a2 = kb * s + cb * r - unload  # (E2) / mu
     if on:
         comp = -s - gap
         a1 = a1 + ksa * comp
         a2 = a2 - ksb * comp
+        if cubic:
+            f3 = q[7] * (comp * comp * comp)
+            a1 = a1 + q[0] * f3
+            a2 = a2 - q[1] * f3
+    if top:
+        pull = q[9] * (s - q[8])
+        a1 = a1 - q[0] * pull
+        a2 = a2 + q[1] * pull
+    if curve or semi:
+        d = q[2] * curve_frozen(rd, cv, seg) if curve else semi_frozen(v1, v2, rd, q, reb, pa, pb)
+        a1 = a1 - q[0] * d
+        a2 = a2 + q[1] * d
     return a1, a2
 
 
-def compile_with(jit: Callable) -> types.SimpleNamespace:
-    """Every function of LAW_FUNCTIONS wrapped by the decorator ``jit``, each calling the others' wrapped forms.
+def compile_with(jit: Callable, names: tuple[str, ...] = LAW_FUNCTIONS) -> types.SimpleNamespace:
+    """Every function of ``names`` (LAW_FUNCTIONS or LANE_FUNCTIONS) wrapped by the decorator
+    ``jit``, each calling the others' wrapped forms.
 
     A jitted function can only call jitted functions, so jitting ``accelerations`` alone would
     fail on its call of ``suspension_force``.  This clones each function with a shared globals
-    dict in which every name of LAW_FUNCTIONS is the wrapped clone; this module stays plain Python.
+    dict in which every name of ``names`` is the wrapped clone; this module stays plain Python.
 
     Parameters
     ----------
@@ -380,12 +521,12 @@ def compile_with(jit: Callable) -> types.SimpleNamespace:
     Returns
     -------
     SimpleNamespace
-        Attributes named as in LAW_FUNCTIONS.
+        Attributes named as in ``names``.
     """
     namespace = dict(globals())
-    for name in LAW_FUNCTIONS:
+    for name in names:
         plain = namespace[name]
         clone = types.FunctionType(plain.__code__, namespace, name, plain.__defaults__, plain.__closure__)
         clone.__doc__ = plain.__doc__
         namespace[name] = jit(clone)
-    return types.SimpleNamespace(**{name: namespace[name] for name in LAW_FUNCTIONS})
+    return types.SimpleNamespace(**{name: namespace[name] for name in names})

@@ -90,14 +90,27 @@ METRICS: dict[str, Metric] = {
     ),
     "airborne_time": Metric(
         "s",
-        "sampled time with F <= 0: off the ground (contact tire), or the glued tire pulling (linear tire)",
+        "time with F <= 0: off the ground (contact tire; rk4-located: between the located switch instants, "
+        "else samples times dt), or the glued tire pulling (linear tire: samples times dt)",
         label="time off the ground",
         derive=_airborne_time,
     ),
     "stop_contact_time": Metric(
         "s",
-        "sampled time with the suspension on its bump stop (-s > stop_gap)",
+        "time with the suspension on its bump stop (-s > stop_gap); rk4-located: between the located "
+        "switch instants, else samples times dt",
         derive=lambda rows, n_steps, dt: rows["stop_samples"] * dt,
+    ),
+    "topout_contact_time": Metric(
+        "s",
+        "time with the suspension on its top-out (rebound) stop (s > topout_gap); rk4-located: between "
+        "the located switch instants, else samples times dt",
+        derive=lambda rows, n_steps, dt: rows["topout_samples"] * dt,
+    ),
+    "damper_power_rms": Metric(
+        "W",
+        "RMS of D*s', the power the damper dissipates (D its force, s' = x1' - x2'), over the samples",
+        label="RMS damper power",
     ),
     "body_overshoot": Metric("1", "max(x1)/h - 1; step road only", True, label="body overshoot"),
     "settling_time": Metric(
@@ -226,6 +239,8 @@ KERNEL_ROWS = (
     "last_outside_step",  # k of the last sample outside the settling band, 0 if none (step road)
     "airborne_samples",  # samples with F <= 0
     "stop_samples",  # samples on the bump stop
+    "topout_samples",  # samples on the top-out stop
+    "damper_power_rms",  # [W]
     "aw_sq_sum",  # sum of a_w^2 [m^2/s^4] (iso2631)
     "aw4_sum",  # sum of a_w^4 [m^4/s^8]
     "aw_peak",  # max |a_w| [m/s^2]
@@ -299,7 +314,9 @@ def from_samples(
     samples : mapping of ndarray, shape (N,)
         At t_k = k*dt, k = 1..N: ``body_acc`` x1'' [m/s^2], ``susp_travel`` s = x1 - x2 [m],
         ``tire_defl`` x2 - w [m], ``load_ratio`` (Fs - F)/Fs [1], optional ``stop_compression``
-        -s - stop_gap [m] (> 0 on the stop; omit without a stop), and, for a step, ``x1`` [m].
+        -s - stop_gap [m] (> 0 on the stop; omit without a stop), optional ``topout_extension``
+        s - topout_gap [m] (likewise), optional ``damper_power`` D*s' [W] (omitted: its RMS is
+        NaN), and, for a step, ``x1`` [m].
     dt : float
         Step [s].
     step_height : float or None
@@ -313,6 +330,9 @@ def from_samples(
     airborne = int(np.count_nonzero(ratio >= 1.0)) * dt
     comp = samples.get("stop_compression")
     on_stop = 0.0 if comp is None else int(np.count_nonzero(np.asarray(comp) > 0.0)) * dt
+    ext = samples.get("topout_extension")
+    on_top = 0.0 if ext is None else int(np.count_nonzero(np.asarray(ext) > 0.0)) * dt
+    power = samples.get("damper_power")
     out: dict[str, float | bool] = {
         "body_acc_peak": float(np.max(np.abs(acc))),
         "body_acc_rms": float(np.sqrt(np.mean(acc**2))),
@@ -324,6 +344,8 @@ def from_samples(
         "lifts_off": airborne > 0.0,
         "airborne_time": float(airborne),
         "stop_contact_time": float(on_stop),
+        "topout_contact_time": float(on_top),
+        "damper_power_rms": np.nan if power is None else float(np.sqrt(np.mean(np.asarray(power) ** 2))),
         "body_overshoot": np.nan,
         "settling_time": np.nan,
     }

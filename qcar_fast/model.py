@@ -77,9 +77,91 @@ PARAMETERS: dict[str, Parameter] = {
     "stop_k": Parameter(
         "N/m", "bump-stop stiffness (0: no stop)", 0.0, 1e9, "nonneg", (0.0,), label="bump-stop stiffness"
     ),
-}
+    # optional laws: their axes are columns only of runs that use them (``law_axes``)
+    "damper_scale": Parameter(
+        "1", "factor on the measured damper curve's force", 0.01, 100.0, "positive", (1.0,), label="damper-curve scale"
+    ),
+    "c_sky": Parameter(
+        "N*s/m", "skyhook gain: the force c_sky*x1' the damper aims at", 0.0, 1e9, "nonneg", (2000.0,),
+        label="skyhook gain c_sky",
+    ),
+    "c_ground": Parameter(
+        "N*s/m", "groundhook gain: the force -c_ground*x2' the damper aims at", 0.0, 1e9, "nonneg", (1400.0,),
+        label="groundhook gain c_ground",
+    ),
+    "c_min": Parameter(
+        "N*s/m", "least damping the semi-active damper can give", 0.0, 1e9, "nonneg", (300.0,),
+        label="semi-active damping c_min",
+    ),
+    "c_max": Parameter(
+        "N*s/m", "greatest damping the semi-active damper can give", 0.0, 1e9, "nonneg", (3000.0,),
+        label="semi-active damping c_max",
+    ),
+    "stop_k3": Parameter(
+        "N/m^3", "cubic bump-stop stiffness: adds stop_k3*d^3, d the stop's compression", 0.0, 1e15, "nonneg",
+        (0.0,), label="bump-stop cubic stiffness",
+    ),
+    "topout_gap": Parameter(
+        "m", "suspension extension at which the top-out (rebound) stop engages", 0.0, 1.0, "nonneg", (0.05,),
+        label="top-out gap",
+    ),
+    "topout_k": Parameter(
+        "N/m", "top-out stop stiffness (0: no top-out stop)", 0.0, 1e9, "nonneg", (0.0,), label="top-out stiffness"
+    ),
+}  # fmt: skip
 VEHICLE_AXES = ("ms", "mu", "k1", "k2", "b1", "b2")  # in grid order
-LAW_AXES = ("rebound_ratio", "stop_gap", "stop_k")
+LAW_AXES = ("rebound_ratio", "stop_gap", "stop_k")  # columns of every grid file
+# The damper laws (laws.py (L4), the measured curve, Karnopp's semi-active laws) and the axes each
+# adds to a run; "curve" is the passive damper given by --damper-file.  b1 and rebound_ratio are
+# the b1-and-r damper's: a run with another damper records b1 = 0 and rebound_ratio = 1.
+DAMPER_AXES: dict[str, tuple[str, ...]] = {
+    "passive": (),
+    "curve": ("damper_scale",),
+    "skyhook": ("c_sky", "c_min", "c_max"),
+    "groundhook": ("c_ground", "c_min", "c_max"),
+}
+DAMPER_LAWS = ("passive", "skyhook", "groundhook")  # --damper; a curve is --damper-file
+CUBIC_AXES = ("stop_k3",)  # the progressive bump stop's
+TOPOUT_AXES = ("topout_gap", "topout_k")  # the top-out stop's
+OPTIONAL_LAW_AXES = ("damper_scale", "c_sky", "c_ground", "c_min", "c_max", *CUBIC_AXES, *TOPOUT_AXES)
+KERNEL_LAW_AXES = (*LAW_AXES, *OPTIONAL_LAW_AXES)  # the law rows every sweep kernel reads, in this order
+# The value of an optional law axis that a run without the law passes to the kernels: the law is off.
+LAW_OFF = {"damper_scale": 1.0, "c_sky": 0.0, "c_ground": 0.0, "c_min": 0.0, "c_max": 0.0, "stop_k3": 0.0,
+           "topout_gap": 0.0, "topout_k": 0.0}  # fmt: skip
+
+
+def law_refusal(name: str, damper: str) -> str | None:
+    """Why axis ``name`` cannot be given with the damper law ``damper`` (``DAMPER_AXES``' keys), or None."""
+    if name in ("b1", "rebound_ratio") and damper != "passive":
+        what = "a measured damper curve" if damper == "curve" else f"the {damper} damper"
+        return f"{name} is the b1-and-r damper's: {what} replaces it (a curve scales with damper_scale)"
+    owners = [law for law, names in DAMPER_AXES.items() if name in names]
+    if owners and damper not in owners:
+        needs = " or ".join("--damper-file CSV" if law == "curve" else f"--damper {law}" for law in owners)
+        return f"{name} is an axis of another damper law: it needs {needs}"
+    return None
+
+
+def check_law_values(damper: str, lo: dict[str, float], hi: dict[str, float]) -> None:
+    """Refuse law values no combination of a box (smallest ``lo``, largest ``hi`` of each axis)
+    may have: a semi-active damper's c_min above its c_max, a cubic stop term without a stop."""
+    if damper in ("skyhook", "groundhook") and hi["c_min"] > lo["c_max"]:
+        raise ParameterError(
+            f"c_min = {hi['c_min']:g} N*s/m exceeds c_max = {lo['c_max']:g} N*s/m in some combination: "
+            "a semi-active damper gives c_min <= c <= c_max"
+        )
+    if hi.get("stop_k3", 0.0) > 0 and hi.get("stop_k", 0.0) == 0:
+        raise ParameterError(
+            "stop_k3 > 0 with stop_k = 0 N/m: the cubic term belongs to a bump stop (--stop-gap, --stop-k)"
+        )
+
+
+def law_axes(damper: str = "passive", cubic: bool = False, topout: bool = False) -> tuple[str, ...]:
+    """The optional law axes of a run, in grid order: its damper's, the cubic stop's, the top-out's."""
+    names = set(DAMPER_AXES[damper]) | set(CUBIC_AXES if cubic else ()) | set(TOPOUT_AXES if topout else ())
+    return tuple(n for n in OPTIONAL_LAW_AXES if n in names)
+
+
 # Road kind -> its axes, each road class's ``axes`` (``road.ROADS``).  A road's axes vary slowest
 # in the grid, so that consecutive rows (a kernel block) share one road profile; the vehicle and
 # law axes follow, the last fastest.
@@ -110,11 +192,12 @@ MAX_STEPS = 100_000_000  # steps per run accepted (1e8: a day of kernel time for
 MIN_DT = 1e-9  # [s] smallest step accepted: far below any mode of a road vehicle (kHz at most)
 
 
-def axis_names(road: str) -> tuple[str, ...]:
-    """Every axis of a grid over road kind ``road``, in grid order (the last varies fastest)."""
+def axis_names(road: str, laws: tuple[str, ...] = ()) -> tuple[str, ...]:
+    """Every axis of a grid over road kind ``road`` with the optional law axes ``laws``
+    (``law_axes``), in grid order (the last varies fastest)."""
     if road not in ROAD_AXES:
         raise ParameterError(f"unknown road {road!r}; roads: {', '.join(ROAD_AXES)}")
-    return (*ROAD_AXES[road], *VEHICLE_AXES, *LAW_AXES)
+    return (*ROAD_AXES[road], *VEHICLE_AXES, *LAW_AXES, *laws)
 
 
 def default_values(road: str, name: str) -> tuple[float, ...]:

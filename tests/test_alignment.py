@@ -124,10 +124,23 @@ def _args(kernel: str, flags: tuple[bool, ...] | None, dtype: type) -> tuple:
     dt = 1e-3
     if kernel == "sweep_kernel":
         t = dtype
-        laws = [np.full(n, 2.0, dtype), np.full(n, 0.03, dtype), np.full(n, 5e4, dtype)]
+        laws = kernels.law_array(n, dtype, rebound_ratio=2.0, stop_gap=0.03, stop_k=5e4)
         road = [np.linspace(0, 0.01, 25).astype(dtype), np.full(25, 0.1, dtype)]
         wk = engine._wk_coefficients(dt).astype(dtype)
-        return (*cols, *laws, *road, wk, t(dt), t(dt / 2), t(dt / 6), 12, t(SETTLING_BAND), t(G), out)
+        return (
+            *cols,
+            laws,
+            *road,
+            np.zeros(2, dtype),
+            wk,
+            t(dt),
+            t(dt / 2),
+            t(dt / 6),
+            12,
+            t(SETTLING_BAND),
+            t(G),
+            out,
+        )
     if kernel == "sweep_linear_road":
         road = [np.linspace(0, 0.01, 25), np.full(25, 0.1)]
         return (*cols, *road, dt, 12, SETTLING_BAND, G, out)
@@ -161,7 +174,21 @@ def test_sweep_kernels_take_their_working_array_from_block_work(
     monkeypatch.setattr(kernels, "block_work", recording)
     fn.py_func(*args)
     assert calls == [(0, 0)] * 2  # one aligned allocation per block, rows a multiple of 64 bytes
-    np.testing.assert_allclose(args[-1], jit_out, rtol={np.float64: 1e-12, np.float32: 1e-5}[dtype])
+    located = flags is not None and len(flags) > 5 and flags[5]
+    if located:
+        # the located kernel's switch instants are roots of an interpolant, and a grazing contact
+        # (a switching function whose extremum is within rounding of zero) is an excursion of
+        # duration ~sqrt(rounding / curvature): the jitted form's fused, reassociated arithmetic
+        # sees one where the Python form may not, 1e-9 s here (2e-6 samples of a 1.8-sample stop
+        # contact).  So the time rows are held to 1e-5 samples (1e-8 s, the issue asks 0.1 sample),
+        # every other row to 1e-7 relative (the samples after a moved instant, measured 1e-8)
+        timing = [kernels.O_AIR, kernels.O_STOP, kernels.O_TOP]
+        np.testing.assert_allclose(args[-1][timing], jit_out[timing], rtol=0, atol=1e-5)
+        rest = [i for i in range(args[-1].shape[0]) if i not in timing]
+        np.testing.assert_allclose(args[-1][rest], jit_out[rest], rtol=1e-7)
+    else:
+        rtol = {np.float64: 1e-12, np.float32: 1e-5}[dtype]
+        np.testing.assert_allclose(args[-1], jit_out, rtol=rtol)
     source = inspect.getsource(fn.py_func)
     assert "np.zeros" not in source  # no second working array beside block_work's
 

@@ -14,6 +14,7 @@ from typer.testing import CliRunner
 from qcar_fast import baselines, bench
 from qcar_fast.cli import app
 from qcar_fast.engine import SolverConfig
+from qcar_fast.kernel_flags import KernelFlags
 
 SHORT = SolverConfig(dt=1e-3, t_end=0.3)
 PEERS = ["scipy-solve_ivp-rk45", "scipy-lsim", "numpy-rk4", "numba-naive"]
@@ -124,17 +125,24 @@ class Counted:
 def test_flop_counts_are_the_kernels_operations(monkeypatch: pytest.MonkeyPatch) -> None:
     # One combination-step of each sweep kernel run in Python on counting numbers: the FLOP
     # bounds rest on these counts, so they must be what the kernel source does.
+    from qcar_fast import laws
     from qcar_fast.kernels import cpu as kernels
 
-    for name in ("record", "lane_slopes"):
-        monkeypatch.setattr(kernels, name, getattr(kernels, name).py_func)
+    for module in (kernels, laws):  # every jitted helper in its Python form, so it counts too
+        for name, value in vars(module).items():
+            if hasattr(value, "py_func") and name not in ("advance_rk4", "advance_linear"):
+                monkeypatch.setattr(module, name, value.py_func)
     rng = np.random.default_rng(1)
     work = np.array([[Counted(rng.random())] for _ in range(kernels.N_WORK_LINEAR)], dtype=object)
     Counted.ops = 0
-    road = [Counted(0.0)] * 6  # the step road's: not read by the default entry point
+    road = (Counted(0.0),) * 6  # the step road's: not read by the default entry point
     dt = (Counted(1e-3), Counted(5e-4), Counted(1e-3 / 6))
-    flags = (False, False, False, False, False)  # the default laws, the step road, no Wk filter
-    kernels.advance_rk4.py_func(work, 0, 5.0, *road, *dt, Counted(1.0), Counted(0.0), flags, kernels.NO_WK, True, True)
+    flags = KernelFlags()  # the default laws, the step road, no Wk filter
+    laws_of = kernels.law_flags_of(flags)
+    cv = np.zeros(2)  # no damper curve
+    kernels.advance_rk4.py_func(
+        work, 0, 5.0, road, *dt, Counted(1.0), Counted(0.0), laws_of, kernels.NO_WK, cv, True, True
+    )
     assert Counted.ops == bench.FLOPS_RK4_STEP
     Counted.ops = 0
     kernels.advance_linear.py_func(work, 0, 5.0)

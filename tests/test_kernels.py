@@ -21,7 +21,7 @@ DT = 1e-3  # the paper's step [s]
 T_END = 5.0  # the paper's horizon [s]
 REL_TOL = 1e-5  # what RK4 at dt = 1 ms must reach on every metric (the engine issue)
 # relative errors; not the flag, the sample counts (airborne, on the stop) or settling, a sample time
-COUNTS = ("airborne_time", "stop_contact_time")
+COUNTS = ("airborne_time", "stop_contact_time", "topout_contact_time")
 CONTINUOUS = [m for m in METRIC_NAMES if m not in ("lifts_off", "settling_time", *COUNTS)]
 
 
@@ -68,7 +68,8 @@ def trajectory_rk4(ms, mu, k1, k2, b1, b2, h, dt, n_steps, out, py=False):
     full = np.empty((n_steps + 1, len(kernels.TRAJECTORY_COLUMNS)))
     kernel = kernels.trajectory_kernel()
     fn = kernel.py_func if py else kernel
-    fn(np.array([ms, mu, k1, k2, b1, b2, h, 1.0, 0.0, 0.0]), np.zeros(1), np.zeros(1), dt, n_steps, G, full)
+    lane = np.array([ms, mu, k1, k2, b1, b2, h, *kernels.law_array(1)[:, 0]])
+    fn(lane, np.zeros(1), np.zeros(1), np.zeros(2), dt, n_steps, G, full)
     out[:, :4] = full[:, :4]
 
 
@@ -124,11 +125,10 @@ def test_jitted_sweep_matches_its_python_form() -> None:
     jit_out = np.empty((N_OUT, kernels.BLOCK))
     py_out = np.empty_like(jit_out)
     rows16 = np.resize(rows, (kernels.BLOCK, 7))
-    laws = [np.ones(kernels.BLOCK), np.zeros(kernels.BLOCK), np.zeros(kernels.BLOCK)]
     args = (
         [np.ascontiguousarray(rows16[:, i]) for i in range(7)]
-        + laws
-        + [np.zeros(1), np.zeros(1), np.zeros(kernels.N_WK)]
+        + [kernels.law_array(kernels.BLOCK)]
+        + [np.zeros(1), np.zeros(1), np.zeros(2), np.zeros(kernels.N_WK)]
     )
     sweep = kernels.sweep_kernel()
     sweep(*args, DT, DT / 2, DT / 6, n_steps, SETTLING_BAND, G, jit_out)

@@ -84,6 +84,8 @@ WORK_ROWS = (
     "load_max", "y1_max", "last_out", "air", "on_stop",
     *(f"wk{i}" for i in range(8)),  # ISO 2631-1 Wk: the states of its four second-order sections
     "aw_sq", "aw_4", "aw_max", "mt_e", "mt_max", "load_sq", "travel_sq",
+    "ims", "imu", "dsc", "cmin", "cmax", "hv1", "hv2", "k3", "tgap", "tk",  # the optional laws (laws.lane_slopes' q)
+    "dpow_sq", "on_top",  # sum of (D*s'/ms)^2, samples on the top-out stop
 )  # fmt: skip
 _ROW = {name: i for i, name in enumerate(WORK_ROWS)}
 Y1, V1, Y2, V2 = _ROW["y1"], _ROW["v1"], _ROW["y2"], _ROW["v2"]
@@ -97,6 +99,9 @@ AIR, ON_STOP = _ROW["air"], _ROW["on_stop"]
 W0 = _ROW["wk0"]  # rows W0 .. W0 + 7 hold the Wk sections' states
 AW_SQ, AW_4, AW_MAX, MT_E, MT_MAX = _ROW["aw_sq"], _ROW["aw_4"], _ROW["aw_max"], _ROW["mt_e"], _ROW["mt_max"]
 LOAD_SQ, TRAVEL_SQ = _ROW["load_sq"], _ROW["travel_sq"]
+IMS, IMU, DSC, CMIN, CMAX = _ROW["ims"], _ROW["imu"], _ROW["dsc"], _ROW["cmin"], _ROW["cmax"]
+HV1, HV2, K3, TGAP, TK = _ROW["hv1"], _ROW["hv2"], _ROW["k3"], _ROW["tgap"], _ROW["tk"]
+DPOW_SQ, ON_TOP = _ROW["dpow_sq"], _ROW["on_top"]
 N_WORK = len(WORK_ROWS)
 N_WK = 22  # the Wk tuple: 4 sections x (b0, b1, b2, a1, a2), then alpha = exp(-dt/tau), 1 - alpha
 P0 = N_WORK  # sweep_linear: rows P0 .. P0 + 15 hold the lane's step matrix, row-major
@@ -121,9 +126,30 @@ _OUT = {name: i for i, name in enumerate(KERNEL_ROWS)}
 O_ACC_PEAK, O_ACC_RMS, O_TRAVEL = _OUT["body_acc_peak"], _OUT["body_acc_rms"], _OUT["susp_travel_peak"]
 O_DEFL_PEAK, O_DEFL_RMS, O_REBOUND = _OUT["tire_defl_peak"], _OUT["tire_defl_rms"], _OUT["tire_rebound_peak"]
 O_LOAD, O_OVERSHOOT, O_LAST_OUT = _OUT["tire_load_ratio_peak"], _OUT["body_overshoot"], _OUT["last_outside_step"]
-O_AIR, O_STOP = _OUT["airborne_samples"], _OUT["stop_samples"]
+O_AIR, O_STOP, O_TOP = _OUT["airborne_samples"], _OUT["stop_samples"], _OUT["topout_samples"]
+O_DPOW = _OUT["damper_power_rms"]
 O_AW_SQ, O_AW_4, O_AW_MAX, O_MT_MAX = _OUT["aw_sq_sum"], _OUT["aw4_sum"], _OUT["aw_peak"], _OUT["mtvv_sq"]
 O_LOAD_SQ, O_TRAVEL_SQ = _OUT["load_ratio_sq_sum"], _OUT["susp_travel_sq_sum"]
+# Rows of the force laws' input array ``law`` (shape (N_LAW, n)): the law axes in the order of
+# ``model.KERNEL_LAW_AXES`` (each a parameter of model.PARAMETERS), positions looked up by name.
+LAW_COLUMNS = model.KERNEL_LAW_AXES
+_LAW = {name: i for i, name in enumerate(LAW_COLUMNS)}
+L_RR, L_STOP_GAP, L_STOP_K, L_SCALE = _LAW["rebound_ratio"], _LAW["stop_gap"], _LAW["stop_k"], _LAW["damper_scale"]
+L_CSKY, L_CGROUND, L_CMIN, L_CMAX = _LAW["c_sky"], _LAW["c_ground"], _LAW["c_min"], _LAW["c_max"]
+L_K3, L_TGAP, L_TK = _LAW["stop_k3"], _LAW["topout_gap"], _LAW["topout_k"]
+N_LAW = len(LAW_COLUMNS)
+
+
+def law_array(n: int, dtype: type = np.float64, **values: float) -> np.ndarray:
+    """A kernel's ``law`` input for n combinations: every law off (the paper's laws: rebound
+    ratio 1, no stops, ``model.LAW_OFF``) except the axes given in ``values``."""
+    off = {name: model.PARAMETERS[name].default[0] for name in model.LAW_AXES} | model.LAW_OFF
+    unknown = set(values) - set(off)
+    if unknown:
+        raise ValueError(f"not a law axis: {sorted(unknown)}")
+    return np.array([np.full(n, values.get(name, off[name])) for name in LAW_COLUMNS], dtype=dtype)
+
+
 O_ISO = (O_AW_SQ, O_AW_4, O_AW_MAX, O_MT_MAX, O_LOAD_SQ, O_TRAVEL_SQ)  # rows written only with the Wk filter
 
 # lane_slopes and record are compiled as functions of their own and marked alwaysinline for LLVM
@@ -134,10 +160,13 @@ O_ISO = (O_AW_SQ, O_AW_4, O_AW_MAX, O_MT_MAX, O_LOAD_SQ, O_TRAVEL_SQ)  # rows wr
 # instead kept the default fast but not the larger ISO 2631-1 variant (0.09x: record was called,
 # not inlined).  Measured in alternating fresh processes: default 1.08-1.09e9, with the Wk filter
 # 5-6e8 combination-steps/s.
-lane_slopes = njit(forceinline=True, **NUMBA_OPTS)(laws.lane_slopes)
-lane_mode = njit(forceinline=True, **NUMBA_OPTS)(laws.lane_mode)
-lane_switches = njit(forceinline=True, **NUMBA_OPTS)(laws.lane_switches)
-mode_slopes = njit(forceinline=True, **NUMBA_OPTS)(laws.mode_slopes)
+_LANE = laws.compile_with(njit(forceinline=True, **NUMBA_OPTS), laws.LANE_FUNCTIONS)
+lane_slopes = _LANE.lane_slopes
+lane_mode = _LANE.lane_mode
+lane_switches = _LANE.lane_switches
+mode_slopes = _LANE.mode_slopes
+curve_segment = _LANE.curve_segment
+N_SWITCHES = laws.N_SWITCHES
 state_matrix_into = njit(inline="always", **NUMBA_OPTS)(model.state_matrix_into)  # the step matrices' A
 NO_WK = (0.0,) * N_WK  # the Wk tuple of a kernel without the weighted metrics
 
@@ -168,8 +197,9 @@ def block_work(n_rows, dtype):
 
 
 @njit(inline="always", **NUMBA_OPTS)
-def init_block(work, o, base, ms, mu, k1, k2, b1, b2, h, rr, gap, kstop, settling_band, g):
-    """Fill a block's working array for the combinations base .. base + BLOCK - 1 (lanes o ..)."""
+def init_block(work, o, base, ms, mu, k1, k2, b1, b2, h, settling_band, g):
+    """Fill a block's working array for the combinations base .. base + BLOCK - 1 (lanes o ..):
+    state, the vehicle's ratios and the metrics' accumulators; the laws' rows are ``init_laws``'."""
     for j in range(BLOCK):
         i = base + j
         jj = o + j
@@ -183,10 +213,6 @@ def init_block(work, o, base, ms, mu, k1, k2, b1, b2, h, rr, gap, kstop, settlin
         work[CB, jj] = b1[i] / mu[i]
         work[TB, jj] = k2[i] / mu[i]
         work[TC, jj] = b2[i] / mu[i]
-        work[RR, jj] = rr[i]
-        work[GAP, jj] = gap[i] if kstop[i] > 0 else NO_STOP_GAP
-        work[KSA, jj] = kstop[i] / ms[i]
-        work[KSB, jj] = kstop[i] / mu[i]
         work[FSM, jj] = (ms[i] + mu[i]) * g / mu[i]
         work[BAND, jj] = settling_band * h[i]
         work[DEFL_MAX, jj] = -np.inf
@@ -195,14 +221,43 @@ def init_block(work, o, base, ms, mu, k1, k2, b1, b2, h, rr, gap, kstop, settlin
         work[Y1_MAX, jj] = -np.inf
 
 
+@njit(inline="always", **NUMBA_OPTS)
+def init_laws(work, o, base, ms, mu, law):
+    """The force laws' rows of a block (lanes o ..) from ``law``, shape (N_LAW, n), rows in
+    ``LAW_COLUMNS`` order (``model.KERNEL_LAW_AXES``): a stop or top-out stop of zero stiffness
+    gets a gap that is never reached."""
+    for j in range(BLOCK):
+        i = base + j
+        jj = o + j
+        kstop = law[L_STOP_K, i]
+        work[RR, jj] = law[L_RR, i]
+        work[GAP, jj] = law[L_STOP_GAP, i] if kstop > 0 else NO_STOP_GAP
+        work[KSA, jj] = kstop / ms[i]
+        work[KSB, jj] = kstop / mu[i]
+        work[IMS, jj] = 1.0 / ms[i]
+        work[IMU, jj] = 1.0 / mu[i]
+        work[DSC, jj] = law[L_SCALE, i]
+        work[CMIN, jj] = law[L_CMIN, i]
+        work[CMAX, jj] = law[L_CMAX, i]
+        work[HV1, jj] = law[L_CSKY, i]
+        work[HV2, jj] = -law[L_CGROUND, i]
+        work[K3, jj] = law[L_K3, i]
+        work[TK, jj] = law[L_TK, i]
+        work[TGAP, jj] = law[L_TGAP, i] if law[L_TK, i] > 0 else NO_STOP_GAP
+
+
 @njit(forceinline=True, **NUMBA_OPTS)
-def record(work, jj, k, z1, s, defl, acc, unload, comp, one, zero, step, stop, iso, wq):
+def record(work, jj, k, z1, s, defl, acc, unload, comp, one, zero, step, stop, iso, wq, dpow, ext, topout):
     """Update lane jj's metrics with sample k: body z1 [m] (shifted frame), suspension travel s
     and tire deflection defl [m], body acceleration acc [m/s^2], tire unloading per wheel mass
-    unload [m/s^2], stop compression comp [m].  ``step``, ``stop``, ``iso``: compile-time
+    unload [m/s^2], stop compression comp [m], damper power over ms dpow = D*s'/ms [W/kg],
+    top-out extension ext [m].  ``step``, ``stop``, ``iso``, ``topout``: compile-time
     constants; with ``iso`` the body acceleration also runs through the ISO 2631-1 Wk filter
     (``wq``: its second-order sections, ``iso2631.wk_sos``, transposed direct form II, from
     rest at the first sample) and the weighted metrics accumulate."""
+    work[DPOW_SQ, jj] += dpow * dpow
+    if topout:
+        work[ON_TOP, jj] += one if ext > zero else zero
     work[ACC_MAX, jj] = max(work[ACC_MAX, jj], abs(acc))
     work[ACC_SQ, jj] += acc * acc
     work[TRAVEL_MAX, jj] = max(work[TRAVEL_MAX, jj], abs(s))  # |x1 - x2|
@@ -253,6 +308,8 @@ def finish_block(work, o, base, ms, mu, h, n_steps, g, out, step, contact, iso):
         out[O_LAST_OUT, i] = work[LAST_OUT, jj]
         out[O_AIR, i] = work[AIR, jj]
         out[O_STOP, i] = work[ON_STOP, jj]
+        out[O_TOP, i] = work[ON_TOP, jj]
+        out[O_DPOW, i] = np.sqrt(work[DPOW_SQ, jj] / n_steps) * ms[i]
         if iso:
             scale = mu[i] / ((ms[i] + mu[i]) * g)  # (Fs - F)/mu -> (Fs - F)/Fs
             out[O_AW_SQ, i] = work[AW_SQ, jj]
@@ -266,29 +323,40 @@ def finish_block(work, o, base, ms, mu, h, n_steps, g, out, step, contact, iso):
                 out[r, i] = 0.0
 
 
+@njit(forceinline=True, **NUMBA_OPTS)
+def lane_params(work, jj):
+    """Lane jj's law values as ``laws.lane_slopes`` takes them: (ka, ca, kb, cb, tb, tc, rr, gap,
+    ksa, ksb, fsm) and the optional laws' q = (1/ms, 1/mu, damper_scale, c_min, c_max, hv1, hv2,
+    stop_k3, top-out gap, top-out k)."""
+    p = (work[KA, jj], work[CA, jj], work[KB, jj], work[CB, jj], work[TB, jj], work[TC, jj], work[RR, jj],
+         work[GAP, jj], work[KSA, jj], work[KSB, jj], work[FSM, jj])  # fmt: skip
+    q = (work[IMS, jj], work[IMU, jj], work[DSC, jj], work[CMIN, jj], work[CMAX, jj], work[HV1, jj],
+         work[HV2, jj], work[K3, jj], work[TGAP, jj], work[TK, jj])  # fmt: skip
+    return p, q
+
+
+@njit(forceinline=True, **NUMBA_OPTS)
+def slopes(z1, v1, z2, v2, w, d, p, q, cv, zero, flags):
+    """``laws.lane_slopes`` for the lane values p, q (``lane_params``) and the kernel's law
+    flags (contact, asym, stop, road, iso, curve, semi, cubic, topout)."""
+    contact, asym, stop, road, _, curve, semi, cubic, topout = flags
+    ka, ca, kb, cb, tb, tc, rr, gap, ksa, ksb, fsm = p
+    return lane_slopes(z1, v1, z2, v2, w, d, ka, ca, kb, cb, tb, tc, rr, gap, ksa, ksb, fsm, q, cv, zero, contact,
+                       asym, stop, road, curve, semi, cubic, topout)  # fmt: skip
+
+
+@njit(forceinline=True, **NUMBA_OPTS)
+def mode_code(z1, v1, z2, v2, w, d, p, q, cv, one, zero, flags):
+    """``laws.lane_mode`` for the lane values and flags of ``slopes``."""
+    contact, asym, stop, road, _, curve, semi, _, topout = flags
+    tb, tc, rr, gap, fsm = p[4], p[5], p[6], p[7], p[10]
+    return lane_mode(z1, v1, z2, v2, w, d, tb, tc, rr, gap, fsm, q, cv, one, zero, contact, asym, stop, road, curve,
+                     semi, topout)  # fmt: skip
+
+
 @njit(inline="always", **NUMBA_OPTS)
 def advance_rk4(
-    work,
-    jj,
-    k,
-    w1,
-    d1,
-    w2,
-    d2,
-    w4,
-    d4,
-    dt,
-    hdt,
-    sdt,
-    one,
-    zero,
-    flags,
-    wq,
-    with_record,
-    with_step,
-    with_located=False,
-    src=0,
-    dst=0,
+    work, jj, k, rt, dt, hdt, sdt, one, zero, flags, wq, cv, with_record, with_step, with_located=False, src=0, dst=0
 ):
     """Lane jj: record sample k (when with_record) from the first RK4 stage, then take the step
     (when with_step).  The state is read from rows src + (Y1, V1, Y2, V2) and written to rows
@@ -302,36 +370,29 @@ def advance_rk4(
         The block's working array (rows named at the top of this module), updated in place.
     k : float
         Sample number of the state the step starts from, t_k = k*dt.
-    w1, d1, w2, d2, w4, d4 : float
-        Road height [m] and rate [m/s] (shifted frame) at t_k, t_k + dt/2 and t_k + dt.
+    rt : tuple of float
+        (w1, d1, w2, d2, w4, d4): road height [m] and rate [m/s] (shifted frame) at t_k,
+        t_k + dt/2 and t_k + dt.
     flags : tuple of bool
-        The laws' flags (contact, asym, stop, road, iso) of ``KernelFlags``: compile-time
-        constants, like with_record and with_step.
+        The laws' flags (contact, asym, stop, road, iso, curve, semi, cubic, topout) of
+        ``KernelFlags``: compile-time constants, like with_record and with_step.
     wq : tuple of float
         The Wk filter's coefficients (``N_WK`` of them), used when iso.
+    cv : ndarray
+        The measured damper curve in hinge form (``laws.curve_lane``), used when curve.
     """
-    contact, asym, stop, road, iso = flags
+    stop, road, iso, topout = flags[2], flags[3], flags[4], flags[8]
+    w1, d1, w2, d2, w4, d4 = rt
     z1 = work[Y1 + src, jj]
     v1 = work[V1 + src, jj]
     z2 = work[Y2 + src, jj]
     v2 = work[V2 + src, jj]
-    ka = work[KA, jj]
-    ca = work[CA, jj]
-    kb = work[KB, jj]
-    cb = work[CB, jj]
-    tb = work[TB, jj]
-    tc = work[TC, jj]
-    rr = work[RR, jj]
-    gap = work[GAP, jj]
-    ksa = work[KSA, jj]
-    ksb = work[KSB, jj]
-    fsm = work[FSM, jj]
+    p, q = lane_params(work, jj)
     # 1. slope at the start of the step: the accelerations at sample k
-    a1_1, a2_1, unload, defl, comp = lane_slopes(
-        z1, v1, z2, v2, w1, d1, ka, ca, kb, cb, tb, tc, rr, gap, ksa, ksb, fsm, zero, contact, asym, stop, road
-    )
+    a1_1, a2_1, unload, defl, comp, dmp, ext = slopes(z1, v1, z2, v2, w1, d1, p, q, cv, zero, flags)
     if with_record:
-        record(work, jj, k, z1, z1 - z2, defl, a1_1, unload, comp, one, zero, not road, stop, iso, wq)
+        record(work, jj, k, z1, z1 - z2, defl, a1_1, unload, comp, one, zero, not road, stop, iso, wq,
+               dmp * (v1 - v2), ext, topout)  # fmt: skip
     if not with_step:
         return
     # 2. slope at the midpoint, from stage 1
@@ -339,25 +400,19 @@ def advance_rk4(
     v1_2 = v1 + hdt * a1_1
     z2_2 = z2 + hdt * v2
     v2_2 = v2 + hdt * a2_1
-    a1_2, a2_2, _, _, _ = lane_slopes(
-        z1_2, v1_2, z2_2, v2_2, w2, d2, ka, ca, kb, cb, tb, tc, rr, gap, ksa, ksb, fsm, zero, contact, asym, stop, road
-    )
+    a1_2, a2_2, _, _, _, _, _ = slopes(z1_2, v1_2, z2_2, v2_2, w2, d2, p, q, cv, zero, flags)
     # 3. slope at the midpoint, from stage 2
     z1_3 = z1 + hdt * v1_2
     v1_3 = v1 + hdt * a1_2
     z2_3 = z2 + hdt * v2_2
     v2_3 = v2 + hdt * a2_2
-    a1_3, a2_3, _, _, _ = lane_slopes(
-        z1_3, v1_3, z2_3, v2_3, w2, d2, ka, ca, kb, cb, tb, tc, rr, gap, ksa, ksb, fsm, zero, contact, asym, stop, road
-    )
+    a1_3, a2_3, _, _, _, _, _ = slopes(z1_3, v1_3, z2_3, v2_3, w2, d2, p, q, cv, zero, flags)
     # 4. slope at the end, from stage 3
     z1_4 = z1 + dt * v1_3
     v1_4 = v1 + dt * a1_3
     z2_4 = z2 + dt * v2_3
     v2_4 = v2 + dt * a2_3
-    a1_4, a2_4, _, _, _ = lane_slopes(
-        z1_4, v1_4, z2_4, v2_4, w4, d4, ka, ca, kb, cb, tb, tc, rr, gap, ksa, ksb, fsm, zero, contact, asym, stop, road
-    )
+    a1_4, a2_4, _, _, _, _, _ = slopes(z1_4, v1_4, z2_4, v2_4, w4, d4, p, q, cv, zero, flags)
     # weighted sum of the slopes, weights (1, 2, 2, 1)/6
     m_z1 = v1_2 + v1_3
     m_v1 = a1_2 + a1_3
@@ -372,11 +427,11 @@ def advance_rk4(
     work[Y2 + dst, jj] = n_z2
     work[V2 + dst, jj] = n_v2
     if with_located:  # which side of each switch: stages 1-4 and the end (branch-free, vectorised)
-        c1 = lane_mode(z1, v1, z2, v2, w1, d1, tb, tc, rr, gap, fsm, one, zero, contact, asym, stop, road)
-        c2 = lane_mode(z1_2, v1_2, z2_2, v2_2, w2, d2, tb, tc, rr, gap, fsm, one, zero, contact, asym, stop, road)
-        c3 = lane_mode(z1_3, v1_3, z2_3, v2_3, w2, d2, tb, tc, rr, gap, fsm, one, zero, contact, asym, stop, road)
-        c4 = lane_mode(z1_4, v1_4, z2_4, v2_4, w4, d4, tb, tc, rr, gap, fsm, one, zero, contact, asym, stop, road)
-        c5 = lane_mode(n_z1, n_v1, n_z2, n_v2, w4, d4, tb, tc, rr, gap, fsm, one, zero, contact, asym, stop, road)
+        c1 = mode_code(z1, v1, z2, v2, w1, d1, p, q, cv, one, zero, flags)
+        c2 = mode_code(z1_2, v1_2, z2_2, v2_2, w2, d2, p, q, cv, one, zero, flags)
+        c3 = mode_code(z1_3, v1_3, z2_3, v2_3, w2, d2, p, q, cv, one, zero, flags)
+        c4 = mode_code(z1_4, v1_4, z2_4, v2_4, w4, d4, p, q, cv, one, zero, flags)
+        c5 = mode_code(n_z1, n_v1, n_z2, n_v2, w4, d4, p, q, cv, one, zero, flags)
         work[SWITCHED, jj] = abs(c2 - c1) + abs(c3 - c1) + abs(c4 - c1) + abs(c5 - c1)
 
 
@@ -414,10 +469,20 @@ def road_inside(u, rt, dt):
 
 
 @njit(forceinline=True, **NUMBA_OPTS)
-def frozen_rk4(z1, v1, z2, v2, ta, h, p, rt, dt, air, reb, on, road):
-    """One RK4 step of length h [s] from t_k + ta with every switch frozen (``laws.mode_slopes``);
-    returns the new state and the slopes (x1'', x2'') at the start."""
+def frozen_slopes(z1, v1, z2, v2, w, d, p, q, cv, mode, flags):
+    """``laws.mode_slopes``: the accelerations with every switch frozen in ``mode``
+    (air, reb, on, top, pa, pb, seg), for the lane values p, q and the law flags of ``slopes``."""
+    road, curve, semi, cubic = flags[3], flags[5], flags[6], flags[7]
     ka, ca, kb, cb, tb, tc, rr, gap, ksa, ksb, fsm = p
+    return mode_slopes(z1, v1, z2, v2, w, d, ka, ca, kb, cb, tb, tc, rr, gap, ksa, ksb, fsm, q, cv, mode, road,
+                       curve, semi, cubic)  # fmt: skip
+
+
+@njit(forceinline=True, **NUMBA_OPTS)
+def frozen_rk4(z1, v1, z2, v2, ta, h, p, q, cv, rt, dt, mode, flags):
+    """One RK4 step of length h [s] from t_k + ta with every switch frozen in ``mode``
+    (``frozen_slopes``); returns the new state and the slopes (x1'', x2'') at the start."""
+    road = flags[3]
     wa = da = wm = dm = we = de = 0.0
     if road:
         wa, da = road_inside(ta / dt, rt, dt)
@@ -425,22 +490,16 @@ def frozen_rk4(z1, v1, z2, v2, ta, h, p, rt, dt, air, reb, on, road):
         we, de = road_inside((ta + h) / dt, rt, dt)
     hh = 0.5 * h
     # 1. slope at the start
-    a1_1, a2_1 = mode_slopes(z1, v1, z2, v2, wa, da, ka, ca, kb, cb, tb, tc, rr, gap, ksa, ksb, fsm, air, reb, on, road)
+    a1_1, a2_1 = frozen_slopes(z1, v1, z2, v2, wa, da, p, q, cv, mode, flags)
     # 2. midpoint, from stage 1
     z1_2, v1_2, z2_2, v2_2 = z1 + hh * v1, v1 + hh * a1_1, z2 + hh * v2, v2 + hh * a2_1
-    a1_2, a2_2 = mode_slopes(
-        z1_2, v1_2, z2_2, v2_2, wm, dm, ka, ca, kb, cb, tb, tc, rr, gap, ksa, ksb, fsm, air, reb, on, road
-    )
+    a1_2, a2_2 = frozen_slopes(z1_2, v1_2, z2_2, v2_2, wm, dm, p, q, cv, mode, flags)
     # 3. midpoint, from stage 2
     z1_3, v1_3, z2_3, v2_3 = z1 + hh * v1_2, v1 + hh * a1_2, z2 + hh * v2_2, v2 + hh * a2_2
-    a1_3, a2_3 = mode_slopes(
-        z1_3, v1_3, z2_3, v2_3, wm, dm, ka, ca, kb, cb, tb, tc, rr, gap, ksa, ksb, fsm, air, reb, on, road
-    )
+    a1_3, a2_3 = frozen_slopes(z1_3, v1_3, z2_3, v2_3, wm, dm, p, q, cv, mode, flags)
     # 4. end, from stage 3
     z1_4, v1_4, z2_4, v2_4 = z1 + h * v1_3, v1 + h * a1_3, z2 + h * v2_3, v2 + h * a2_3
-    a1_4, a2_4 = mode_slopes(
-        z1_4, v1_4, z2_4, v2_4, we, de, ka, ca, kb, cb, tb, tc, rr, gap, ksa, ksb, fsm, air, reb, on, road
-    )
+    a1_4, a2_4 = frozen_slopes(z1_4, v1_4, z2_4, v2_4, we, de, p, q, cv, mode, flags)
     sh = h / 6.0
     return (
         z1 + sh * (v1 + 2.0 * (v1_2 + v1_3) + v1_4),
@@ -453,10 +512,16 @@ def frozen_rk4(z1, v1, z2, v2, ta, h, p, rt, dt, air, reb, on, road):
 
 
 @njit(forceinline=True, **NUMBA_OPTS)
-def switch_on_hermite(th, which, sign, y0, f0, y1, f1, h, ta, p, rt, dt, road):
-    """sign * the switching function ``which`` (0 tire, 1 damper, 2 stop) at the fraction th of
-    a sub-step [ta, ta + h], on the cubic Hermite interpolant of its end states y0, y1 and their
-    slopes f0, f1 (each (z1, v1, z2, v2) and (v1, a1, v2, a2))."""
+def switches(z1, v1, z2, v2, w, d, p, q, cv, seg, road):
+    """``laws.lane_switches`` for the lane values p, q: the N_SWITCHES switching functions."""
+    return lane_switches(z1, v1, z2, v2, w, d, p[4], p[5], p[7], p[10], q, cv, seg, road)
+
+
+@njit(forceinline=True, **NUMBA_OPTS)
+def switch_on_hermite(th, which, sign, y0, f0, y1, f1, h, ta, p, q, cv, seg, rt, dt, road):
+    """sign * the switching function ``which`` (``laws.lane_switches``' order) at the fraction th
+    of a sub-step [ta, ta + h], on the cubic Hermite interpolant of its end states y0, y1 and
+    their slopes f0, f1 (each (z1, v1, z2, v2) and (v1, a1, v2, a2))."""
     t2 = th * th
     t3 = t2 * th
     h00 = 2.0 * t3 - 3.0 * t2 + 1.0
@@ -470,32 +535,31 @@ def switch_on_hermite(th, which, sign, y0, f0, y1, f1, h, ta, p, rt, dt, road):
     w = wd = 0.0
     if road:
         w, wd = road_inside((ta + th * h) / dt, rt, dt)
-    g = lane_switches(z1, v1, z2, v2, w, wd, p[4], p[5], p[7], p[10], road)
-    return sign * g[which]
+    return sign * switches(z1, v1, z2, v2, w, wd, p, q, cv, seg, road)[which]
 
 
 @njit(forceinline=True, **NUMBA_OPTS)
-def locate_crossing(which, sign, y0, f0, y1, f1, h, ta, p, rt, dt, road):
+def locate_crossing(which, sign, y0, f0, y1, f1, h, ta, p, q, cv, seg, rt, dt, road):
     """The first fraction th of the sub-step where sign * switching function ``which`` turns
     positive (it is <= 0 at th = 0 by the mode, > 0 at th = 1 or at the midpoint): regula falsi
     with the Illinois modification on the Hermite interpolant (``switch_on_hermite``)."""
-    fa = switch_on_hermite(0.0, which, sign, y0, f0, y1, f1, h, ta, p, rt, dt, road)
+    fa = switch_on_hermite(0.0, which, sign, y0, f0, y1, f1, h, ta, p, q, cv, seg, rt, dt, road)
     if fa >= 0.0:
         return 0.0  # already across (a state on the switching surface): switch at once
     a = 0.0
     b = 1.0
-    fb = switch_on_hermite(0.5, which, sign, y0, f0, y1, f1, h, ta, p, rt, dt, road)
+    fb = switch_on_hermite(0.5, which, sign, y0, f0, y1, f1, h, ta, p, q, cv, seg, rt, dt, road)
     if fb > 0.0:  # across at the midpoint: the first crossing is before it
         b = 0.5
     else:
         a = 0.5
         fa = fb
-        fb = switch_on_hermite(1.0, which, sign, y0, f0, y1, f1, h, ta, p, rt, dt, road)
+        fb = switch_on_hermite(1.0, which, sign, y0, f0, y1, f1, h, ta, p, q, cv, seg, rt, dt, road)
     kept = 0
     for _ in range(ROOT_ITERATIONS):
         c = (a * fb - b * fa) / (fb - fa)
         c = min(max(c, a), b)
-        fc = switch_on_hermite(c, which, sign, y0, f0, y1, f1, h, ta, p, rt, dt, road)
+        fc = switch_on_hermite(c, which, sign, y0, f0, y1, f1, h, ta, p, q, cv, seg, rt, dt, road)
         if fc > 0.0:
             b = c
             fb = fc
@@ -514,7 +578,79 @@ def locate_crossing(which, sign, y0, f0, y1, f1, h, ta, p, rt, dt, road):
 
 
 @njit(forceinline=True, **NUMBA_OPTS)
-def locate_step(work, jj, rt, dt, flags, src, dst):
+def first_switch(y0, f0, y1, f1, h, ta, p, q, cv, mode, rt, dt, flags):
+    """The earliest switch inside a sub-step [ta, ta + h] advanced in ``mode`` from y0 (slopes
+    f0) to y1 (slopes f1): (fraction of the sub-step, which switch), or (2, -1) if none.  A
+    switch is checked at the sub-step's end and midpoint (a brief excursion across it inside the
+    sub-step) and then located (``locate_crossing``)."""
+    contact, asym, stop, road, _, curve, semi, _, topout = flags
+    air, reb, on, top, pa, pb, seg = mode
+    we = de = 0.0
+    if road:
+        we, de = road_inside((ta + h) / dt, rt, dt)
+    damper = (asym and p[6] != 1.0) or semi
+    active = (contact, damper, stop, topout, semi, semi, curve, curve)
+    sides = (air, reb, on, top, pa, pb, False, False)  # the knots' functions are <= 0 inside the segment
+    ends = switches(y1[0], y1[1], y1[2], y1[3], we, de, p, q, cv, seg, road)
+    best = 2.0
+    which = -1
+    for sw in range(N_SWITCHES):
+        if not active[sw]:
+            continue
+        sign = -1.0 if sides[sw] else 1.0
+        end = sign * ends[sw]
+        mid = switch_on_hermite(0.5, sw, sign, y0, f0, y1, f1, h, ta, p, q, cv, seg, rt, dt, road)
+        crossed = end >= 0.0 if (sw == 0 and not sides[sw]) else end > 0.0  # airborne at F <= 0
+        if crossed or mid > 0.0:
+            th = locate_crossing(sw, sign, y0, f0, y1, f1, h, ta, p, q, cv, seg, rt, dt, road)
+            if th < best:
+                best = th
+                which = sw
+    return best, which
+
+
+@njit(forceinline=True, **NUMBA_OPTS)
+def flipped(mode, which):
+    """The mode after switch ``which`` (``laws.lane_switches``' order) is crossed."""
+    air, reb, on, top, pa, pb, seg = mode
+    if which == 0:
+        air = not air
+    elif which == 1:
+        reb = not reb
+    elif which == 2:
+        on = not on
+    elif which == 3:
+        top = not top
+    elif which == 4:
+        pa = not pa
+    elif which == 5:
+        pb = not pb
+    elif which == 6:
+        seg -= 1
+    else:
+        seg += 1
+    return (air, reb, on, top, pa, pb, seg)
+
+
+@njit(forceinline=True, **NUMBA_OPTS)
+def start_mode(z1, v1, z2, v2, w, d, p, q, cv, flags):
+    """The mode (air, reb, on, top, pa, pb, seg) of a state: the sides ``laws.lane_mode`` counts."""
+    contact, asym, stop, road, _, curve, semi, _, topout = flags
+    seg = curve_segment(v1 - v2, cv, 0.0) if curve else 0
+    g = switches(z1, v1, z2, v2, w, d, p, q, cv, seg, road)
+    return (
+        contact and g[0] >= 0.0,
+        ((asym and p[6] != 1.0) or semi) and g[1] > 0.0,
+        stop and g[2] > 0.0,
+        topout and g[3] > 0.0,
+        semi and g[4] > 0.0,
+        semi and g[5] > 0.0,
+        seg,
+    )
+
+
+@njit(forceinline=True, **NUMBA_OPTS)
+def locate_step(work, jj, rt, dt, flags, cv, src, dst):
     """Lane jj: take the step from the state in rows src + (Y1 ..) again, split at every switch,
     writing the state it ends in to rows dst + (Y1 ..).
 
@@ -522,99 +658,75 @@ def locate_step(work, jj, rt, dt, flags, src, dst):
     its mode), so RK4 keeps its order there.  A sub-step runs to the step's end in the current
     mode; if a switching function (``laws.lane_switches``) is then on the other side of its
     mode, or at the sub-step's midpoint, its crossing is located on the sub-step's cubic Hermite
-    interpolant (``locate_crossing``), the sub-step is taken again up to the earliest crossing,
+    interpolant (``first_switch``), the sub-step is taken again up to the earliest crossing,
     that switch flips and the next sub-step starts there; at most MAX_SPLITS sub-steps.  The
-    time spent airborne and on the stop inside the step replaces the end sample's count (rows AIR
-    and ON_STOP), so those metrics integrate the switch instants instead of counting samples.
+    time spent airborne, on the stop and on the top-out stop inside the step replaces the end
+    sample's count (rows AIR, ON_STOP, ON_TOP), so those metrics integrate the switch instants
+    instead of counting samples.
 
     Parameters
     ----------
     rt : tuple of float
         The step's road stage table (w1, d1, w2, d2, w4, d4), zeros for the step road.
     flags : tuple of bool
-        (contact, asym, stop, road, iso), compile-time constants.
+        The law flags of ``advance_rk4``, compile-time constants.
     """
-    contact, asym, stop, road, _ = flags
-    p = (work[KA, jj], work[CA, jj], work[KB, jj], work[CB, jj], work[TB, jj], work[TC, jj], work[RR, jj],
-         work[GAP, jj], work[KSA, jj], work[KSB, jj], work[FSM, jj])  # fmt: skip
-    tb, tc, rr, gap, fsm = p[4], p[5], p[6], p[7], p[10]
+    contact, stop, road, topout = flags[0], flags[2], flags[3], flags[8]
+    p, q = lane_params(work, jj)
     z1 = work[Y1 + src, jj]
     v1 = work[V1 + src, jj]
     z2 = work[Y2 + src, jj]
     v2 = work[V2 + src, jj]
-    g = lane_switches(z1, v1, z2, v2, rt[0], rt[1], tb, tc, gap, fsm, road)
-    air = contact and g[0] >= 0.0  # the sides lane_mode counts
-    reb = asym and rr != 1.0 and g[1] > 0.0
-    on = stop and g[2] > 0.0
+    mode = start_mode(z1, v1, z2, v2, rt[0], rt[1], p, q, cv, flags)
     ta = 0.0
     t_air = 0.0
     t_stop = 0.0
+    t_top = 0.0
     for split in range(MAX_SPLITS):
         h = dt - ta
-        e1, e2, e3, e4, a1, a2 = frozen_rk4(z1, v1, z2, v2, ta, h, p, rt, dt, air, reb, on, road)
-        if split == MAX_SPLITS - 1 or h <= 0.0:
-            z1, v1, z2, v2 = e1, e2, e3, e4
-            t_air += h if air else 0.0
-            t_stop += h if on else 0.0
-            break
-        we = de = 0.0
-        if road:
-            we, de = road_inside(1.0, rt, dt)
-        b1e, b2e = mode_slopes(
-            e1, e2, e3, e4, we, de, p[0], p[1], p[2], p[3], tb, tc, rr, gap, p[8], p[9], fsm, air, reb, on, road
-        )
-        y0 = (z1, v1, z2, v2)
-        f0 = (v1, a1, v2, a2)
-        y1 = (e1, e2, e3, e4)
-        f1 = (e2, b1e, e4, b2e)
+        e1, e2, e3, e4, a1, a2 = frozen_rk4(z1, v1, z2, v2, ta, h, p, q, cv, rt, dt, mode, flags)
         best = 2.0
         which = -1
-        for sw in range(3):  # sw is a constant after unrolling: tire, damper, stop
-            active = (contact, asym and rr != 1.0, stop)[sw]
-            mode = (air, reb, on)[sw]
-            if not active:
-                continue
-            sign = -1.0 if mode else 1.0
-            ends = (
-                sign * lane_switches(e1, e2, e3, e4, we, de, tb, tc, gap, fsm, road)[sw],
-                switch_on_hermite(0.5, sw, sign, y0, f0, y1, f1, h, ta, p, rt, dt, road),
-            )
-            crossed = ends[0] >= 0.0 if (sw == 0 and not mode) else ends[0] > 0.0  # airborne at F <= 0
-            if crossed or ends[1] > 0.0:
-                th = locate_crossing(sw, sign, y0, f0, y1, f1, h, ta, p, rt, dt, road)
-                if th < best:
-                    best = th
-                    which = sw
-        if which < 0:  # no switch in the rest of the step
+        if split < MAX_SPLITS - 1 and h > 0.0:
+            we = de = 0.0
+            if road:
+                we, de = road_inside(1.0, rt, dt)
+            b1e, b2e = frozen_slopes(e1, e2, e3, e4, we, de, p, q, cv, mode, flags)
+            best, which = first_switch(
+                (z1, v1, z2, v2), (v1, a1, v2, a2), (e1, e2, e3, e4), (e2, b1e, e4, b2e), h, ta, p, q, cv, mode, rt,
+                dt, flags,
+            )  # fmt: skip
+        if which < 0:  # no switch in the rest of the step (or the last sub-step)
             z1, v1, z2, v2 = e1, e2, e3, e4
-            t_air += h if air else 0.0
-            t_stop += h if on else 0.0
+            t_air += h if mode[0] else 0.0
+            t_stop += h if mode[2] else 0.0
+            t_top += h if mode[3] else 0.0
             break
         hs = best * h
         if hs > 0.0:  # up to the switch, in the old mode
-            z1, v1, z2, v2, _, _ = frozen_rk4(z1, v1, z2, v2, ta, hs, p, rt, dt, air, reb, on, road)
-            t_air += hs if air else 0.0
-            t_stop += hs if on else 0.0
+            z1, v1, z2, v2, _, _ = frozen_rk4(z1, v1, z2, v2, ta, hs, p, q, cv, rt, dt, mode, flags)
+            t_air += hs if mode[0] else 0.0
+            t_stop += hs if mode[2] else 0.0
+            t_top += hs if mode[3] else 0.0
         ta += hs
-        if which == 0:
-            air = not air
-        elif which == 1:
-            reb = not reb
-        else:
-            on = not on
+        mode = flipped(mode, which)
     work[Y1 + dst, jj] = z1
     work[V1 + dst, jj] = v1
     work[Y2 + dst, jj] = z2
     work[V2 + dst, jj] = v2
     # the end sample will be counted by record: replace its count by the located times
-    g = lane_switches(z1, v1, z2, v2, rt[4], rt[5], tb, tc, gap, fsm, road)
-    work[AIR, jj] += t_air / dt - (1.0 if g[0] >= 0.0 else 0.0)
+    # (the glued tire's F <= 0 is not a switch, its time stays a sample count)
+    g = switches(z1, v1, z2, v2, rt[4], rt[5], p, q, cv, 0, road)
+    if contact:
+        work[AIR, jj] += t_air / dt - (1.0 if g[0] >= 0.0 else 0.0)
     if stop:
         work[ON_STOP, jj] += t_stop / dt - (1.0 if g[2] > 0.0 else 0.0)
+    if topout:
+        work[ON_TOP, jj] += t_top / dt - (1.0 if g[3] > 0.0 else 0.0)
 
 
 @njit(forceinline=True, **NUMBA_OPTS)
-def locate_block(work, o, rt, dt, flags, src, dst):
+def locate_block(work, o, rt, dt, flags, cv, src, dst):
     """Take again, switch-located, the steps of the lanes o .. o + BLOCK - 1 that switched
     (row SWITCHED), from rows src + (Y1 ..) to dst + (Y1 ..); a vectorised sum first, so a block
     without a switch pays one pass."""
@@ -624,7 +736,7 @@ def locate_block(work, o, rt, dt, flags, src, dst):
     if total > 0.0:
         for j in range(BLOCK):
             if work[SWITCHED, o + j] > 0.0:
-                locate_step(work, o + j, rt, dt, flags, src, dst)
+                locate_step(work, o + j, rt, dt, flags, cv, src, dst)
 
 
 def sweep_kernel(flags: KernelFlags = PAPER_LAWS):
@@ -638,23 +750,28 @@ def sweep_kernel(flags: KernelFlags = PAPER_LAWS):
         also the ISO 2631-1 weighted metrics (the Wk filter on the body acceleration); located:
         switch-located RK4 (``locate_block``), every step in which some lane crosses a switch of
         its laws taken again for that lane, split at the crossing, float64 only (False is the
-        plain RK4 kernel, its arithmetic unchanged).
+        plain RK4 kernel, its arithmetic unchanged); damper, cubic, topout: a measured curve or
+        a semi-active damper, the bump stop's cubic term, the top-out stop.
 
     Returns
     -------
     sweep : numba dispatcher
-        ``sweep(ms, mu, k1, k2, b1, b2, h, rr, gap, kstop, rw, rv, wk, dt, hdt, sdt, n_steps,
+        ``sweep(ms, mu, k1, k2, b1, b2, h, law, rw, rv, cv, wk, dt, hdt, sdt, n_steps,
         settling_band, g, out)``:
 
-        ms, mu, k1, k2, b1, b2, rr, gap, kstop : ndarray, shape (n,)
-            Per combination: masses [kg], stiffnesses [N/m], dampings [N*s/m], rebound ratio [1],
-            stop gap [m] and stiffness [N/m]; float64 or float32 (the arithmetic follows).
-            n must be a multiple of BLOCK.
+        ms, mu, k1, k2, b1, b2 : ndarray, shape (n,)
+            Per combination: masses [kg], stiffnesses [N/m], dampings [N*s/m]; float64 or
+            float32 (the arithmetic follows).  n must be a multiple of BLOCK.
         h : ndarray, shape (n,)
             Step height [m] (the frame's shift c); zeros for a road given by tables.
+        law : ndarray, shape (N_LAW, n)
+            The law axes in ``LAW_COLUMNS`` order, of the same dtype.
         rw, rv : ndarray, shape (2*n_steps + 1,)
             Road height [m] and rate [m/s] at t_j = j*dt/2 (``Road.stage_table``); any length-1
             arrays for the step road.
+        cv : ndarray
+            With a measured damper curve, its hinge form (``laws.curve_lane``); any length-2
+            array otherwise.
         wk : ndarray, shape (N_WK,)
             With iso: the Wk sections' (b0, b1, b2, a1, a2) x 4 for this dt, then
             exp(-dt/tau) and 1 - exp(-dt/tau); any length-N_WK array otherwise.
@@ -669,7 +786,22 @@ def sweep_kernel(flags: KernelFlags = PAPER_LAWS):
         out : ndarray, shape (N_OUT, n), float64
             Overwritten in place, rows as in metrics.KERNEL_ROWS.
     """
-    return _sweep_kernel(KernelFlags(*(bool(f) for f in flags)))
+    return _sweep_kernel(KernelFlags(*flags).canonical())
+
+
+def law_flags_of(flags: KernelFlags) -> tuple:
+    """The stage functions' law flags (contact, asym, stop, road, iso, curve, semi, cubic, topout)."""
+    return (flags.contact, flags.asym, flags.stop, flags.road, flags.iso, flags.curve, flags.semi, flags.cubic,
+            flags.topout)  # fmt: skip
+
+
+@njit(forceinline=True, **NUMBA_OPTS)
+def stage_table(rw, rv, k, zero, road):
+    """Road height and rate (w1, d1, w2, d2, w4, d4) at t_k, t_k + dt/2, t_k + dt from the stage
+    tables (zeros for the step road)."""
+    if road:
+        return rw[2 * k], rv[2 * k], rw[2 * k + 1], rv[2 * k + 1], rw[2 * k + 2], rv[2 * k + 2]
+    return zero, zero, zero, zero, zero, zero
 
 
 @functools.cache
@@ -678,14 +810,14 @@ def _sweep_kernel(flags: KernelFlags):
     (one dispatcher, so a process loads each kernel from numba's cache once).
 
     The named flags are unpacked here into plain booleans, the closure's compile-time constants;
-    the stage functions get the laws' as the tuple ``law_flags`` (contact, asym, stop, road, iso)."""
+    the stage functions get the laws' as the tuple ``law_flags`` (``law_flags_of``)."""
     if flags.located:
         return _located_sweep(flags)
     contact, road, iso = flags.contact, flags.road, flags.iso
-    law_flags = (flags.contact, flags.asym, flags.stop, flags.road, flags.iso)
+    law_flags = law_flags_of(flags)
 
     @njit(parallel=True, **NUMBA_OPTS)
-    def sweep(ms, mu, k1, k2, b1, b2, h, rr, gap, kstop, rw, rv, wk, dt, hdt, sdt, n_steps, settling_band, g, out):
+    def sweep(ms, mu, k1, k2, b1, b2, h, law, rw, rv, cv, wk, dt, hdt, sdt, n_steps, settling_band, g, out):
         zero = hdt - hdt
         one = dt / dt
         wq = (wk[0], wk[1], wk[2], wk[3], wk[4], wk[5], wk[6], wk[7], wk[8], wk[9], wk[10],
@@ -693,69 +825,37 @@ def _sweep_kernel(flags: KernelFlags):
         for blk in prange(ms.size // BLOCK):
             base = blk * BLOCK
             work, o = block_work(N_WORK, ms.dtype)
-            init_block(work, o, base, ms, mu, k1, k2, b1, b2, h, rr, gap, kstop, settling_band, g)
-            w1 = d1 = w2 = d2 = w4 = d4 = zero
-            if road:
-                w1, d1, w2, d2, w4, d4 = rw[0], rv[0], rw[1], rv[1], rw[2], rv[2]
+            init_block(work, o, base, ms, mu, k1, k2, b1, b2, h, settling_band, g)
+            init_laws(work, o, base, ms, mu, law)
+            rt = stage_table(rw, rv, 0, zero, road)
             for j in range(BLOCK):  # step 1 starts at t = 0+, which is not a sample
-                advance_rk4(
-                    work, o + j, 0.0, w1, d1, w2, d2, w4, d4, dt, hdt, sdt, one, zero, law_flags, wq, False, True
-                )
+                advance_rk4(work, o + j, 0.0, rt, dt, hdt, sdt, one, zero, law_flags, wq, cv, False, True)
             for k in range(1, n_steps):
                 fk = float(k)
-                if road:
-                    w1, d1, w2, d2 = rw[2 * k], rv[2 * k], rw[2 * k + 1], rv[2 * k + 1]
-                    w4, d4 = rw[2 * k + 2], rv[2 * k + 2]
+                rt = stage_table(rw, rv, k, zero, road)
                 for j in range(BLOCK):  # innermost: LLVM vectorises across the lanes
-                    advance_rk4(
-                        work, o + j, fk, w1, d1, w2, d2, w4, d4, dt, hdt, sdt, one, zero, law_flags, wq, True, True
-                    )
+                    advance_rk4(work, o + j, fk, rt, dt, hdt, sdt, one, zero, law_flags, wq, cv, True, True)
+            w1 = d1 = zero
             if road:
                 w1, d1 = rw[2 * n_steps], rv[2 * n_steps]
+            rt = (w1, d1, w1, d1, w1, d1)
             for j in range(BLOCK):  # the last sample: record only
-                advance_rk4(work, o + j, float(n_steps), w1, d1, w1, d1, w1, d1, dt, hdt, sdt, one, zero, law_flags, wq,
-                            True, False)  # fmt: skip
+                advance_rk4(work, o + j, float(n_steps), rt, dt, hdt, sdt, one, zero, law_flags, wq, cv, True, False)
             finish_block(work, o, base, ms, mu, h, n_steps, g, out, not road, contact, iso)
 
     return sweep
 
 
 @njit(inline="always", **NUMBA_OPTS)
-def located_block_step(work, o, k, rw, rv, dt, hdt, sdt, one, zero, law_flags, wq, with_record, src, dst):
+def located_block_step(work, o, k, rw, rv, cv, dt, hdt, sdt, one, zero, law_flags, wq, with_record, src, dst):
     """Step k of a block in the located kernel: every lane's RK4 step from rows src to rows dst
     (vectorised), recording sample k when with_record, then the lanes that switched again;
-    ``law_flags`` = (contact, asym, stop, road, iso) as for ``advance_rk4``."""
-    road = law_flags[3]
-    w1 = d1 = w2 = d2 = w4 = d4 = zero
-    if road:
-        w1, d1, w2, d2 = rw[2 * k], rv[2 * k], rw[2 * k + 1], rv[2 * k + 1]
-        w4, d4 = rw[2 * k + 2], rv[2 * k + 2]
+    ``law_flags`` as for ``advance_rk4``."""
+    rt = stage_table(rw, rv, k, zero, law_flags[3])
     fk = float(k)
     for j in range(BLOCK):  # innermost: LLVM vectorises across the lanes
-        advance_rk4(
-            work,
-            o + j,
-            fk,
-            w1,
-            d1,
-            w2,
-            d2,
-            w4,
-            d4,
-            dt,
-            hdt,
-            sdt,
-            one,
-            zero,
-            law_flags,
-            wq,
-            with_record,
-            True,
-            True,
-            src,
-            dst,
-        )
-    locate_block(work, o, (w1, d1, w2, d2, w4, d4), dt, law_flags, src, dst)  # the few lanes that switched
+        advance_rk4(work, o + j, fk, rt, dt, hdt, sdt, one, zero, law_flags, wq, cv, with_record, True, True, src, dst)
+    locate_block(work, o, rt, dt, law_flags, cv, src, dst)  # the few lanes that switched
 
 
 def _located_sweep(flags: KernelFlags):
@@ -766,10 +866,10 @@ def _located_sweep(flags: KernelFlags):
     with its rows as constants (LLVM then proves they do not overlap and vectorises, as in the
     plain kernel)."""
     contact, road, iso = flags.contact, flags.road, flags.iso
-    law_flags = (flags.contact, flags.asym, flags.stop, flags.road, flags.iso)
+    law_flags = law_flags_of(flags)
 
     @njit(parallel=True, **NUMBA_OPTS)
-    def sweep(ms, mu, k1, k2, b1, b2, h, rr, gap, kstop, rw, rv, wk, dt, hdt, sdt, n_steps, settling_band, g, out):
+    def sweep(ms, mu, k1, k2, b1, b2, h, law, rw, rv, cv, wk, dt, hdt, sdt, n_steps, settling_band, g, out):
         zero = hdt - hdt
         one = dt / dt
         wq = (wk[0], wk[1], wk[2], wk[3], wk[4], wk[5], wk[6], wk[7], wk[8], wk[9], wk[10],
@@ -777,28 +877,30 @@ def _located_sweep(flags: KernelFlags):
         for blk in prange(ms.size // BLOCK):
             base = blk * BLOCK
             work, o = block_work(N_WORK_LOCATED, ms.dtype)
-            init_block(work, o, base, ms, mu, k1, k2, b1, b2, h, rr, gap, kstop, settling_band, g)
+            init_block(work, o, base, ms, mu, k1, k2, b1, b2, h, settling_band, g)
+            init_laws(work, o, base, ms, mu, law)
             # step 0 (from t = 0+, not a sample) A -> B; then odd steps B -> A, even steps A -> B
-            located_block_step(work, o, 0, rw, rv, dt, hdt, sdt, one, zero, law_flags, wq, False, 0, B)
+            located_block_step(work, o, 0, rw, rv, cv, dt, hdt, sdt, one, zero, law_flags, wq, False, 0, B)
             k = 1
             while k + 1 < n_steps:
-                located_block_step(work, o, k, rw, rv, dt, hdt, sdt, one, zero, law_flags, wq, True, B, 0)
-                located_block_step(work, o, k + 1, rw, rv, dt, hdt, sdt, one, zero, law_flags, wq, True, 0, B)
+                located_block_step(work, o, k, rw, rv, cv, dt, hdt, sdt, one, zero, law_flags, wq, True, B, 0)
+                located_block_step(work, o, k + 1, rw, rv, cv, dt, hdt, sdt, one, zero, law_flags, wq, True, 0, B)
                 k += 2
             if k < n_steps:
-                located_block_step(work, o, k, rw, rv, dt, hdt, sdt, one, zero, law_flags, wq, True, B, 0)
+                located_block_step(work, o, k, rw, rv, cv, dt, hdt, sdt, one, zero, law_flags, wq, True, B, 0)
             w1 = d1 = zero
             if road:
                 w1, d1 = rw[2 * n_steps], rv[2 * n_steps]
+            rt = (w1, d1, w1, d1, w1, d1)
             fn = float(n_steps)
             if n_steps % 2 == 0:  # the last sample, in A (n even) or B: record only
                 for j in range(BLOCK):
-                    advance_rk4(work, o + j, fn, w1, d1, w1, d1, w1, d1, dt, hdt, sdt, one, zero, law_flags, wq, True,
-                                False, False, 0, 0)  # fmt: skip
+                    advance_rk4(work, o + j, fn, rt, dt, hdt, sdt, one, zero, law_flags, wq, cv, True, False, False,
+                                0, 0)  # fmt: skip
             else:
                 for j in range(BLOCK):
-                    advance_rk4(work, o + j, fn, w1, d1, w1, d1, w1, d1, dt, hdt, sdt, one, zero, law_flags, wq, True,
-                                False, False, B, B)  # fmt: skip
+                    advance_rk4(work, o + j, fn, rt, dt, hdt, sdt, one, zero, law_flags, wq, cv, True, False, False,
+                                B, B)  # fmt: skip
             finish_block(work, o, base, ms, mu, h, n_steps, g, out, not road, contact, iso)
 
     return sweep
@@ -878,7 +980,8 @@ def advance_linear(work, jj, k):
     work[V2, jj] = n4
     acc = -work[KA, jj] * (n1 - n3) - work[CA, jj] * (n2 - n4)  # body acceleration x1''
     unload = work[TB, jj] * n3 + work[TC, jj] * n4
-    record(work, jj, k, n1, n1 - n3, n3, acc, unload, 0.0, 1.0, 0.0, True, False, False, NO_WK)
+    dpow = work[CA, jj] * (n2 - n4) * (n2 - n4)  # D*s'/ms, D = b1*s'
+    record(work, jj, k, n1, n1 - n3, n3, acc, unload, 0.0, 1.0, 0.0, True, False, False, NO_WK, dpow, 0.0, False)
 
 
 @njit(parallel=True, **NUMBA_OPTS)
@@ -898,7 +1001,7 @@ def sweep_linear(ms, mu, k1, k2, b1, b2, h, dt, exact, n_steps, settling_band, g
         base = blk * BLOCK
         work, o = block_work(N_WORK_LINEAR, ms.dtype)
         scratch = np.empty((3, 4, 4))
-        init_block(work, o, base, ms, mu, k1, k2, b1, b2, h, ms, ms, ms, settling_band, g)
+        init_block(work, o, base, ms, mu, k1, k2, b1, b2, h, settling_band, g)
         for j in range(BLOCK):  # the step matrix joins the working array: one allocation, no aliasing
             i = base + j
             jj = o + j
@@ -985,7 +1088,8 @@ def advance_linear_road(work, jj, k, w0, d0, w1, d1, w2, d2):
     acc = -work[KA, jj] * (n1 - n3) - work[CA, jj] * (n2 - n4)  # body acceleration x1''
     defl = n3 - w2  # tire deflection x2 - w
     unload = work[TB, jj] * defl + work[TC, jj] * (n4 - d2)  # (Fs - F)/mu, (L2)
-    record(work, jj, k, n1, n1 - n3, defl, acc, unload, 0.0, 1.0, 0.0, False, False, False, NO_WK)
+    dpow = work[CA, jj] * (n2 - n4) * (n2 - n4)  # D*s'/ms, D = b1*s'
+    record(work, jj, k, n1, n1 - n3, defl, acc, unload, 0.0, 1.0, 0.0, False, False, False, NO_WK, dpow, 0.0, False)
 
 
 @njit(parallel=True, **NUMBA_OPTS)
@@ -1004,7 +1108,7 @@ def sweep_linear_road(ms, mu, k1, k2, b1, b2, h, rw, rv, dt, n_steps, settling_b
         base = blk * BLOCK
         work, o = block_work(N_WORK_LINEAR_ROAD, ms.dtype)
         scratch = np.empty((4, N_ROAD_COLS))
-        init_block(work, o, base, ms, mu, k1, k2, b1, b2, h, ms, ms, ms, settling_band, g)
+        init_block(work, o, base, ms, mu, k1, k2, b1, b2, h, settling_band, g)
         for j in range(BLOCK):
             i = base + j
             jj = o + j
@@ -1025,7 +1129,8 @@ def sweep_linear_road(ms, mu, k1, k2, b1, b2, h, rw, rv, dt, n_steps, settling_b
         finish_block(work, o, base, ms, mu, h, n_steps, g, out, False, False, False)
 
 
-TRAJECTORY_COLUMNS = ("z1", "v1", "z2", "v2", "body_acc", "unload", "tire_defl", "stop_compression")
+TRAJECTORY_COLUMNS = ("z1", "v1", "z2", "v2", "body_acc", "unload", "tire_defl", "stop_compression", "damper_per_ms",
+                      "topout_extension")  # fmt: skip
 
 
 @functools.cache
@@ -1036,23 +1141,25 @@ def trajectory_kernel(flags: KernelFlags = PAPER_LAWS):
     Returns
     -------
     trajectory : numba dispatcher
-        ``trajectory(params, rw, rv, dt, n_steps, g, out)`` with ``params`` the combination's
-        (ms, mu, k1, k2, b1, b2, h, rr, gap, kstop), shape (10,), road tables as for
-        ``sweep_kernel``, and ``out`` of shape (n_steps + 1, 8), overwritten:
-        row k at t = k*dt (row 0 at t = 0+), columns as in TRAJECTORY_COLUMNS (shifted frame).
+        ``trajectory(params, rw, rv, cv, dt, n_steps, g, out)`` with ``params`` the combination's
+        (ms, mu, k1, k2, b1, b2, h, then the law axes in LAW_COLUMNS order), shape (7 + N_LAW,),
+        road tables and damper curve as for ``sweep_kernel``, and ``out`` of shape
+        (n_steps + 1, len(TRAJECTORY_COLUMNS)), overwritten: row k at t = k*dt (row 0 at t = 0+),
+        columns as in TRAJECTORY_COLUMNS (shifted frame; damper_per_ms is D/ms [m/s^2]).
     """
-    contact, asym, stop, road, located = flags.contact, flags.asym, flags.stop, flags.road, flags.located
-    law_flags = (contact, asym, stop, road, False)
+    flags = KernelFlags(*flags).canonical()
+    road, located = flags.road, flags.located
+    law_flags = law_flags_of(flags._replace(iso=False))
     n_rows = N_WORK_LOCATED if located else N_WORK
 
     @njit(**NUMBA_OPTS)
-    def trajectory(params, rw, rv, dt, n_steps, g, out):
-        lanes = np.empty((10, BLOCK))  # the combination in every lane of one block
-        for q in range(10):
+    def trajectory(params, rw, rv, cv, dt, n_steps, g, out):
+        lanes = np.empty((params.size, BLOCK))  # the combination in every lane of one block
+        for q in range(params.size):
             lanes[q, :] = params[q]
         work, o = block_work(n_rows, lanes.dtype)
-        init_block(work, o, 0, lanes[0], lanes[1], lanes[2], lanes[3], lanes[4], lanes[5], lanes[6], lanes[7],
-                   lanes[8], lanes[9], 0.0, g)  # fmt: skip
+        init_block(work, o, 0, lanes[0], lanes[1], lanes[2], lanes[3], lanes[4], lanes[5], lanes[6], 0.0, g)
+        init_laws(work, o, 0, lanes[0], lanes[1], lanes[7:])
         hdt = 0.5 * dt
         sdt = dt / 6.0
         for k in range(n_steps + 1):
@@ -1061,15 +1168,13 @@ def trajectory_kernel(flags: KernelFlags = PAPER_LAWS):
                 w1, d1 = rw[2 * k], rv[2 * k]
                 if k < n_steps:
                     w2, d2, w4, d4 = rw[2 * k + 1], rv[2 * k + 1], rw[2 * k + 2], rv[2 * k + 2]
+            rt = (w1, d1, w2, d2, w4, d4)
             z1 = work[Y1, o]
             v1 = work[V1, o]
             z2 = work[Y2, o]
             v2 = work[V2, o]
-            a1, _, unload, defl, comp = lane_slopes(
-                z1, v1, z2, v2, w1, d1, work[KA, o], work[CA, o], work[KB, o], work[CB, o], work[TB, o],
-                work[TC, o], work[RR, o], work[GAP, o], work[KSA, o], work[KSB, o], work[FSM, o], 0.0,
-                contact, asym, stop, road,
-            )  # fmt: skip
+            p, q = lane_params(work, o)
+            a1, _, unload, defl, comp, dmp, ext = slopes(z1, v1, z2, v2, w1, d1, p, q, cv, 0.0, law_flags)
             out[k, 0] = z1
             out[k, 1] = v1
             out[k, 2] = z2
@@ -1078,31 +1183,13 @@ def trajectory_kernel(flags: KernelFlags = PAPER_LAWS):
             out[k, 5] = unload
             out[k, 6] = defl
             out[k, 7] = comp
+            out[k, 8] = dmp
+            out[k, 9] = ext
             if k < n_steps:
-                advance_rk4(
-                    work,
-                    o,
-                    float(k),
-                    w1,
-                    d1,
-                    w2,
-                    d2,
-                    w4,
-                    d4,
-                    dt,
-                    hdt,
-                    sdt,
-                    1.0,
-                    0.0,
-                    law_flags,
-                    NO_WK,
-                    False,
-                    True,
-                    located,
-                )
+                advance_rk4(work, o, float(k), rt, dt, hdt, sdt, 1.0, 0.0, law_flags, NO_WK, cv, False, True, located)
                 if located and work[SWITCHED, o] > 0.0:
-                    for q in range(4):  # the step's start state, for locate_step (one lane: no alternation)
-                        work[B + q, o] = out[k, q]
-                    locate_step(work, o, (w1, d1, w2, d2, w4, d4), dt, law_flags, B, 0)
+                    for c in range(4):  # the step's start state, for locate_step (one lane: no alternation)
+                        work[B + c, o] = out[k, c]
+                    locate_step(work, o, rt, dt, law_flags, cv, B, 0)
 
     return trajectory
