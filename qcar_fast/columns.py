@@ -7,7 +7,7 @@ docs/columns.md``; ``tests/test_docs.py`` checks that they agree).  It computes 
 from __future__ import annotations
 
 from qcar_fast.metrics import FREQUENCY_METRICS, METRICS, Metric
-from qcar_fast.model import LAW_AXES, PARAMETERS, ROAD_AXES, VEHICLE_AXES
+from qcar_fast.model import DAMPER_AXES, LAW_AXES, OPTIONAL_LAW_AXES, PARAMETERS, ROAD_AXES, VEHICLE_AXES
 
 INTRO = """# Output columns
 
@@ -37,7 +37,13 @@ def _metric_rows(names: list[str], registry: dict[str, Metric]) -> list[tuple[st
     rows = []
     for name in names:
         m = registry[name]
-        extra = "; step road only (NaN otherwise)" if m.step_only else ""
+        extra = (
+            ""
+            if not m.step_only
+            else " (NaN otherwise)"
+            if "step road only" in m.description
+            else "; step road only (NaN otherwise)"
+        )
         rows.append((name, "bool" if m.flag else m.unit, m.description + extra))
     return rows
 
@@ -46,6 +52,13 @@ def markdown() -> str:
     """The whole of ``docs/columns.md``."""
     lines = [INTRO, "## Parameters (the axes)", ""]
     lines += _table([(n, PARAMETERS[n].unit, PARAMETERS[n].description) for n in (*VEHICLE_AXES, *LAW_AXES)])
+    lines += ["", "Each optional law adds its own axes (only when it is used):", ""]
+    owner = {
+        a: f"--damper {law}" if law != "curve" else "--damper-file" for law, axes in DAMPER_AXES.items() for a in axes
+    }
+    owner["c_min"] = owner["c_max"] = "--damper skyhook or groundhook"
+    owner |= {"stop_k3": "progressive bump stop", "topout_gap": "top-out stop", "topout_k": "top-out stop"}
+    lines += _table([(a, PARAMETERS[a].unit, f"{PARAMETERS[a].description} ({owner[a]})") for a in OPTIONAL_LAW_AXES])
     lines += ["", "Each road adds its own axes:", ""]
     road_axes = dict.fromkeys(a for axes in ROAD_AXES.values() for a in axes)
     roads = {a: ", ".join(r for r, axes in ROAD_AXES.items() if a in axes) for a in road_axes}

@@ -1,4 +1,4 @@
-"""A measured damper curve (issue 19, part 2): the file reader, its checks, and the law's hinge form.
+"""A measured damper curve: the file reader, its checks, and the law's hinge form.
 
 A damper curve is a CSV of knots, velocity s' [m/s] and force D [N], compression negative as s'
 (``laws.py`` (L4)'s sign): velocity strictly increasing through the knot (0, 0), force
@@ -16,8 +16,8 @@ For the kernels the curve is written in hinge form, a sum that needs no search a
 with m_i the slope of segment i.  Each interior knot v_i is a switch of the law (its slope jumps
 there), for the switch-located kernel as s' = 0 is for the asymmetric damper.
 
-This module does not integrate (the kernels) nor parse the command line (``cli.py``); it is not
-wired into the kernels or the CLI yet (see docs/switching.md).
+This module does not integrate (the kernels: ``laws.curve_lane``, fed ``engine.curve_table``) nor
+parse the command line (``--damper-file``, ``cli/options.py``).
 """
 
 from __future__ import annotations

@@ -20,10 +20,13 @@ from pathlib import Path
 
 import numpy as np
 
-from qcar_fast import metrics, road
+from qcar_fast import damper_curve, metrics, road
 from qcar_fast.kernel_flags import KernelFlags
 from qcar_fast.model import (
+    DAMPER_LAWS,
+    KERNEL_LAW_AXES,
     LAW_AXES,
+    LAW_OFF,
     PAPER_DT,
     PAPER_T_END,
     PARAMETERS,
@@ -37,10 +40,12 @@ from qcar_fast.model import (
     ParameterError,
     SpectrumBound,
     check_solver,
+    law_axes,
 )
 
 F32_MAX_STEPS = 1 << 24  # float32 counts samples exactly up to here
-KERNEL_AXES = (*VEHICLE_AXES, "step_height", *LAW_AXES)  # columns a sweep kernel reads, in its order
+KERNEL_AXES = (*VEHICLE_AXES, "step_height", *KERNEL_LAW_AXES)  # columns a sweep kernel reads, in its order
+CUBIC_CHECK_COMPRESSION = 0.1  # [m] the cubic stop's stiffness k + 3*k3*d^2 is checked up to this compression d
 
 
 def _cpu():  # -> the module qcar_fast.kernels.cpu
@@ -92,6 +97,15 @@ class Physics:
         ISO 8608 class A..H the gd0 axis came from (for the metadata).
     road_file : str or None
         CSV of a measured profile (x [m], z [m]).
+    damper : str
+        ``"passive"`` (b1 and the rebound ratio, or the curve of ``damper_file``), ``"skyhook"``
+        or ``"groundhook"`` (``model.DAMPER_LAWS``).
+    damper_file : str or None
+        CSV of a measured damper curve (velocity [m/s], force [N]; ``damper_curve.py``).
+    cubic : bool
+        The bump stop has a cubic term (the stop_k3 axis).
+    topout : bool
+        A top-out (rebound) stop (the topout_gap and topout_k axes; some topout_k > 0).
     """
 
     road: str = "step"
@@ -101,6 +115,10 @@ class Physics:
     road_seed: int = 0
     road_class: str | None = None
     road_file: str | None = None
+    damper: str = "passive"
+    damper_file: str | None = None
+    cubic: bool = False
+    topout: bool = False
 
     def __post_init__(self) -> None:
         if self.road not in road.ROADS:
@@ -109,20 +127,64 @@ class Physics:
             raise ParameterError(f"unknown tire law {self.tire!r}; laws: {', '.join(TIRE_LAWS)}")
         if self.road == "profile" and not self.road_file:
             raise ParameterError("--road profile needs --road-file CSV (columns x [m], z [m])")
+        if self.damper not in DAMPER_LAWS:
+            raise ParameterError(f"unknown damper law {self.damper!r}; laws: {', '.join(DAMPER_LAWS)}")
+        if self.damper_file is not None and self.damper != "passive":
+            raise ParameterError(f"--damper-file gives a passive damper's curve: it cannot be the {self.damper} law")
 
     @property
     def step(self) -> bool:
         return self.road == "step"
 
+    @property
+    def damper_kind(self) -> str:
+        """The damper law as the kernels know it: passive, curve, skyhook or groundhook."""
+        return "curve" if self.damper_file is not None else self.damper
+
+    @property
+    def law_axes(self) -> tuple[str, ...]:
+        """The optional law axes of a run with this physics (``model.law_axes``)."""
+        return law_axes(self.damper_kind, self.cubic, self.topout)
+
     def kernel_flags(self, iso: bool = False, located: bool = False) -> KernelFlags:
         """The compile-time switches of the kernel entry point for this physics, with the ISO
         2631-1 filter (``iso``) and switch location (``located``) as the run asks."""
-        return KernelFlags(self.tire == "contact", self.asym, self.stop, not self.step, iso, located)
+        return KernelFlags(
+            self.tire == "contact", self.asym, self.stop, not self.step, iso, located, self.damper_kind,
+            self.cubic and self.stop, self.topout,
+        )  # fmt: skip
 
     @property
     def linear(self) -> bool:
-        """Linear laws: glued tire, symmetric damper, no stop."""
-        return self.tire == "linear" and not self.asym and not self.stop
+        """Linear laws: glued tire, symmetric b1 damper, no stops."""
+        return (
+            self.tire == "linear" and not self.asym and not self.stop and self.damper_kind == "passive"
+            and not self.topout
+        )  # fmt: skip
+
+    def law_words(self) -> dict[str, str]:
+        """The laws in words, for the file's metadata (``run["laws"]``)."""
+        damper = {
+            "passive": "asymmetric (rebound_ratio column)" if self.asym else "symmetric",
+            "curve": "measured curve (damper_scale column)",
+            "skyhook": "skyhook, clipped (c_sky, c_min, c_max columns)",
+            "groundhook": "groundhook, clipped (c_ground, c_min, c_max columns)",
+        }[self.damper_kind]
+        stop = "none"
+        if self.stop:
+            stop = "stop_gap, stop_k, stop_k3 columns" if self.cubic else "stop_gap, stop_k columns"
+        out = {"tire": self.tire, "damper": damper, "bump_stop": stop}
+        if self.topout:
+            out["topout_stop"] = "topout_gap, topout_k columns"
+        return out
+
+    def curve(self) -> damper_curve.DamperCurve | None:
+        """The measured damper curve, read (and checked) once per process."""
+        return None if self.damper_file is None else _damper_curve(self.damper_file)
+
+    def curve_table(self) -> np.ndarray:
+        """The kernels' ``cv``: the curve's hinge form (``laws.curve_lane``), or two zeros."""
+        return curve_table(self.curve())
 
     def make_road(self, values: Mapping[str, float]) -> road.Road:
         """The road with the given values of this kind's axes."""
@@ -137,6 +199,14 @@ class Physics:
     def describe(self) -> dict[str, object]:
         out: dict[str, object] = {"road": self.road, "tire": self.tire, "asymmetric_damper": self.asym}
         out["bump_stop"] = self.stop
+        if self.damper_kind != "passive":
+            out["damper"] = self.damper_kind
+        if self.damper_file is not None:
+            out |= self.curve().describe()  # type: ignore[union-attr]
+        if self.cubic:
+            out["progressive_bump_stop"] = True
+        if self.topout:
+            out["topout_stop"] = True
         if self.road == "iso8608":
             out |= {"road_seed": self.road_seed, "road_class": self.road_class}
         if self.road == "profile":
@@ -145,9 +215,23 @@ class Physics:
         return out
 
 
+def curve_table(curve: damper_curve.DamperCurve | None) -> np.ndarray:
+    """A damper curve in the kernels' hinge form ``cv`` (``laws.curve_lane``): (f_0 - m_0*v_0,
+    m_0, v_1, m_1 - m_0, ...); two zeros without a curve."""
+    if curve is None:
+        return np.zeros(2)
+    knots, jumps, intercept, slope0 = curve.hinges()
+    return np.concatenate([[intercept, slope0], np.column_stack([knots, jumps]).ravel()])
+
+
 @functools.lru_cache(maxsize=4)
 def _profile(path: str) -> road.ProfileRoad:
     return road.ProfileRoad.from_csv(Path(path), speed=1.0)
+
+
+@functools.lru_cache(maxsize=4)
+def _damper_curve(path: str) -> damper_curve.DamperCurve:
+    return damper_curve.DamperCurve.from_csv(Path(path))
 
 
 @dataclass(frozen=True)
@@ -231,10 +315,12 @@ class StagedRK(Method):
         rw, rv = tables if tables is not None else (np.zeros(1, t), np.zeros(1, t))
         cpu = _cpu()
         sweep = kernel or cpu.sweep_kernel(physics.kernel_flags(solver.weighted, self.located))
-        args = [np.ascontiguousarray(cols[name], dtype=t) for name in KERNEL_AXES]
+        args = [np.ascontiguousarray(cols[name], dtype=t) for name in (*VEHICLE_AXES, "step_height")]
+        law = np.array([cols[name] for name in KERNEL_LAW_AXES], dtype=t)
         wk = _wk_coefficients(solver.dt).astype(t) if solver.weighted else np.zeros(cpu.N_WK, t)
         dts = (t(solver.dt), t(solver.dt / 2), t(solver.dt / 6))
-        sweep(*args, rw, rv, wk, *dts, solver.n_steps, t(SETTLING_BAND), t(G), out)
+        cv = physics.curve_table().astype(t)
+        sweep(*args, law, rw, rv, cv, wk, *dts, solver.n_steps, t(SETTLING_BAND), t(G), out)
 
 
 @dataclass(frozen=True)
@@ -386,7 +472,7 @@ def check(
     unknown = [name for name in solver.metrics if name not in metrics.METRICS]
     if unknown:
         raise ParameterError(f"unknown metric {unknown[0]!r}; metrics: {', '.join(metrics.METRIC_NAMES)}")
-    bound, worst = spectrum_bound(lo, hi)
+    bound, worst = spectrum_bound(lo, hi, physics)
     n_steps = m.check_solver(solver.dt, solver.t_end, bound, worst)
     if solver.weighted:
         from qcar_fast import iso2631  # scipy.signal: only runs that ask for the weighted metrics pay
@@ -401,16 +487,29 @@ def check(
     return n_steps
 
 
-def spectrum_bound(lo: Mapping[str, float], hi: Mapping[str, float]) -> tuple[SpectrumBound, str]:
+def spectrum_bound(
+    lo: Mapping[str, float], hi: Mapping[str, float], physics: Physics | None = None
+) -> tuple[SpectrumBound, str]:
     """Eigenvalue enclosure for every combination of a box of parameters and every mode of its
     piecewise-linear laws, and words naming the worst corner.
 
-    The stiffest law is the bump stop's (k1 + k_stop), the most damped the rebound branch
-    (b1*max(1, r)); an airborne wheel only loses k2 and b2, so the corner with every law at its
-    stiffest encloses every mode.
+    The stiffest law is the bump stop's (k1 + k_stop, with a cubic term k1 + k_stop +
+    3*k3*d^2 up to d = CUBIC_CHECK_COMPRESSION) or the top-out stop's (k1 + topout_k: the two
+    never act together), the most damped the rebound branch (b1*max(1, r)), the measured curve's
+    steepest segment times damper_scale or the semi-active damper's c_max (every branch of the
+    median is a damping between c_min and c_max, or the gain times a velocity: the enclosure
+    takes the larger of c_max and the gain); an airborne wheel only loses k2 and b2, so the
+    corner with every law at its stiffest encloses every mode.
     """
-    k1 = hi["k1"] + hi.get("stop_k", 0.0)
+    physics = physics or Physics()
+    stop_k = hi.get("stop_k", 0.0) + 3.0 * hi.get("stop_k3", 0.0) * CUBIC_CHECK_COMPRESSION**2
+    k1 = hi["k1"] + max(stop_k, hi.get("topout_k", 0.0) if physics.topout else 0.0)
     b1 = hi["b1"] * max(1.0, hi.get("rebound_ratio", 1.0))
+    kind = physics.damper_kind
+    if kind == "curve":
+        b1 = physics.curve().max_slope() * hi.get("damper_scale", 1.0)  # type: ignore[union-attr]
+    elif kind != "passive":
+        b1 = max(hi["c_max"], hi["c_sky" if kind == "skyhook" else "c_ground"])
     bound = SpectrumBound.for_box(lo["ms"], lo["mu"], k1, hi["k2"], b1, hi["b2"])
     worst = (
         f"ms={lo['ms']:g} kg, mu={lo['mu']:g} kg, k1={hi['k1']:g} N/m, k2={hi['k2']:g} N/m, "
@@ -418,8 +517,14 @@ def spectrum_bound(lo: Mapping[str, float], hi: Mapping[str, float]) -> tuple[Sp
     )
     if hi.get("stop_k", 0.0) > 0:
         worst += f", stop_k={hi['stop_k']:g} N/m"
+    if hi.get("stop_k3", 0.0) > 0:
+        worst += f", stop_k3={hi['stop_k3']:g} N/m^3 at {CUBIC_CHECK_COMPRESSION:g} m"
+    if physics.topout and hi.get("topout_k", 0.0) > 0:
+        worst += f", topout_k={hi['topout_k']:g} N/m"
     if hi.get("rebound_ratio", 1.0) > 1:
         worst += f", rebound_ratio={hi['rebound_ratio']:g}"
+    if kind != "passive":
+        worst += f", {kind} damping up to {b1:g} N*s/m"
     return bound, worst
 
 
@@ -447,6 +552,8 @@ def _padded(params: Mapping[str, np.ndarray], start: int, stop: int, physics: Ph
             col = np.zeros(n)
         elif name not in params and name in LAW_AXES:  # the paper's laws unless given
             col = np.full(n, PARAMETERS[name].default[0])
+        elif name not in params:  # an optional law the run does not use: off
+            col = np.full(n, LAW_OFF[name])
         else:
             col = np.asarray(params[name][start:stop], dtype=np.float64)
         if n_pad != n:

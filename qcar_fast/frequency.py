@@ -118,6 +118,14 @@ def check(spec: GridSpec) -> None:
         raise ParameterError(
             "a bump stop (stop_k > 0) is not linear, so it has no transfer function; use qcar-fast grid"
         )
+    if physics.damper_kind != "passive":
+        what = "a measured damper curve" if physics.damper_kind == "curve" else f"a {physics.damper_kind} damper"
+        raise ParameterError(f"{what} is not linear, so it has no transfer function; use qcar-fast grid")
+    if physics.cubic or physics.topout:
+        raise ParameterError(
+            "a progressive bump stop or a top-out stop is not linear, so it has no transfer function; "
+            "use qcar-fast grid"
+        )
     check_damping(spec)
 
 

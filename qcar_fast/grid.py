@@ -19,11 +19,15 @@ import numpy as np
 from qcar_fast import road
 from qcar_fast.engine import Physics
 from qcar_fast.model import (
+    CUBIC_AXES,
     PARAMETERS,
     ROAD_AXES,
+    TOPOUT_AXES,
     ParameterError,
     axis_names,
+    check_law_values,
     default_values,
+    law_refusal,
     validate_values,
 )
 
@@ -102,7 +106,11 @@ class GridSpec:
 
     def __post_init__(self) -> None:
         names = tuple(a.name for a in self.axes)
-        want = axis_names(self.physics.road)
+        cubic = all(n in names for n in CUBIC_AXES)
+        topout = all(n in names for n in TOPOUT_AXES)
+        if (cubic, topout) != (self.physics.cubic, self.physics.topout):
+            object.__setattr__(self, "physics", replace(self.physics, cubic=cubic, topout=topout))
+        want = axis_names(self.physics.road, self.physics.law_axes)
         if names != want:
             raise ParameterError(f"a {self.physics.road} grid needs the axes {want} in order, got {names}")
         if self.size > MAX_ROWS:
@@ -110,6 +118,8 @@ class GridSpec:
         stop_k = self.axis("stop_k").values
         if max(self.axis("stop_gap").values) > 0 and max(stop_k) == 0:
             raise ParameterError("stop_gap is set but stop_k = 0 N/m: give the bump stop's stiffness with --stop-k")
+        lo, hi = self.bounds()
+        check_law_values(self.physics.damper_kind, lo, hi)
         asym = any(r != 1.0 for r in self.axis("rebound_ratio").values)
         stop = max(stop_k) > 0
         if (asym, stop) != (self.physics.asym, self.physics.stop):
@@ -125,7 +135,16 @@ class GridSpec:
         """Axes from CLI-style strings; an axis missing or None takes its default for the road
         (the paper's for the vehicle)."""
         physics = physics or Physics()
-        names = axis_names(physics.road)
+        given = {name for name, text in texts.items() if text is not None}
+        physics = replace(
+            physics,
+            cubic=physics.cubic or any(n in given for n in CUBIC_AXES),
+            topout=physics.topout or any(n in given for n in TOPOUT_AXES),
+        )
+        names = axis_names(physics.road, physics.law_axes)
+        refused = [name for name in sorted(given) if law_refusal(name, physics.damper_kind)]
+        if refused:
+            raise ParameterError(law_refusal(refused[0], physics.damper_kind))
         unknown = [name for name in texts if name not in names and texts[name] is not None]
         if unknown:
             where = f"the {physics.road} road" if unknown[0] in PARAMETERS else "qcar-fast"
@@ -134,6 +153,8 @@ class GridSpec:
         axes = []
         for name in names:
             text = texts.get(name)
+            if text is None and physics.damper_kind != "passive" and name in ("b1", "rebound_ratio"):
+                text = "0" if name == "b1" else "1"  # the b1-and-r damper is not fitted
             if text is None:
                 default = default_values(physics.road, name)
                 text = f"{default[0]!r}:{default[1]!r}" if len(default) == 2 else repr(default[0])

@@ -40,6 +40,7 @@ from qcar_fast.model import (
     ParameterError,
     axis_names,
     default_values,
+    law_refusal,
     validate_values,
 )
 
@@ -95,12 +96,14 @@ class Setting:
 
     @property
     def axes(self) -> tuple[str, ...]:
-        return axis_names(self.physics.road)
+        """The axes of the road and of the laws (``Physics.law_axes``: the damper's, the cubic
+        stop's and the top-out's when the physics has them)."""
+        return axis_names(self.physics.road, self.physics.law_axes)
 
     @property
     def file_order(self) -> tuple[str, ...]:
         """The parameter columns as a file shows them: vehicle, force laws, road."""
-        return (*VEHICLE_AXES, *LAW_AXES, *ROAD_AXES[self.physics.road])
+        return (*VEHICLE_AXES, *LAW_AXES, *self.physics.law_axes, *ROAD_AXES[self.physics.road])
 
     @property
     def definitions(self) -> dict[str, Metric]:
@@ -117,6 +120,9 @@ class Setting:
         if unknown:
             where = f"the {self.physics.road} road" if unknown[0] in PARAMETERS else "qcar-fast"
             raise ParameterError(f"{unknown[0]} is not an axis of {where}; its axes: {', '.join(names)}")
+        refused = [name for name in points if law_refusal(name, self.physics.damper_kind)]
+        if refused:
+            raise ParameterError(str(law_refusal(refused[0], self.physics.damper_kind)))
         n = _length(points)
         gap = "stop_gap" in points or "stop_gap" in self.fixed
         if gap and "stop_k" not in points and "stop_k" not in self.fixed:  # (a stop_k of 0 on some row: no stop there)
@@ -127,10 +133,20 @@ class Setting:
                 col = np.ascontiguousarray(points[name], dtype=np.float64)
                 if n:
                     validate_values(name, col)
+            elif name in ("b1", "rebound_ratio") and self.physics.damper_kind != "passive":
+                col = np.full(n, 0.0 if name == "b1" else 1.0)  # the b1-and-r damper is not fitted
             else:
                 value = self.fixed.get(name, point_default(self.physics.road, name))
                 col = np.full(n, float(value))
             out[name] = col
+        if self.physics.damper_kind in ("skyhook", "groundhook") and n:
+            bad = np.flatnonzero(out["c_min"] > out["c_max"])
+            if bad.size:
+                i = int(bad[0])
+                raise ParameterError(
+                    f"point {i}: c_min = {out['c_min'][i]:g} N*s/m exceeds c_max = {out['c_max'][i]:g} N*s/m "
+                    "(a semi-active damper gives c_min <= c <= c_max)"
+                )
         return out
 
     def compute(self, cols: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
@@ -243,6 +259,11 @@ class FrequencyDomain:
                 f"tire {physics.tire}: the frequency domain needs the linear tire (a tire that leaves the ground is "
                 "not a linear system); use the time domain"
             )
+        if physics.damper_kind != "passive":
+            what = "a measured damper curve" if physics.damper_kind == "curve" else f"a {physics.damper_kind} damper"
+            raise ParameterError(f"{what} is not linear; use the time domain")
+        if physics.cubic or physics.topout:
+            raise ParameterError("a progressive bump stop or a top-out stop is not linear; use the time domain")
         if np.any(cols["rebound_ratio"] != 1.0):
             raise ParameterError("rebound_ratio != 1: an asymmetric damper is not linear; use the time domain")
         if np.any(cols["stop_k"] > 0):
@@ -382,7 +403,7 @@ def run_description(
         "axis_order": list(setting.axes),
         "road": {"kind": setting.physics.road},
         "setting": setting.describe(),
-        "laws": {"tire": setting.physics.tire},
+        "laws": setting.physics.law_words(),
         "columns": store.column_units(setting.file_order, list(setting.metrics), setting.definitions),
         "metrics": list(setting.metrics),
         "command": command,

@@ -20,11 +20,11 @@ from typing import Any
 import numpy as np
 import pyarrow as pa
 
-from qcar_fast import store, sweep, tables
+from qcar_fast import engine, store, sweep, tables
 from qcar_fast.engine import KERNEL_AXES, SolverConfig
 from qcar_fast.grid import GridSpec
 from qcar_fast.kernels import cpu
-from qcar_fast.model import PARAMETERS, ROAD_AXES, G, ParameterError
+from qcar_fast.model import LAW_OFF, PARAMETERS, ROAD_AXES, G, ParameterError
 
 MAX_RUNS = 64  # combinations simulate keeps in memory at once
 # Samples (combinations x (steps + 1)) simulate holds at once: about 250 bytes each with the
@@ -44,6 +44,7 @@ HISTORY_UNITS = {
     "tire_defl": "m",
     "susp_travel": "m",
     "tire_force": "N",
+    "damper_force": "N",
     "airborne": "1",
 }
 HISTORY_DESCRIPTIONS = {  # the other columns' descriptions; parameters have theirs in model.PARAMETERS
@@ -58,6 +59,7 @@ HISTORY_DESCRIPTIONS = {  # the other columns' descriptions; parameters have the
     "tire_defl": "tire deflection x2 - w (negative: tire compressed)",
     "susp_travel": "suspension travel x1 - x2 (negative: compression)",
     "tire_force": "tire force F on the wheel from the road, with the model's tire law (static Fs = (ms + mu)*g)",
+    "damper_force": "damper force D (positive in rebound, s' > 0), with the run's damper law",
     "airborne": "tire force F <= 0: the contact tire is off the ground (the linear tire would be pulling)",
 }
 
@@ -85,7 +87,9 @@ def simulate(spec: GridSpec, solver: SolverConfig) -> tuple[np.ndarray, list[dic
             "combinations (grid computes metrics of any number)"
         )
     physics = spec.physics
-    trajectory = cpu.trajectory_kernel(physics.kernel_flags())
+    # RK4, switch-located where the laws switch (as grid's auto): order 4 across every switch
+    trajectory = cpu.trajectory_kernel(physics.kernel_flags(located=not physics.linear))
+    cv = physics.curve_table()
     cols = spec.columns(0, spec.size)
     t = np.arange(n_steps + 1) * solver.dt
     runs = []
@@ -101,10 +105,10 @@ def simulate(spec: GridSpec, solver: SolverConfig) -> tuple[np.ndarray, list[dic
                 solver.dt, n_steps
             )
             w = rw[::2].copy()
-        lane = np.array([shift if name == "step_height" else p[name] for name in KERNEL_AXES])
+        lane = np.array([shift if name == "step_height" else p.get(name, LAW_OFF.get(name)) for name in KERNEL_AXES])
         states = np.empty((n_steps + 1, len(cpu.TRAJECTORY_COLUMNS)))
-        trajectory(lane, rw, rv, solver.dt, n_steps, G, states)
-        z1, v1, z2, v2, acc, unload, defl, _ = states.T
+        trajectory(lane, rw, rv, cv, solver.dt, n_steps, G, states)
+        z1, v1, z2, v2, acc, unload, defl, _, dmp, _ = states.T
         fs = (p["ms"] + p["mu"]) * G
         force = fs - unload * p["mu"]  # F = Fs - (Fs - F)
         runs.append(
@@ -119,6 +123,7 @@ def simulate(spec: GridSpec, solver: SolverConfig) -> tuple[np.ndarray, list[dic
                 "tire_defl": defl,
                 "susp_travel": z1 - z2,
                 "tire_force": force,
+                "damper_force": dmp * p["ms"],
                 "airborne": unload >= fs / p["mu"],
             }
         )
@@ -139,6 +144,9 @@ def run_description(spec: GridSpec, solver: SolverConfig, command: str | None = 
     (``sweep.run_description``: spec, solver, road, laws, version, command line) with
     ``kind = "histories"``, the columns of a histories table and no metrics."""
     run = sweep.run_description(spec, solver, command)
+    if not spec.physics.linear:  # ``simulate`` locates the switches of switching laws
+        located = engine.METHODS["rk4-located"]
+        run["solver"] |= {"method": located.name, "method_description": located.description}
     run["kind"] = HISTORY_KIND
     run["columns"] = history_columns(spec.columns_order)
     run["metrics"] = []

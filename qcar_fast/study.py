@@ -40,21 +40,25 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from qcar_fast import engine, metrics, road, store, untrusted
+from qcar_fast import damper_curve, engine, metrics, road, store, untrusted
 from qcar_fast.grid import NUMBER, Axis
 from qcar_fast.model import (
+    CUBIC_AXES,
+    DAMPER_LAWS,
     PAPER_DT,
     PAPER_T_END,
     PARAMETERS,
     ROAD_AXES,
     TIRE_LAWS,
+    TOPOUT_AXES,
     ParameterError,
     axis_names,
     default_values,
+    law_axes,
 )
 
 COMMAND_LINE = "the command line"  # the source name of options given as options
-TOP_KEYS = ("n", "road", "tire", "road_class", "road_seed", "road_file_sha256")  # keys outside a table
+TOP_KEYS = ("n", "road", "tire", "damper", "road_class", "road_seed", "road_file_sha256", "damper_file_sha256")
 SOLVER_KEYS = ("dt", "t_end", "method", "metrics")  # keys of [solver]
 # Keys a study file may not hold: a file never chooses where results go, nor a file to read
 # (the road profile is named on the command line; the study may hold its sha256 to check it).
@@ -62,6 +66,8 @@ NOT_IN_FILES = {
     "out": "a study file does not choose where results go: give -o/--out on the command line",
     "road_file": "a study file names no file to read: give --road-file on the command line (the study may "
     'hold road_file_sha256 = "..." to check that it is the same profile)',
+    "damper_file": "a study file names no file to read: give --damper-file on the command line (the study may "
+    'hold damper_file_sha256 = "..." to check that it is the same curve)',
 }
 
 
@@ -79,7 +85,13 @@ COMMANDS: dict[str, Command] = {
     "grid": Command("grid", "step", TOP_KEYS, True),
     "frequency": Command("frequency", "iso8608", tuple(k for k in TOP_KEYS if k != "road_seed"), False),
 }
-DEFAULTS: dict[str, Any] = {"n": 3, "tire": "linear", "solver.dt": PAPER_DT, "solver.t_end": PAPER_T_END}
+DEFAULTS: dict[str, Any] = {
+    "n": 3,
+    "tire": "linear",
+    "damper": "passive",
+    "solver.dt": PAPER_DT,
+    "solver.t_end": PAPER_T_END,
+}
 DEFAULTS |= {"solver.method": "auto", "solver.metrics": "basic"}
 
 
@@ -147,13 +159,20 @@ def _check_value(key: str, value: object) -> object:
         return value
     if not isinstance(value, str):
         raise ParameterError(f"must be a string, not {_kind(value)}")
-    choices = {"road": tuple(ROAD_AXES), "tire": TIRE_LAWS, "solver.method": tuple(engine.METHODS)}
+    choices = {
+        "road": tuple(ROAD_AXES),
+        "tire": TIRE_LAWS,
+        "damper": DAMPER_LAWS,
+        "solver.method": tuple(engine.METHODS),
+    }
     if key in choices and value not in choices[key]:
         raise ParameterError(f"{value!r} is not one of {', '.join(choices[key])}")
     if key == "road_class":
         road.iso8608_gd0(value)
         return value.strip().upper()
-    if key == "road_file_sha256" and (len(value) != 64 or any(c not in "0123456789abcdef" for c in value)):
+    if key in ("road_file_sha256", "damper_file_sha256") and (
+        len(value) != 64 or any(c not in "0123456789abcdef" for c in value)
+    ):
         raise ParameterError("must be 64 lowercase hexadecimal digits (sha256sum's output)")
     return value
 
@@ -309,6 +328,23 @@ class Study:
         return str(self.get("tire"))
 
     @property
+    def damper(self) -> str:
+        return str(self.get("damper"))
+
+    @property
+    def damper_file(self) -> Path | None:
+        value = self.get("damper_file")
+        return None if value is None else Path(value)
+
+    @property
+    def law_axes(self) -> tuple[str, ...]:
+        """The optional law axes this study's run has (``model.law_axes``)."""
+        kind = "curve" if self.damper_file is not None or "damper_file_sha256" in self.settings else self.damper
+        cubic = any(f"axes.{n}" in self.settings for n in CUBIC_AXES)
+        topout = any(f"axes.{n}" in self.settings for n in TOPOUT_AXES)
+        return law_axes(kind, cubic, topout)
+
+    @property
     def road_class(self) -> str | None:
         return self.get("road_class")
 
@@ -343,6 +379,10 @@ class Study:
         the study that repeats this run."""
         cmd = _command(self.command)
         out: dict[str, Any] = {"n": self.n, "road": self.road, "tire": self.tire}
+        if self.damper != "passive":
+            out["damper"] = self.damper
+        if self.damper_file is not None:
+            out["damper_file_sha256"] = damper_curve.DamperCurve.from_csv(self.damper_file).sha256
         if self.road == "iso8608":
             if self.road_class is not None:
                 out["road_class"] = self.road_class
@@ -351,7 +391,7 @@ class Study:
         if self.road == "profile" and self.road_file is not None:
             # the data, not the name: a study never names a file to read (the user gives it again)
             out["road_file_sha256"] = road.ProfileRoad.from_csv(self.road_file, speed=1.0).checksum()
-        for name in axis_names(self.road):
+        for name in axis_names(self.road, self.law_axes):
             if name == "gd0" and self.road_class is not None:
                 continue  # the class gives it
             text = self.settings.get(f"axes.{name}")
@@ -474,7 +514,27 @@ def resolve(
     _check_files(study)
     if study.road == "profile":
         _check_profile(study)
+    _check_damper_file(study)
     return study
+
+
+def _check_damper_file(study: Study) -> None:
+    """A measured damper curve comes from --damper-file, typed by the user, never from a file;
+    where a layer holds ``damper_file_sha256``, the curve given must hold the same data."""
+    want = study.settings.get("damper_file_sha256")
+    source = study.sources.get("damper_file_sha256", "")
+    if want is None:
+        return
+    if study.damper_file is None:
+        raise ParameterError(
+            f"{source}: the study's damper is a measured curve: give it with --damper-file PATH (a study names no "
+            f"file to read; the curve's data must have sha256 {want})"
+        )
+    if damper_curve.DamperCurve.from_csv(study.damper_file).sha256 != want:
+        raise ParameterError(
+            f"--damper-file {study.damper_file}: holds other data than the study's curve (damper_file_sha256 from "
+            f"{source}): the run would not be the same; give the same curve, or drop the sha256 from the study"
+        )
 
 
 def _check_profile(study: Study) -> None:
@@ -500,7 +560,7 @@ def _check_profile(study: Study) -> None:
 def _check_files(study: Study) -> None:
     """The settings that came from a file, checked against the merged study."""
     road_kind = study.road
-    own = axis_names(road_kind)
+    own = axis_names(road_kind, study.law_axes)
     road_from = study.sources.get("road", "the default")
     said = f"road = {road_kind}" + ("" if road_from == "the default" else f" (from {road_from})")
     extras = {"road_class": "iso8608", "road_seed": "iso8608", "road_file_sha256": "profile"}

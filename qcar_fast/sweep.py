@@ -222,11 +222,7 @@ def run_description(
             "samples": "t_k = k*dt, k = 1..n_steps",
         },
         "road": {"kind": physics.road, **{k: v for k, v in physics.describe().items() if k.startswith("road_")}},
-        "laws": {
-            "tire": physics.tire,
-            "damper": "asymmetric (rebound_ratio column)" if physics.asym else "symmetric",
-            "bump_stop": "stop_gap, stop_k columns" if physics.stop else "none",
-        },
+        "laws": physics.law_words(),
         "model": "2-DOF quarter car, laws.py: "
         + ("tire leaves the ground (contact)" if physics.tire == "contact" else "tire always in contact (linear)"),
         "gravity_m_s2": G,

@@ -34,7 +34,8 @@ def test_every_registry_axis_is_an_option_of_every_axis_command() -> None:
         # in the registry's order: vehicle axes, then the road's, then the laws'
         order = [n for n in names if n in model.PARAMETERS]
         assert order[: len(model.VEHICLE_AXES)] == list(model.VEHICLE_AXES), words
-        assert order[-len(model.LAW_AXES) :] == list(model.LAW_AXES), words
+        laws = [*model.LAW_AXES, *model.OPTIONAL_LAW_AXES]
+        assert order[-len(laws) :] == laws, words
     vehicle = _option_names(_command(("plot", "transmissibility")))
     assert [n for n in vehicle if n in model.PARAMETERS] == list(model.VEHICLE_AXES)
 

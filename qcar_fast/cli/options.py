@@ -29,6 +29,7 @@ from qcar_fast.model import PAPER_MIDDLE, ROAD_AXES, TIRE_LAWS, ParameterError
 Method = Enum("Method", {name.replace("-", "_"): name for name in engine.METHODS}, type=str)
 Road = Enum("Road", {name: name for name in ROAD_AXES}, type=str)
 Tire = Enum("Tire", {name: name for name in TIRE_LAWS}, type=str)
+Damper = Enum("Damper", {name: name for name in model.DAMPER_LAWS}, type=str)
 
 # Library values the options' defaults and help state, written here so that building the
 # command line loads neither pyarrow nor the sweep layers (tests/test_layering.py checks each
@@ -43,8 +44,22 @@ PARTITION_ROWS = 1 << 20  # dataset.PARTITION_ROWS: grid rows per partition file
 RANGE = "RANGE"
 # Words the registry does not hold: an axis's default said otherwise than as its number, and a
 # note after its help (the bump stop's two axes are given together or not at all).
-DEFAULT_WORDS = {"gd0": "class C, 256e-6", "stop_gap": "no stop", "stop_k": "no stop"}
-NOTES = {"stop_gap": "Needs --stop-k.", "stop_k": "Needs --stop-gap."}
+DEFAULT_WORDS = {"gd0": "class C, 256e-6", "stop_gap": "no stop", "stop_k": "no stop", "topout_k": "no top-out stop"}
+NOTES = {
+    "stop_gap": "Needs --stop-k.",
+    "stop_k": "Needs --stop-gap.",
+    "stop_k3": "Needs --stop-gap and --stop-k.",
+    "topout_gap": "Needs --topout-k.",
+    "topout_k": "With --topout-gap.",
+    "damper_scale": "Needs --damper-file.",
+    "c_sky": "Needs --damper skyhook.",
+    "c_ground": "Needs --damper groundhook.",
+    "c_min": "Needs --damper skyhook or groundhook.",
+    "c_max": "Needs --damper skyhook or groundhook.",
+}
+def law_option_axes() -> tuple[str, ...]:
+    """Every law axis has an option: the registry's, read when the options are made."""
+    return (*model.LAW_AXES, *model.OPTIONAL_LAW_AXES)
 
 
 def option_name(name: str) -> str:
@@ -171,6 +186,25 @@ TireOpt = Annotated[
     Tire,
     typer.Option(case_sensitive=False, help="Tire law: linear (glued, the paper's) or contact (can leave the ground)."),
 ]  # type: ignore[valid-type]
+DamperOpt = Annotated[
+    Damper,  # type: ignore[valid-type]
+    typer.Option(
+        case_sensitive=False,
+        help="Damper law: passive (b1 and --rebound-ratio, or --damper-file), skyhook or groundhook (Karnopp's "
+        "semi-active laws, clipped to --c-min .. --c-max; b1 is then 0).",
+    ),
+]
+DamperFileOpt = Annotated[
+    Path | None,
+    typer.Option(
+        help="Measured damper curve, CSV of velocity [m/s], force [N] (compression negative, through (0, 0)); "
+        "replaces b1 and --rebound-ratio, scaled by --damper-scale.",
+    ),
+]
+LAW_EXTRAS: dict[str, tuple[object, object]] = {
+    "damper": (DamperOpt, Damper.passive),
+    "damper_file": (DamperFileOpt, None),
+}  # type: ignore[attr-defined]
 # The options of a road that are not axes: the road each belongs to, and its typer option.
 ROAD_EXTRAS: dict[str, tuple[str, object]] = {
     "road_class": ("iso8608", ClassOpt),
@@ -190,6 +224,8 @@ class SweepOptions:
     road_class: str | None = None
     road_seed: int | None = None
     road_file: Path | None = None
+    damper: str = "passive"
+    damper_file: Path | None = None
 
     def given(self) -> dict[str, str]:
         """The axis options given on the command line, name -> text."""
@@ -213,6 +249,8 @@ class SweepOptions:
             road_class if road_class is not None else self.road_class,
             road_seed if road_seed is not None else self.road_seed,
             road_file if road_file is not None else self.road_file,
+            damper=self.damper,
+            damper_file=self.damper_file,
         )
 
 
@@ -223,6 +261,8 @@ def sweep_inputs(
     road_class: str | None,
     road_seed: int | None,
     road_file: Path | None,
+    damper: str = "passive",
+    damper_file: Path | None = None,
 ) -> tuple[engine.Physics, dict[str, str | None]]:
     """Physics and axis strings from the shared options; options that do not apply to the road
     are refused with one line."""
@@ -232,7 +272,7 @@ def sweep_inputs(
             text is not None
             and name in model.PARAMETERS
             and name not in own
-            and name not in (*model.VEHICLE_AXES, *model.LAW_AXES)
+            and name not in (*model.VEHICLE_AXES, *law_option_axes())
         ):
             roads = _roads_of(name)
             which = roads[0] + " road" if len(roads) == 1 else ", ".join(roads[:-1]) + f" and {roads[-1]} roads"
@@ -244,6 +284,10 @@ def sweep_inputs(
             raise ParameterError(f"{option_name(name)} applies to --road {where} only, not to --road {road}")
     if (given.get("stop_gap") is None) != (given.get("stop_k") is None):
         raise ParameterError("a bump stop needs both --stop-gap [m] and --stop-k [N/m]")
+    if given.get("stop_k3") is not None and given.get("stop_k") is None:
+        raise ParameterError("--stop-k3 is the bump stop's cubic term: it needs --stop-gap [m] and --stop-k [N/m]")
+    if given.get("topout_gap") is not None and given.get("topout_k") is None:
+        raise ParameterError("a top-out stop needs --topout-k [N/m] (and --topout-gap [m], default 0.05)")
     texts = dict(given)
     if road_class is not None:
         if given.get("gd0") is not None:
@@ -255,6 +299,8 @@ def sweep_inputs(
         road_seed=road_seed or 0,
         road_class=road_class.strip().upper() if road_class else None,
         road_file=str(road_file) if road_file is not None else None,
+        damper=damper,
+        damper_file=str(damper_file) if damper_file is not None else None,
     )
     return physics, texts
 
@@ -277,23 +323,25 @@ def axis_options(
     order, an option per vehicle axis (``model.VEHICLE_AXES``), ``--road`` (``road``: the annotation
     and default of the command's own road option; None for none), an option per road axis
     (every ``model.ROAD_AXES`` entry, each axis once), the road options ``extras`` of ``ROAD_EXTRAS``,
-    ``--tire`` (``tire``) and an option per law axis (``model.LAW_AXES``); with ``vehicle_only`` the
+    ``--tire`` (``tire``) and an option per law axis (``law_option_axes``); with ``vehicle_only`` the
     vehicle axes alone.  ``middle``: the vehicle axes' help names the paper's middle case as
     their default (what simulate takes for an axis not given).  typer reads the options from
     the wrapper's ``__signature__`` and annotations; the wrapper calls the command with
     ``axes`` a ``SweepOptions`` of what they received."""
-    names = model.VEHICLE_AXES if vehicle_only else (*model.VEHICLE_AXES, *road_axes(), *model.LAW_AXES)
+    laws = law_option_axes()
+    names = model.VEHICLE_AXES if vehicle_only else (*model.VEHICLE_AXES, *road_axes(), *laws)
     names = tuple(dict.fromkeys(names))
     generated: dict[str, tuple[object, object]] = {n: (_axis_annotation(n, middle), None) for n in names}
     if not vehicle_only:
         block = {n: generated[n] for n in model.VEHICLE_AXES}
         if road is not None:
             block["road"] = road
-        block.update({n: generated[n] for n in names if n not in model.VEHICLE_AXES and n not in model.LAW_AXES})
+        block.update({n: generated[n] for n in names if n not in model.VEHICLE_AXES and n not in laws})
         block.update({n: (ROAD_EXTRAS[n][1], None) for n in extras})
         if tire:
             block["tire"] = (TireOpt, Tire.linear)  # type: ignore[attr-defined]
-        block.update({n: generated[n] for n in model.LAW_AXES})
+            block.update(LAW_EXTRAS)
+        block.update({n: generated[n] for n in laws})
         generated = block
 
     def decorate(command: Callable[..., Any]) -> Callable[..., Any]:
@@ -315,7 +363,7 @@ def axis_options(
             values = {n: kwargs.pop(n) for n in generated}
             plain = {k: v.value if isinstance(v, Enum) else v for k, v in values.items()}
             texts = {n: plain.get(n) for n in model.PARAMETERS}
-            others = {k: plain[k] for k in ("road", "tire", *extras) if k in plain}
+            others = {k: plain[k] for k in ("road", "tire", *extras, *LAW_EXTRAS) if k in plain}
             return command(**kwargs, axes=SweepOptions(texts, **others))
 
         wrapper.__signature__ = signature.replace(parameters=[*keyword[: len(before)], *block, *keyword[len(before) :]])  # type: ignore[attr-defined]

@@ -40,13 +40,22 @@ from qcar_fast.cli.options import (
     axis_options,
     sweep_inputs,
 )
-from qcar_fast.model import PAPER_DT, PAPER_MIDDLE, PAPER_T_END, ROAD_AXES, VEHICLE_AXES, ParameterError
+from qcar_fast.model import (
+    PAPER_DT,
+    PAPER_MIDDLE,
+    PAPER_T_END,
+    ROAD_AXES,
+    VEHICLE_AXES,
+    ParameterError,
+    law_refusal,
+)
 
 if TYPE_CHECKING:  # the sweep layers load inside the commands (a light --help)
     from qcar_fast import study as study_mod
     from qcar_fast import sweep
 
-STUDY_OPTIONS = ("n", "road", "tire", "road_class", "road_seed", "road_file", "out", "dt", "t_end", "method", "metrics")
+STUDY_OPTIONS = ("n", "road", "tire", "damper", "road_class", "road_seed", "road_file", "damper_file", "out", "dt",
+                 "t_end", "method", "metrics")  # fmt: skip
 
 
 def _study(
@@ -149,8 +158,9 @@ def grid(
     with user_errors():
         study = _study(ctx, "grid", axes.texts, config, from_file)
         physics, texts = sweep_inputs(
-            study.road, study.tire, study.axis_texts(), study.road_class, study.road_seed, study.road_file
-        )
+            study.road, study.tire, study.axis_texts(), study.road_class, study.road_seed, study.road_file,
+            damper=study.damper, damper_file=study.damper_file,
+        )  # fmt: skip
         n, out = study.n, study.out
         spec = grid_mod.GridSpec.from_strings(texts, n, physics)
         solver = study.solver()
@@ -309,7 +319,8 @@ def simulate(
     with user_errors():
         physics, texts = axes.inputs()
         road, tire = physics.road, physics.tire
-        middle = {p: repr(PAPER_MIDDLE[p]) for p in VEHICLE_AXES}
+        # the paper's middle case; b1 only for the b1-and-r damper that has it
+        middle = {p: repr(PAPER_MIDDLE[p]) for p in VEHICLE_AXES if not law_refusal(p, physics.damper_kind)}
         texts = {p: v if v is not None or p not in middle else middle[p] for p, v in texts.items()}
         spec = grid_mod.GridSpec.from_strings(texts, n, physics)
         if out is None and plot is None:
@@ -459,8 +470,9 @@ def frequency(
     with user_errors():
         study = _study(ctx, "frequency", axes.texts, config, from_file)
         physics, texts = sweep_inputs(
-            study.road, study.tire, study.axis_texts(), study.road_class, None, study.road_file
-        )
+            study.road, study.tire, study.axis_texts(), study.road_class, None, study.road_file,
+            damper=study.damper, damper_file=study.damper_file,
+        )  # fmt: skip
         n = study.n
         spec = grid_mod.GridSpec.from_strings(texts, n, physics)
         freq_mod.check(spec)
