@@ -11,6 +11,9 @@ from __future__ import annotations
 
 import itertools
 import math
+import tempfile
+from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -18,6 +21,7 @@ from force_laws import ForceLaws
 from reference import reference, reference_metrics
 
 from qcar_fast import engine
+from qcar_fast.damper_curve import DamperCurve
 from qcar_fast.engine import Physics, SolverConfig
 from qcar_fast.kernels import cpu
 from qcar_fast.metrics import BASIC, STEP_ONLY
@@ -37,23 +41,49 @@ MIDDLE = dict(ms=255.0, mu=40.0, k1=20000.0, k2=170000.0, b1=1400.0, b2=0.0)
 # at road breakpoints (w'' jumps there), see docs/switching.md.
 POTHOLE = BumpRoad(-0.05, 0.5, 12.5, 0.1)
 DTS = (4e-3, 2e-3, 1e-3, 5e-4)
+# a measured damper curve: velocity [m/s], force [N], progressive in compression, digressive in rebound
+CURVE = ((-1.0, -0.3, 0.0, 0.3, 1.0), (-1800.0, -900.0, 0.0, 600.0, 1400.0))
 T_ORDER = 1.5  # [s] lift-off and landing of every paper case happen well before
 
 
 def physics_of(road: Road, laws: ForceLaws) -> Physics:
-    return Physics(road=road.kind, tire=laws.tire, asym=laws.rebound_ratio != 1.0, stop=laws.has_stop)
+    return Physics(
+        road=road.kind,
+        tire=laws.tire,
+        asym=laws.rebound_ratio != 1.0,
+        stop=laws.has_stop,
+        damper=laws.damper,
+        damper_file=None if laws.damper_curve is None else "curve.csv",  # the kernels only need its table
+        cubic=laws.stop_k3 != 0.0,
+        topout=laws.has_topout,
+    )
+
+
+def law_values(laws: ForceLaws) -> dict[str, float]:
+    """The kernels' law axes for the laws of the reference (``cpu.law_array``)."""
+    gap, k_stop = laws.stop_terms()
+    return dict(
+        rebound_ratio=laws.rebound_ratio, stop_gap=gap, stop_k=k_stop, damper_scale=laws.damper_scale,
+        c_sky=laws.c_sky, c_ground=laws.c_ground, c_min=laws.c_min, c_max=laws.c_max, stop_k3=laws.stop_k3,
+        topout_gap=laws.topout_gap or 0.0, topout_k=laws.topout_k,
+    )  # fmt: skip
+
+
+def curve_of(laws: ForceLaws) -> np.ndarray:
+    """The kernels' damper-curve table ``cv`` for the laws."""
+    return engine.curve_table(None if laws.damper_curve is None else DamperCurve(*laws.damper_curve))
 
 
 def trajectory(params: dict, road: Road, laws: ForceLaws, dt: float, n: int, located: bool) -> np.ndarray:
     """States (x1, v1, x2, v2) at t_k = k*dt, k = 0..n, absolute coordinates, from the trajectory kernel."""
     phys = physics_of(road, laws)
     kernel = cpu.trajectory_kernel(phys.kernel_flags(located=located))
-    gap, k_stop = laws.stop_terms()
     h = road.step_height if isinstance(road, StepRoad) else 0.0
-    lane = [params[k] for k in ("ms", "mu", "k1", "k2", "b1", "b2")] + [h, laws.rebound_ratio, gap, k_stop]
+    vehicle = {**params, "b1": params["b1"] if laws.passive_b1 else 0.0}
+    lane = [vehicle[k] for k in ("ms", "mu", "k1", "k2", "b1", "b2")] + [h, *cpu.law_array(1, **law_values(laws))[:, 0]]
     rw, rv = road.stage_table(dt, n) if phys.kernel_flags().road else (np.zeros(1), np.zeros(1))
-    out = np.empty((n + 1, 8))
-    kernel(np.array(lane), rw, rv, dt, n, G, out)
+    out = np.empty((n + 1, len(cpu.TRAJECTORY_COLUMNS)))
+    kernel(np.array(lane), rw, rv, curve_of(laws), dt, n, G, out)
     states = out[:, :4].copy()
     states[:, [0, 2]] += h
     return states
@@ -64,7 +94,7 @@ def sample_errors(params: dict, road: Road, laws: ForceLaws, located: bool) -> n
     coarse = DTS[0]
     n = round(T_ORDER / coarse)
     sol = reference(**params, road=road, dt=coarse, n_steps=n, laws=laws)
-    assert any(name == "tire" for _, name in sol.events)  # it does lift off
+    assert sol.events  # it does switch (the tire lifts off, the damper or a stop switches)
     ref = np.column_stack([sol.x1, sol.v1, sol.x2, sol.v2])
     errors = []
     for dt in DTS:
@@ -89,6 +119,26 @@ def test_order_four_across_lift_off(params: dict) -> None:
     assert located[2] < 2e-6, located  # dt = 1 ms
 
 
+LAW_ORDER = [
+    ("skyhook", ForceLaws(tire="contact", damper="skyhook", c_sky=2500.0, c_min=300.0, c_max=3000.0)),
+    ("groundhook", ForceLaws(tire="contact", damper="groundhook", c_ground=1400.0, c_min=300.0, c_max=3000.0)),
+    ("curve", ForceLaws(tire="contact", damper_curve=CURVE, damper_scale=1.1)),
+    ("cubic+topout", ForceLaws(tire="contact", stop_gap=0.03, stop_k=5e4, stop_k3=1e7, topout_gap=0.02, topout_k=3e4)),
+]
+
+
+@pytest.mark.parametrize("laws", [law for _, law in LAW_ORDER], ids=[name for name, _ in LAW_ORDER])
+def test_order_four_across_law_switches(laws: ForceLaws) -> None:
+    # the new laws' own switches (clip limits and sign changes of the semi-active damper, the
+    # curve's knots, the stops' engagement) are located too: order 4 again on the middle case
+    params = {**MIDDLE}
+    if not laws.passive_b1:
+        params["b1"] = 0.0
+    located = sample_errors(params, StepRoad(0.1), laws, located=True)
+    assert fitted_order(located) >= 3.5, located
+    assert located[2] < 2e-6, located  # dt = 1 ms
+
+
 def test_plain_rk4_loses_its_order_across_lift_off() -> None:
     # the contrast, and a check that the order test can fail: plain RK4 across the kink
     params = {k: v for k, v in PAPER_CASES[13].items() if k != "step_height"}
@@ -102,41 +152,100 @@ SWITCHING = [
     ("linear+r2.5+stop", StepRoad(0.08), ForceLaws(rebound_ratio=2.5, stop_gap=0.02, stop_k=1e5), 300.0),
     ("pothole+r2.5", POTHOLE, ForceLaws(tire="contact", rebound_ratio=2.5), 0.0),
     ("sine+all", SineRoad(0.02, 8.0), ForceLaws(tire="contact", rebound_ratio=2.0, stop_gap=0.01, stop_k=1e5), 50.0),
+    # the laws engineers use: semi-active (clip and sign switches), a measured curve (its knots are
+    # switches), a progressive bump stop and a top-out stop
+    (
+        "skyhook+contact",
+        StepRoad(0.1),
+        ForceLaws(tire="contact", damper="skyhook", c_sky=2500.0, c_min=300.0, c_max=3000.0),
+        0.0,
+    ),
+    ("groundhook", StepRoad(0.08), ForceLaws(damper="groundhook", c_ground=1400.0, c_min=300.0, c_max=3000.0), 50.0),
+    ("curve+contact", StepRoad(0.1), ForceLaws(tire="contact", damper_curve=CURVE, damper_scale=1.1), 0.0),
+    (
+        "cubic+topout",
+        StepRoad(0.1),
+        ForceLaws(tire="contact", stop_gap=0.03, stop_k=5e4, stop_k3=1e7, topout_gap=0.02, topout_k=3e4),
+        0.0,
+    ),
+    (
+        "sky+stops+bump",
+        BumpRoad(0.05, 1.0, 10.0, 0.1),
+        ForceLaws(
+            tire="contact",
+            damper="skyhook",
+            c_sky=2000.0,
+            c_min=200.0,
+            c_max=2500.0,
+            stop_gap=0.02,
+            stop_k=1e5,
+            stop_k3=5e6,
+            topout_gap=0.03,
+            topout_k=5e4,
+        ),
+        100.0,
+    ),
+]
+
+
+# the cases whose reference takes over 20 s (many switches) run in the full suite only
+SLOW_CASES = ("groundhook", "curve+contact", "sky+stops+bump")
+SWITCHING_CASES = [
+    pytest.param(*case, id=case[0], marks=[pytest.mark.slow] if case[0] in SLOW_CASES else []) for case in SWITCHING
 ]
 
 
 def run_metrics(params: dict, road: Road, laws: ForceLaws, dt: float, t_end: float, method: str) -> dict:
-    gap, k_stop = laws.stop_terms()
     cols = {k: np.array([v]) for k, v in params.items()}
-    cols |= {"rebound_ratio": np.array([laws.rebound_ratio]), "stop_gap": np.array([gap]), "stop_k": np.array([k_stop])}
+    if not laws.passive_b1:
+        cols["b1"] = np.array([0.0])
+    cols |= {name: np.array([value]) for name, value in law_values(laws).items()}
     for name, value in road.describe().items():
         if name != "kind":
             cols[name] = np.array([value])
     if isinstance(road, StepRoad):
         cols["step_height"] = np.array([road.step_height])
-    out = engine.compute_metrics(cols, SolverConfig(dt=dt, t_end=t_end, method=method), physics_of(road, laws))
+    physics = physics_of(road, laws)
+    if laws.damper_curve is not None:  # the engine reads the curve from its file
+        path = Path(tempfile.mkdtemp()) / "curve.csv"
+        knots = zip(*laws.damper_curve, strict=True)
+        path.write_text("velocity [m/s],force [N]\n" + "".join(f"{v!r},{f!r}\n" for v, f in knots))
+        physics = replace(physics, damper_file=str(path))
+    out = engine.compute_metrics(cols, SolverConfig(dt=dt, t_end=t_end, method=method), physics)
     return {k: float(v[0]) for k, v in out.items()}
 
 
-@pytest.mark.parametrize(("name", "road", "laws", "b2"), SWITCHING, ids=[s[0] for s in SWITCHING])
+@pytest.mark.parametrize(("name", "road", "laws", "b2"), SWITCHING_CASES)
 def test_every_metric_within_1e6_at_1ms(name: str, road: Road, laws: ForceLaws, b2: float) -> None:
     params = {**MIDDLE, "b2": b2}
+    if not laws.passive_b1:
+        params["b1"] = 0.0
     dt, t_end = 1e-3, 2.0
     sol = reference(**params, road=road, dt=dt, n_steps=round(t_end / dt), laws=laws)
     ref = reference_metrics(sol, road, timing="located")
+    if laws.tire == "linear":  # the glued tire's F <= 0 is not a switch: its time is a sample count
+        ref["airborne_time"] = reference_metrics(sol, road)["airborne_time"]
     got = run_metrics(params, road, laws, dt, t_end, "rk4-located")
+    wrong = []
     for metric in BASIC:
         r, g = ref[metric], got[metric]
-        if metric in ("airborne_time", "stop_contact_time"):
-            assert abs(g - r) <= 0.1 * dt * 1e-3, (metric, g, r)  # 0.1 sample asked; measured <= 2e-8 s
+        if metric in ("airborne_time", "stop_contact_time", "topout_contact_time"):
+            # 0.1 sample asked; measured <= 3.6e-4 samples (a grazing lift-off of the cubic+topout
+            # case, shorter than the crossing test sees), <= 3e-5 samples elsewhere
+            ok = abs(g - r) <= 1e-3 * dt
         elif metric == "settling_time":
-            assert g == r or (math.isnan(g) and math.isnan(r)), (metric, g, r)  # a sample time
+            ok = g == r or (math.isnan(g) and math.isnan(r))  # a sample time
         elif isinstance(r, bool):
-            assert bool(g) == r, metric
+            ok = bool(g) == r
         elif math.isnan(r) or (metric in STEP_ONLY and not isinstance(road, StepRoad)):
-            assert math.isnan(g), metric
+            ok = math.isnan(g)
+        elif metric == "damper_power_rms":  # D*s', a product of two velocities: twice their relative error
+            ok = g == pytest.approx(r, rel=2e-6, abs=1e-9)  # measured <= 1.5e-6, order 3.9 (2 -> 0.5 ms)
         else:
-            assert g == pytest.approx(r, rel=1e-6, abs=1e-12), metric  # measured <= 5.3e-7
+            ok = g == pytest.approx(r, rel=1e-6, abs=1e-12)  # measured <= 5.3e-7
+        if not ok:
+            wrong.append((metric, g, r))
+    assert not wrong, wrong
 
 
 def test_located_times_are_the_reference_measure() -> None:
