@@ -350,8 +350,8 @@ class StepMatrix(Method):
             )
         if not physics.linear:
             return (
-                f"--method {self.name} needs linear laws (linear tire, rebound ratio 1, no bump stop): a step "
-                "matrix describes a linear system only; use rk4 or rk4-f32"
+                f"--method {self.name} needs linear laws (linear tire, the b1 damper with rebound ratio 1, no "
+                "stops): a step matrix describes a linear system only; use rk4 or rk4-f32"
             )
         return None
 

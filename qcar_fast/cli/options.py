@@ -57,6 +57,8 @@ NOTES = {
     "c_min": "Needs --damper skyhook or groundhook.",
     "c_max": "Needs --damper skyhook or groundhook.",
 }
+
+
 def law_option_axes() -> tuple[str, ...]:
     """Every law axis has an option: the registry's, read when the options are made."""
     return (*model.LAW_AXES, *model.OPTIONAL_LAW_AXES)
