@@ -7,7 +7,10 @@ cases of tests/test_switching.py.  Speed: the sweep kernel on a paper grid with 
 (and the linear tire, where nothing switches), both methods in one process, alternating, best of
 --repeats, compile apart.  Writes benchmarks/results/switching.json (or -o) and prints a table.
 
-    python benchmarks/bench_switching.py [--n 40] [--repeats 3] [--no-accuracy]
+With --laws also the damper curve, skyhook and the progressive and top-out stops on the contact
+tire (each swept over its own gain or scale instead of b1).
+
+    python benchmarks/bench_switching.py [--n 40] [--repeats 3] [--no-accuracy] [--laws] [-o FILE]
 """
 
 from __future__ import annotations
@@ -17,6 +20,7 @@ import json
 import math
 import os
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -88,12 +92,31 @@ def accuracy() -> dict:
     return out
 
 
-def speed(n: int, repeats: int) -> dict:
+CURVE_CSV = "velocity [m/s],force [N]\n-1.0,-1800\n-0.3,-900\n0,0\n0.3,600\n1.0,1400\n"
+
+
+def speed_cases(laws: bool) -> dict[str, tuple[Physics, dict[str, str]]]:
+    """name -> (physics, axis strings) of the speed runs: the contact and linear tires, and with
+    ``laws`` the new laws on the contact tire (each swept over its own gain instead of b1)."""
+    cases = {"contact": (Physics(tire="contact"), {}), "linear": (Physics(), {})}
+    if laws:
+        curve = Path(tempfile.mkdtemp()) / "curve.csv"
+        curve.write_text(CURVE_CSV)
+        stops = {"stop_gap": "0.03", "stop_k": "5e4", "stop_k3": "1e7", "topout_gap": "0.02", "topout_k": "3e4"}
+        cases |= {
+            "skyhook+contact": (Physics(tire="contact", damper="skyhook"), {"c_sky": "1000:3000"}),
+            "curve+contact": (Physics(tire="contact", damper_file=str(curve)), {"damper_scale": "0.8:1.2"}),
+            "cubic+topout+contact": (Physics(tire="contact"), stops),
+        }
+    return cases
+
+
+def speed(n: int, repeats: int, laws: bool = False) -> dict:
     out = {}
-    for tire in ("contact", "linear"):
-        spec = GridSpec.from_strings({}, n, Physics(tire=tire))
+    for name, (physics, texts) in speed_cases(laws).items():
+        spec = GridSpec.from_strings(texts, n, physics)
         cols = spec.columns(0, spec.size)
-        methods = ("rk4", "rk4-located") + (("exact",) if tire == "linear" else ())
+        methods = ("rk4", "rk4-located") + (("exact",) if name == "linear" else ())
         compile_s = {}
         for m in methods:  # compile (or load from cache) apart
             t0 = time.perf_counter()
@@ -106,7 +129,7 @@ def speed(n: int, repeats: int) -> dict:
                 engine.compute_metrics(cols, SolverConfig(method=m), spec.physics)
                 best[m] = min(best[m], time.perf_counter() - t0)
         steps = spec.size * SolverConfig().n_steps
-        out[tire] = {
+        out[name] = {
             "rows": spec.size,
             "best_s": best,
             "combination_steps_per_s": {m: steps / t for m, t in best.items()},
@@ -121,6 +144,7 @@ def main() -> None:
     ap.add_argument("--n", type=int, default=40, help="points per swept axis of the paper grid (n^3 rows)")
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--no-accuracy", action="store_true")
+    ap.add_argument("--laws", action="store_true", help="also time the damper curve, skyhook and the stops")
     ap.add_argument("-o", "--out", default=str(ROOT / "benchmarks" / "results" / "switching.json"))
     args = ap.parse_args()
     record: dict = {"load_average_start": os.getloadavg()}
@@ -142,7 +166,7 @@ def main() -> None:
                     for m, v in per.items()
                 )
             )
-    record["speed"] = speed(args.n, args.repeats)
+    record["speed"] = speed(args.n, args.repeats, args.laws)
     for tire, r in record["speed"].items():
         rates = ", ".join(f"{m} {v:.3g}/s" for m, v in r["combination_steps_per_s"].items())
         print(f"{tire:8s} {r['rows']} rows: {rates}; rk4-located / rk4 speed {r['located_over_rk4_speed']:.2f}")

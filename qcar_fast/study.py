@@ -55,6 +55,7 @@ from qcar_fast.model import (
     axis_names,
     default_values,
     law_axes,
+    law_refusal,
 )
 
 COMMAND_LINE = "the command line"  # the source name of options given as options
@@ -391,9 +392,12 @@ class Study:
         if self.road == "profile" and self.road_file is not None:
             # the data, not the name: a study never names a file to read (the user gives it again)
             out["road_file_sha256"] = road.ProfileRoad.from_csv(self.road_file, speed=1.0).checksum()
+        kind = "curve" if self.damper_file is not None or "damper_file_sha256" in self.settings else self.damper
         for name in axis_names(self.road, self.law_axes):
             if name == "gd0" and self.road_class is not None:
                 continue  # the class gives it
+            if law_refusal(name, kind):
+                continue  # b1 and r: not the run's damper's (their columns hold 0 and 1)
             text = self.settings.get(f"axes.{name}")
             if text is None:
                 values = default_values(self.road, name)

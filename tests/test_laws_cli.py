@@ -126,3 +126,23 @@ def test_points_refuse_what_a_law_does_not_have() -> None:
     with pytest.raises(ParameterError, match="a skyhook damper is not linear"):
         setting = points.Setting("frequency", Physics(road="iso8608", damper="skyhook"))
         points.evaluate_setting(setting, {"c_sky": [1000.0]})
+
+
+def test_a_stored_study_with_a_new_law_repeats_the_run(tmp_path: Path) -> None:
+    # the study in the file holds no b1 or r for a damper that has none, and the curve by its
+    # digest only: --from-file gives the same rows (the curve named again on the command line)
+    curve = _curve(tmp_path)
+    runs = [
+        (["--damper", "skyhook", "--c-sky", "1000:3000"], []),
+        (["--damper-file", str(curve), "--damper-scale", "0.8:1.2"], ["--damper-file", str(curve)]),
+    ]
+    for i, (law, again) in enumerate(runs):
+        first, second = tmp_path / f"a{i}.parquet", tmp_path / f"b{i}.parquet"
+        result = runner.invoke(app, ["grid", *law, *SHORT, "-o", str(first)])
+        assert result.exit_code == 0, result.output
+        result = runner.invoke(app, ["grid", "--from-file", str(first), *again, "-o", str(second)])
+        assert result.exit_code == 0, result.output
+        a, b = (pq.read_table(p).to_pandas() for p in (first, second))
+        assert a.equals(b)  # NaN where NaN (settling_time)
+        study = json.loads(pq.read_schema(first).metadata[b"qcar_fast"])["study"]
+        assert "b1" not in json.dumps(study) and "rebound_ratio" not in json.dumps(study)
