@@ -133,8 +133,10 @@ LAW_OFF = {"damper_scale": 1.0, "c_sky": 0.0, "c_ground": 0.0, "c_min": 0.0, "c_
 def law_refusal(name: str, damper: str) -> str | None:
     """Why axis ``name`` cannot be given with the damper law ``damper`` (``DAMPER_AXES``' keys), or None."""
     if name in ("b1", "rebound_ratio") and damper != "passive":
-        what = "a measured damper curve" if damper == "curve" else f"the {damper} damper"
-        return f"{name} is the b1-and-r damper's: {what} replaces it (a curve scales with damper_scale)"
+        if damper == "curve":
+            return f"{name} is the b1-and-r damper's: a measured damper curve replaces it (scale it with damper_scale)"
+        gain = "c_sky" if damper == "skyhook" else "c_ground"
+        return f"{name} is the b1-and-r damper's: the {damper} damper replaces it (its damping: {gain}, c_min, c_max)"
     owners = [law for law, names in DAMPER_AXES.items() if name in names]
     if owners and damper not in owners:
         needs = " or ".join("--damper-file CSV" if law == "curve" else f"--damper {law}" for law in owners)
