@@ -208,12 +208,13 @@ def test_size_budget_for_a_million_rows(tmp_path: Path, shape: tuple[int, ...], 
     if kept is not None:
         assert counts == kept
         assert "<b>mu</b>: 25 of 100 levels" in out.read_text()
-    else:  # 10^6 cells x 11 metrics do not fit: the axes shrink evenly, as little as needed
+    else:  # 10^6 cells x every metric do not fit: the axes shrink evenly, as little as needed
         from plotly.offline import get_plotlyjs
 
+        per_cell = len([m for m in BASIC if m != "lifts_off"])  # one value per metric (no flag here)
         cap = explore.value_cap(len(get_plotlyjs().encode()))
-        assert max(counts) - min(counts) <= 1 and math.prod(counts) * 11 <= cap
-        assert math.prod(counts) * 11 * (min(counts) + 1) / min(counts) > cap  # one more level would not fit
+        assert max(counts) - min(counts) <= 1 and math.prod(counts) * per_cell <= cap
+        assert math.prod(counts) * per_cell * (min(counts) + 1) / min(counts) > cap  # one more level would not fit
 
 
 @pytest.mark.slow

@@ -28,8 +28,10 @@ WEIGHTED = metrics.select("iso2631")
     ids=["step", "iso8608", "pothole-contact"],
 )
 def test_weighted_metrics_equal_the_offline_definitions(physics: Physics, texts: dict[str, str]) -> None:
-    solver = SolverConfig(dt=1e-3, t_end=3.0, metrics=WEIGHTED)
     spec = GridSpec.from_strings(texts, 2, physics)
+    # simulate's histories are switch-located RK4 where the laws switch: the same method here
+    method = "rk4" if spec.physics.linear else "rk4-located"
+    solver = SolverConfig(dt=1e-3, t_end=3.0, metrics=WEIGHTED, method=method)
     check(spec, solver)
     got = compute_metrics(spec.columns(0, spec.size), solver, spec.physics)
     t, runs = simulate(spec, SolverConfig(dt=solver.dt, t_end=solver.t_end))
