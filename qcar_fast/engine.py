@@ -564,12 +564,14 @@ def _padded(params: Mapping[str, np.ndarray], start: int, stop: int, physics: Ph
 
 @functools.lru_cache(maxsize=8)
 def _stage_table(
-    physics: Physics, values: tuple[float, ...], dt: float, n_steps: int, dtype: type
+    physics: Physics, values: tuple[float, ...], dt: float, n_steps: int, dtype: type, located: bool = False
 ) -> tuple[np.ndarray, np.ndarray]:
     """A road's stage tables, kept for the next chunk of the same road (an ISO 8608 road's 256
-    sinusoids at 2N + 1 times cost about as much as 30000 combinations of the sweep)."""
+    sinusoids at 2N + 1 times cost about as much as 30000 combinations of the sweep); for the
+    located kernels with their breakpoint section (``road.Road.located_tables``)."""
     road_values = dict(zip(ROAD_AXES[physics.road], values, strict=True))
-    w, w_dot = physics.make_road(road_values).stage_table(dt, n_steps, dtype)
+    r = physics.make_road(road_values)
+    w, w_dot = r.located_tables(dt, n_steps, dtype) if located else r.stage_table(dt, n_steps, dtype)
     w.flags.writeable = False
     w_dot.flags.writeable = False
     return w, w_dot
@@ -599,7 +601,8 @@ def compute_metrics(
         tables = None
         if not physics.step:
             values = tuple(float(params[name][start]) for name in ROAD_AXES[physics.road])
-            tables = _stage_table(physics, values, solver.dt, solver.n_steps, m.dtype)
+            located = isinstance(m, StagedRK) and m.located
+            tables = _stage_table(physics, values, solver.dt, solver.n_steps, m.dtype, located)
         out = np.empty((metrics.N_OUT, len(cols["ms"])))
         m.run(cols, tables, solver, physics, out, kernel)
         out_all[:, start:stop] = out[:, : stop - start]

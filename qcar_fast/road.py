@@ -159,6 +159,35 @@ class Road:
         w, w_dot = self.evaluate(t)
         return w.astype(dtype), w_dot.astype(dtype)
 
+    def located_tables(self, dt: float, n_steps: int, dtype: type = np.float64) -> tuple[np.ndarray, np.ndarray]:
+        """``stage_table`` with a breakpoint section appended, for the switch-located kernels
+        (``kernels.cpu.located_road``): one row of six values in each table per step that a
+        breakpoint falls strictly inside, in step order.  w: step number k, the fraction theta of
+        the step, then the height at theta/2, theta (twice) and (1 + theta)/2 of the step; w': k,
+        theta, the rate at theta/2 and the left limit at theta (the piece before), the right limit
+        at theta and the rate at (1 + theta)/2 (the piece after).  A breakpoint on the sample grid
+        needs no row; a step holding two or more keeps plain RK4 there (none of them is split).
+        """
+        w, w_dot = self.stage_table(dt, n_steps, dtype)
+        t_b = self.breakpoints(n_steps * dt)
+        k = np.floor(t_b / dt)
+        theta = t_b / dt - k
+        inside = (theta > 1e-9) & (theta < 1.0 - 1e-9)
+        k, theta, t_b = k[inside], theta[inside], t_b[inside]
+        steps, counts = np.unique(k, return_counts=True)
+        alone = np.isin(k, steps[counts == 1])
+        k, theta, t_b = k[alone], theta[alone], t_b[alone]
+        if k.size == 0:
+            return w, w_dot
+        t0, t1 = k * dt, (k + 1) * dt
+        ta, tc = 0.5 * (t0 + t_b), 0.5 * (t_b + t1)
+        hw = np.column_stack([k, theta, self.height(ta), self.height(t_b), self.height(t_b), self.height(tc)])
+        hv = np.column_stack(
+            [k, theta, self.rate_on(ta, t0, t_b), self.rate_on(t_b, t0, t_b), self.rate_on(t_b, t_b, t1),
+             self.rate_on(tc, t_b, t1)]
+        )  # fmt: skip
+        return np.concatenate([w, hw.ravel().astype(dtype)]), np.concatenate([w_dot, hv.ravel().astype(dtype)])
+
     def describe(self) -> dict[str, object]:
         """JSON-ready description of the road (``road_from_description`` rebuilds it): its kind
         and axis values."""

@@ -101,10 +101,9 @@ def simulate(spec: GridSpec, solver: SolverConfig) -> tuple[np.ndarray, list[dic
             rw = rv = np.zeros(1)
         else:
             shift = 0.0
-            rw, rv = physics.make_road({name: p[name] for name in ROAD_AXES[physics.road]}).stage_table(
-                solver.dt, n_steps
-            )
-            w = rw[::2].copy()
+            r = physics.make_road({name: p[name] for name in ROAD_AXES[physics.road]})
+            rw, rv = r.located_tables(solver.dt, n_steps) if not physics.linear else r.stage_table(solver.dt, n_steps)
+            w = rw[: 2 * n_steps + 1 : 2].copy()
         lane = np.array([shift if name == "step_height" else p.get(name, LAW_OFF.get(name)) for name in KERNEL_AXES])
         states = np.empty((n_steps + 1, len(cpu.TRAJECTORY_COLUMNS)))
         trajectory(lane, rw, rv, cv, solver.dt, n_steps, G, states)

@@ -436,6 +436,40 @@ def advance_rk4(
 
 
 @njit(forceinline=True, **NUMBA_OPTS)
+def road_at(u, rl, dt, right):
+    """Road height [m] and rate [m/s] at t_k + u*dt for the located kernels: ``road_inside`` on
+    the step's stage table, or, where a road breakpoint falls inside the step (its fraction
+    rl[6] < 1), on the piece before it (``right`` False) or after it, each the quintic Hermite
+    interpolant of its own three points: (w1, d1), (wa, da) at its middle and its end's
+    one-sided (wl, dl); (wr, dr), (wc, dc) and (w4, d4).  ``rl`` is (w1, d1, w2, d2, w4, d4,
+    theta, wa, da, wl, dl, wr, dr, wc, dc) (``located_road``)."""
+    th = rl[6]
+    if th >= 1.0:
+        return road_inside(u, (rl[0], rl[1], rl[2], rl[3], rl[4], rl[5]), dt)
+    if not right:
+        return road_inside(u / th, (rl[0], rl[1], rl[7], rl[8], rl[9], rl[10]), th * dt)
+    return road_inside((u - th) / (1.0 - th), (rl[11], rl[12], rl[13], rl[14], rl[4], rl[5]), (1.0 - th) * dt)
+
+
+@njit(forceinline=True, **NUMBA_OPTS)
+def located_road(rw, rv, k, n_steps, ib, nb, zero, road):
+    """The step's located road tuple (``road_at``) and the index of the next breakpoint row:
+    the stage table at step k and, if breakpoint row ib of the tables' breakpoint section
+    (``road.Road.located_tables``: after the 2*n_steps + 1 stage points, rows of six, step
+    number, fraction theta, then the values at theta/2, theta (left), theta (right) and
+    (1 + theta)/2) is this step's, its values; theta = 2 (none) otherwise."""
+    w1, d1, w2, d2, w4, d4 = stage_table(rw, rv, k, zero, road)
+    if road and ib < nb:
+        j = 2 * n_steps + 1 + 6 * ib
+        if rw[j] == k:
+            rl = (w1, d1, w2, d2, w4, d4, rw[j + 1], rw[j + 2], rv[j + 2], rw[j + 3], rv[j + 3], rw[j + 4],
+                  rv[j + 4], rw[j + 5], rv[j + 5])  # fmt: skip
+            return rl, ib + 1
+    two = zero + 2.0
+    return (w1, d1, w2, d2, w4, d4, two, zero, zero, zero, zero, zero, zero, zero, zero), ib
+
+
+@njit(forceinline=True, **NUMBA_OPTS)
 def road_inside(u, rt, dt):
     """Road height [m] and rate [m/s] at t_k + u*dt inside a step, 0 <= u <= 1: the quintic
     Hermite interpolant of the step's three stage-table points (heights and rates at u = 0,
@@ -485,9 +519,10 @@ def frozen_rk4(z1, v1, z2, v2, ta, h, p, q, cv, rt, dt, mode, flags):
     road = flags[3]
     wa = da = wm = dm = we = de = 0.0
     if road:
-        wa, da = road_inside(ta / dt, rt, dt)
-        wm, dm = road_inside((ta + 0.5 * h) / dt, rt, dt)
-        we, de = road_inside((ta + h) / dt, rt, dt)
+        right = ta + 0.5 * h > rt[6] * dt  # the piece of a step split at a road breakpoint
+        wa, da = road_at(ta / dt, rt, dt, right)
+        wm, dm = road_at((ta + 0.5 * h) / dt, rt, dt, right)
+        we, de = road_at((ta + h) / dt, rt, dt, right)
     hh = 0.5 * h
     # 1. slope at the start
     a1_1, a2_1 = frozen_slopes(z1, v1, z2, v2, wa, da, p, q, cv, mode, flags)
@@ -534,7 +569,7 @@ def switch_on_hermite(th, which, sign, y0, f0, y1, f1, h, ta, p, q, cv, seg, rt,
     v2 = h00 * y0[3] + h10 * f0[3] + h01 * y1[3] + h11 * f1[3]
     w = wd = 0.0
     if road:
-        w, wd = road_inside((ta + th * h) / dt, rt, dt)
+        w, wd = road_at((ta + th * h) / dt, rt, dt, ta + 0.5 * h > rt[6] * dt)
     return sign * switches(z1, v1, z2, v2, w, wd, p, q, cv, seg, road)[which]
 
 
@@ -587,7 +622,7 @@ def first_switch(y0, f0, y1, f1, h, ta, p, q, cv, mode, rt, dt, flags):
     air, reb, on, top, pa, pb, seg = mode
     we = de = 0.0
     if road:
-        we, de = road_inside((ta + h) / dt, rt, dt)
+        we, de = road_at((ta + h) / dt, rt, dt, ta + 0.5 * h > rt[6] * dt)
     damper = (asym and p[6] != 1.0) or semi
     active = (contact, damper, stop, topout, semi, semi, curve, curve)
     sides = (air, reb, on, top, pa, pb, False, False)  # the knots' functions are <= 0 inside the segment
@@ -667,7 +702,9 @@ def locate_step(work, jj, rt, dt, flags, cv, src, dst):
     Parameters
     ----------
     rt : tuple of float
-        The step's road stage table (w1, d1, w2, d2, w4, d4), zeros for the step road.
+        The step's located road tuple (``located_road``): the stage table (w1, d1, w2, d2, w4,
+        d4), zeros for the step road, then a road breakpoint's fraction of the step (2: none)
+        and the values of the pieces before and after it; a sub-step ends at the breakpoint.
     flags : tuple of bool
         The law flags of ``advance_rk4``, compile-time constants.
     """
@@ -682,25 +719,30 @@ def locate_step(work, jj, rt, dt, flags, cv, src, dst):
     t_air = 0.0
     t_stop = 0.0
     t_top = 0.0
+    tb = rt[6] * dt if road and rt[6] < 1.0 else dt  # a road breakpoint inside the step: a sub-step ends there
     for split in range(MAX_SPLITS):
-        h = dt - ta
+        end = tb if ta < tb and split < MAX_SPLITS - 1 else dt
+        h = end - ta
         e1, e2, e3, e4, a1, a2 = frozen_rk4(z1, v1, z2, v2, ta, h, p, q, cv, rt, dt, mode, flags)
         best = 2.0
         which = -1
         if split < MAX_SPLITS - 1 and h > 0.0:
             we = de = 0.0
             if road:
-                we, de = road_inside(1.0, rt, dt)
+                we, de = road_at(end / dt, rt, dt, ta + 0.5 * h > rt[6] * dt)
             b1e, b2e = frozen_slopes(e1, e2, e3, e4, we, de, p, q, cv, mode, flags)
             best, which = first_switch(
                 (z1, v1, z2, v2), (v1, a1, v2, a2), (e1, e2, e3, e4), (e2, b1e, e4, b2e), h, ta, p, q, cv, mode, rt,
                 dt, flags,
             )  # fmt: skip
-        if which < 0:  # no switch in the rest of the step (or the last sub-step)
+        if which < 0:  # no switch in the rest of the step (or the last sub-step), or up to the breakpoint
             z1, v1, z2, v2 = e1, e2, e3, e4
             t_air += h if mode[0] else 0.0
             t_stop += h if mode[2] else 0.0
             t_top += h if mode[3] else 0.0
+            if end < dt:
+                ta = end
+                continue
             break
         hs = best * h
         if hs > 0.0:  # up to the switch, in the old mode
@@ -847,15 +889,24 @@ def _sweep_kernel(flags: KernelFlags):
 
 
 @njit(inline="always", **NUMBA_OPTS)
-def located_block_step(work, o, k, rw, rv, cv, dt, hdt, sdt, one, zero, law_flags, wq, with_record, src, dst):
+def located_block_step(
+    work, o, k, rw, rv, cv, dt, hdt, sdt, one, zero, law_flags, wq, with_record, src, dst, n_steps, ib, nb
+):
     """Step k of a block in the located kernel: every lane's RK4 step from rows src to rows dst
-    (vectorised), recording sample k when with_record, then the lanes that switched again;
-    ``law_flags`` as for ``advance_rk4``."""
+    (vectorised), recording sample k when with_record, then the lanes that switched again, or
+    every lane where a road breakpoint falls inside the step (breakpoint row ib of nb, see
+    ``located_road``); returns the next breakpoint row.  ``law_flags`` as for ``advance_rk4``."""
     rt = stage_table(rw, rv, k, zero, law_flags[3])
     fk = float(k)
     for j in range(BLOCK):  # innermost: LLVM vectorises across the lanes
         advance_rk4(work, o + j, fk, rt, dt, hdt, sdt, one, zero, law_flags, wq, cv, with_record, True, True, src, dst)
-    locate_block(work, o, rt, dt, law_flags, cv, src, dst)  # the few lanes that switched
+    rl, nxt = located_road(rw, rv, k, n_steps, ib, nb, zero, law_flags[3])
+    if nxt != ib:  # the road's w' or w'' jumps inside this step: every lane splits there
+        for j in range(BLOCK):
+            locate_step(work, o + j, rl, dt, law_flags, cv, src, dst)
+    else:
+        locate_block(work, o, rl, dt, law_flags, cv, src, dst)  # the few lanes that switched
+    return nxt
 
 
 def _located_sweep(flags: KernelFlags):
@@ -874,20 +925,25 @@ def _located_sweep(flags: KernelFlags):
         one = dt / dt
         wq = (wk[0], wk[1], wk[2], wk[3], wk[4], wk[5], wk[6], wk[7], wk[8], wk[9], wk[10],
               wk[11], wk[12], wk[13], wk[14], wk[15], wk[16], wk[17], wk[18], wk[19], wk[20], wk[21])  # fmt: skip
+        nb = (rw.size - (2 * n_steps + 1)) // 6 if road else 0  # rows of the breakpoint section
         for blk in prange(ms.size // BLOCK):
             base = blk * BLOCK
             work, o = block_work(N_WORK_LOCATED, ms.dtype)
             init_block(work, o, base, ms, mu, k1, k2, b1, b2, h, settling_band, g)
             init_laws(work, o, base, ms, mu, law)
             # step 0 (from t = 0+, not a sample) A -> B; then odd steps B -> A, even steps A -> B
-            located_block_step(work, o, 0, rw, rv, cv, dt, hdt, sdt, one, zero, law_flags, wq, False, 0, B)
+            ib = located_block_step(work, o, 0, rw, rv, cv, dt, hdt, sdt, one, zero, law_flags, wq, False, 0, B,
+                                    n_steps, 0, nb)  # fmt: skip
             k = 1
             while k + 1 < n_steps:
-                located_block_step(work, o, k, rw, rv, cv, dt, hdt, sdt, one, zero, law_flags, wq, True, B, 0)
-                located_block_step(work, o, k + 1, rw, rv, cv, dt, hdt, sdt, one, zero, law_flags, wq, True, 0, B)
+                ib = located_block_step(work, o, k, rw, rv, cv, dt, hdt, sdt, one, zero, law_flags, wq, True, B, 0,
+                                        n_steps, ib, nb)  # fmt: skip
+                ib = located_block_step(work, o, k + 1, rw, rv, cv, dt, hdt, sdt, one, zero, law_flags, wq, True, 0,
+                                        B, n_steps, ib, nb)  # fmt: skip
                 k += 2
             if k < n_steps:
-                located_block_step(work, o, k, rw, rv, cv, dt, hdt, sdt, one, zero, law_flags, wq, True, B, 0)
+                ib = located_block_step(work, o, k, rw, rv, cv, dt, hdt, sdt, one, zero, law_flags, wq, True, B, 0,
+                                        n_steps, ib, nb)  # fmt: skip
             w1 = d1 = zero
             if road:
                 w1, d1 = rw[2 * n_steps], rv[2 * n_steps]
@@ -1162,6 +1218,8 @@ def trajectory_kernel(flags: KernelFlags = PAPER_LAWS):
         init_laws(work, o, 0, lanes[0], lanes[1], lanes[7:])
         hdt = 0.5 * dt
         sdt = dt / 6.0
+        nb = (rw.size - (2 * n_steps + 1)) // 6 if road else 0  # rows of the breakpoint section
+        ib = 0
         for k in range(n_steps + 1):
             w1 = d1 = w2 = d2 = w4 = d4 = 0.0
             if road:
@@ -1187,9 +1245,12 @@ def trajectory_kernel(flags: KernelFlags = PAPER_LAWS):
             out[k, 9] = ext
             if k < n_steps:
                 advance_rk4(work, o, float(k), rt, dt, hdt, sdt, 1.0, 0.0, law_flags, NO_WK, cv, False, True, located)
-                if located and work[SWITCHED, o] > 0.0:
-                    for c in range(4):  # the step's start state, for locate_step (one lane: no alternation)
-                        work[B + c, o] = out[k, c]
-                    locate_step(work, o, rt, dt, law_flags, cv, B, 0)
+                if located:
+                    rl, nxt = located_road(rw, rv, k, n_steps, ib, nb, 0.0, road)
+                    if work[SWITCHED, o] > 0.0 or nxt != ib:
+                        for c in range(4):  # the step's start state, for locate_step (one lane: no alternation)
+                            work[B + c, o] = out[k, c]
+                        locate_step(work, o, rl, dt, law_flags, cv, B, 0)
+                    ib = nxt
 
     return trajectory
