@@ -3,8 +3,9 @@
 The reference (tests/reference.py) restarts DOP853 at every switch, located by scipy's event
 finder; here the kernels' samples and metrics are held to it: the fitted order of convergence
 from dt = 4 to 0.5 ms across the contact tire's lift-off and landing (the paper's 27 cases and a
-pothole), every metric at dt = 1 ms within 1e-6 relative, and the airborne and stop times from
-the located switch instants within 0.1 sample.  Plain rk4 is the contrast (order 1-2.6 there).
+pothole); plain rk4 is the contrast (order 1-2.6 there).  The new laws, the road's breakpoints and
+every metric at dt = 1 ms (within 1e-6 relative, the timing metrics from the located switch
+instants) are in tests/test_switching_laws.py, which uses the helpers and cases defined here.
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ from qcar_fast import engine
 from qcar_fast.damper_curve import DamperCurve
 from qcar_fast.engine import Physics, SolverConfig
 from qcar_fast.kernels import cpu
-from qcar_fast.metrics import BASIC, STEP_ONLY
+from qcar_fast.metrics import BASIC
 from qcar_fast.model import PAPER_AXES, PAPER_PARAMS, G
 from qcar_fast.road import BumpRoad, Road, SineRoad, StepRoad
 
@@ -37,8 +38,7 @@ PAPER_CASES = [
 CASE_IDS = [f"k1={c['k1']:.0f},b1={c['b1']:.0f},mu={c['mu']:.0f}" for c in PAPER_CASES]
 MIDDLE = dict(ms=255.0, mu=40.0, k1=20000.0, k2=170000.0, b1=1400.0, b2=0.0)
 # A 5 cm deep, 0.5 m long pothole at 12.5 m/s: the wheel leaves the ground twice.  Its ends (0.1 s
-# and 0.14 s) are sample times at every dt of the order test: the located kernel does not split
-# at road breakpoints (w'' jumps there), see docs/switching.md.
+# and 0.14 s) are sample times at every dt of the order test (test_switching_laws.py has them inside steps).
 POTHOLE = BumpRoad(-0.05, 0.5, 12.5, 0.1)
 DTS = (4e-3, 2e-3, 1e-3, 5e-4)
 # a measured damper curve: velocity [m/s], force [N], progressive in compression, digressive in rebound
@@ -54,6 +54,7 @@ def physics_of(road: Road, laws: ForceLaws) -> Physics:
         stop=laws.has_stop,
         damper=laws.damper,
         damper_file=None if laws.damper_curve is None else "curve.csv",  # the kernels only need its table
+        road_file="profile.csv" if road.kind == "profile" else None,  # and the road's tables
         cubic=laws.stop_k3 != 0.0,
         topout=laws.has_topout,
     )
@@ -81,7 +82,8 @@ def trajectory(params: dict, road: Road, laws: ForceLaws, dt: float, n: int, loc
     h = road.step_height if isinstance(road, StepRoad) else 0.0
     vehicle = {**params, "b1": params["b1"] if laws.passive_b1 else 0.0}
     lane = [vehicle[k] for k in ("ms", "mu", "k1", "k2", "b1", "b2")] + [h, *cpu.law_array(1, **law_values(laws))[:, 0]]
-    rw, rv = road.stage_table(dt, n) if phys.kernel_flags().road else (np.zeros(1), np.zeros(1))
+    tables = road.located_tables if located else road.stage_table
+    rw, rv = tables(dt, n) if phys.kernel_flags().road else (np.zeros(1), np.zeros(1))
     out = np.empty((n + 1, len(cpu.TRAJECTORY_COLUMNS)))
     kernel(np.array(lane), rw, rv, curve_of(laws), dt, n, G, out)
     states = out[:, :4].copy()
@@ -119,26 +121,6 @@ def test_order_four_across_lift_off(params: dict) -> None:
     assert located[2] < 2e-6, located  # dt = 1 ms
 
 
-LAW_ORDER = [
-    ("skyhook", ForceLaws(tire="contact", damper="skyhook", c_sky=2500.0, c_min=300.0, c_max=3000.0)),
-    ("groundhook", ForceLaws(tire="contact", damper="groundhook", c_ground=1400.0, c_min=300.0, c_max=3000.0)),
-    ("curve", ForceLaws(tire="contact", damper_curve=CURVE, damper_scale=1.1)),
-    ("cubic+topout", ForceLaws(tire="contact", stop_gap=0.03, stop_k=5e4, stop_k3=1e7, topout_gap=0.02, topout_k=3e4)),
-]
-
-
-@pytest.mark.parametrize("laws", [law for _, law in LAW_ORDER], ids=[name for name, _ in LAW_ORDER])
-def test_order_four_across_law_switches(laws: ForceLaws) -> None:
-    # the new laws' own switches (clip limits and sign changes of the semi-active damper, the
-    # curve's knots, the stops' engagement) are located too: order 4 again on the middle case
-    params = {**MIDDLE}
-    if not laws.passive_b1:
-        params["b1"] = 0.0
-    located = sample_errors(params, StepRoad(0.1), laws, located=True)
-    assert fitted_order(located) >= 3.5, located
-    assert located[2] < 2e-6, located  # dt = 1 ms
-
-
 def test_plain_rk4_loses_its_order_across_lift_off() -> None:
     # the contrast, and a check that the order test can fail: plain RK4 across the kink
     params = {k: v for k, v in PAPER_CASES[13].items() if k != "step_height"}
@@ -168,6 +150,7 @@ SWITCHING = [
         ForceLaws(tire="contact", stop_gap=0.03, stop_k=5e4, stop_k3=1e7, topout_gap=0.02, topout_k=3e4),
         0.0,
     ),
+    ("pothole-off-grid+r2", BumpRoad(-0.05, 0.5, 12.5, 0.1013), ForceLaws(tire="contact", rebound_ratio=2.0), 0.0),
     (
         "sky+stops+bump",
         BumpRoad(0.05, 1.0, 10.0, 0.1),
@@ -185,13 +168,6 @@ SWITCHING = [
         ),
         100.0,
     ),
-]
-
-
-# the cases whose reference takes over 20 s (many switches) run in the full suite only
-SLOW_CASES = ("groundhook", "curve+contact", "sky+stops+bump")
-SWITCHING_CASES = [
-    pytest.param(*case, id=case[0], marks=[pytest.mark.slow] if case[0] in SLOW_CASES else []) for case in SWITCHING
 ]
 
 
@@ -213,39 +189,6 @@ def run_metrics(params: dict, road: Road, laws: ForceLaws, dt: float, t_end: flo
         physics = replace(physics, damper_file=str(path))
     out = engine.compute_metrics(cols, SolverConfig(dt=dt, t_end=t_end, method=method), physics)
     return {k: float(v[0]) for k, v in out.items()}
-
-
-@pytest.mark.parametrize(("name", "road", "laws", "b2"), SWITCHING_CASES)
-def test_every_metric_within_1e6_at_1ms(name: str, road: Road, laws: ForceLaws, b2: float) -> None:
-    params = {**MIDDLE, "b2": b2}
-    if not laws.passive_b1:
-        params["b1"] = 0.0
-    dt, t_end = 1e-3, 2.0
-    sol = reference(**params, road=road, dt=dt, n_steps=round(t_end / dt), laws=laws)
-    ref = reference_metrics(sol, road, timing="located")
-    if laws.tire == "linear":  # the glued tire's F <= 0 is not a switch: its time is a sample count
-        ref["airborne_time"] = reference_metrics(sol, road)["airborne_time"]
-    got = run_metrics(params, road, laws, dt, t_end, "rk4-located")
-    wrong = []
-    for metric in BASIC:
-        r, g = ref[metric], got[metric]
-        if metric in ("airborne_time", "stop_contact_time", "topout_contact_time"):
-            # 0.1 sample asked; measured <= 3.6e-4 samples (a grazing lift-off of the cubic+topout
-            # case, shorter than the crossing test sees), <= 3e-5 samples elsewhere
-            ok = abs(g - r) <= 1e-3 * dt
-        elif metric == "settling_time":
-            ok = g == r or (math.isnan(g) and math.isnan(r))  # a sample time
-        elif isinstance(r, bool):
-            ok = bool(g) == r
-        elif math.isnan(r) or (metric in STEP_ONLY and not isinstance(road, StepRoad)):
-            ok = math.isnan(g)
-        elif metric == "damper_power_rms":  # D*s', a product of two velocities: twice their relative error
-            ok = g == pytest.approx(r, rel=2e-6, abs=1e-9)  # measured <= 1.5e-6, order 3.9 (2 -> 0.5 ms)
-        else:
-            ok = g == pytest.approx(r, rel=1e-6, abs=1e-12)  # measured <= 5.3e-7
-        if not ok:
-            wrong.append((metric, g, r))
-    assert not wrong, wrong
 
 
 def test_located_times_are_the_reference_measure() -> None:
