@@ -768,16 +768,17 @@ def locate_step(work, jj, rt, dt, flags, cv, src, dst):
 
 
 @njit(forceinline=True, **NUMBA_OPTS)
-def locate_block(work, o, rt, dt, flags, cv, src, dst):
+def locate_block(work, o, rt, dt, flags, cv, src, dst, every):
     """Take again, switch-located, the steps of the lanes o .. o + BLOCK - 1 that switched
-    (row SWITCHED), from rows src + (Y1 ..) to dst + (Y1 ..); a vectorised sum first, so a block
-    without a switch pays one pass."""
-    total = 0.0
+    (row SWITCHED), or of every lane when ``every`` (a road breakpoint inside the step), from
+    rows src + (Y1 ..) to dst + (Y1 ..); a vectorised sum first, so a block without a switch
+    pays one pass.  One call site of ``locate_step`` (inlined): each copy costs compile time."""
+    total = 1.0 if every else 0.0
     for j in range(BLOCK):
         total += work[SWITCHED, o + j]
     if total > 0.0:
         for j in range(BLOCK):
-            if work[SWITCHED, o + j] > 0.0:
+            if every or work[SWITCHED, o + j] > 0.0:
                 locate_step(work, o + j, rt, dt, flags, cv, src, dst)
 
 
@@ -901,11 +902,8 @@ def located_block_step(
     for j in range(BLOCK):  # innermost: LLVM vectorises across the lanes
         advance_rk4(work, o + j, fk, rt, dt, hdt, sdt, one, zero, law_flags, wq, cv, with_record, True, True, src, dst)
     rl, nxt = located_road(rw, rv, k, n_steps, ib, nb, zero, law_flags[3])
-    if nxt != ib:  # the road's w' or w'' jumps inside this step: every lane splits there
-        for j in range(BLOCK):
-            locate_step(work, o + j, rl, dt, law_flags, cv, src, dst)
-    else:
-        locate_block(work, o, rl, dt, law_flags, cv, src, dst)  # the few lanes that switched
+    # the few lanes that switched, or every lane where the road's w' or w'' jumps inside the step
+    locate_block(work, o, rl, dt, law_flags, cv, src, dst, nxt != ib)
     return nxt
 
 
