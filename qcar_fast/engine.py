@@ -14,7 +14,7 @@ flags of the kernels).  This module knows no grid (``grid.py``), writes nothing 
 from __future__ import annotations
 
 import functools
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -23,6 +23,7 @@ import numpy as np
 from qcar_fast import damper_curve, metrics, road
 from qcar_fast.kernel_flags import KernelFlags
 from qcar_fast.model import (
+    CUBIC_AXES,
     DAMPER_LAWS,
     KERNEL_LAW_AXES,
     LAW_AXES,
@@ -34,6 +35,7 @@ from qcar_fast.model import (
     ROAD_AXES,
     SETTLING_BAND,
     TIRE_LAWS,
+    TOPOUT_AXES,
     VEHICLE_AXES,
     ButcherTableau,
     G,
@@ -161,6 +163,21 @@ class Physics:
             self.tire == "linear" and not self.asym and not self.stop and self.damper_kind == "passive"
             and not self.topout
         )  # fmt: skip
+
+    def with_given_axes(self, given: Iterable[str]) -> Physics:
+        """This physics with the progressive and the top-out stop on when one of their axes is
+        among ``given`` (the axes a user set)."""
+        names = set(given)
+        return replace(
+            self,
+            cubic=self.cubic or any(n in names for n in CUBIC_AXES),
+            topout=self.topout or any(n in names for n in TOPOUT_AXES),
+        )
+
+    @property
+    def damper_words(self) -> str:
+        """The damper law as a sentence's subject: "a measured damper curve", "a skyhook damper"."""
+        return "a measured damper curve" if self.damper_kind == "curve" else f"a {self.damper_kind} damper"
 
     def law_words(self) -> dict[str, str]:
         """The laws in words, for the file's metadata (``run["laws"]``)."""

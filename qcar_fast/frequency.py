@@ -119,8 +119,9 @@ def check(spec: GridSpec) -> None:
             "a bump stop (stop_k > 0) is not linear, so it has no transfer function; use qcar-fast grid"
         )
     if physics.damper_kind != "passive":
-        what = "a measured damper curve" if physics.damper_kind == "curve" else f"a {physics.damper_kind} damper"
-        raise ParameterError(f"{what} is not linear, so it has no transfer function; use qcar-fast grid")
+        raise ParameterError(
+            f"{physics.damper_words} is not linear, so it has no transfer function; use qcar-fast grid"
+        )
     if physics.cubic or physics.topout:
         raise ParameterError(
             "a progressive bump stop or a top-out stop is not linear, so it has no transfer function; "

@@ -23,6 +23,7 @@ from qcar_fast.model import (
     PARAMETERS,
     ROAD_AXES,
     TOPOUT_AXES,
+    UNFITTED_B1_DAMPER,
     ParameterError,
     axis_names,
     check_law_values,
@@ -136,11 +137,7 @@ class GridSpec:
         (the paper's for the vehicle)."""
         physics = physics or Physics()
         given = {name for name, text in texts.items() if text is not None}
-        physics = replace(
-            physics,
-            cubic=physics.cubic or any(n in given for n in CUBIC_AXES),
-            topout=physics.topout or any(n in given for n in TOPOUT_AXES),
-        )
+        physics = physics.with_given_axes(given)
         names = axis_names(physics.road, physics.law_axes)
         refused = [name for name in sorted(given) if law_refusal(name, physics.damper_kind)]
         if refused:
@@ -153,8 +150,8 @@ class GridSpec:
         axes = []
         for name in names:
             text = texts.get(name)
-            if text is None and physics.damper_kind != "passive" and name in ("b1", "rebound_ratio"):
-                text = "0" if name == "b1" else "1"  # the b1-and-r damper is not fitted
+            if text is None and physics.damper_kind != "passive" and name in UNFITTED_B1_DAMPER:
+                text = repr(UNFITTED_B1_DAMPER[name])  # the b1-and-r damper is not fitted
             if text is None:
                 default = default_values(physics.road, name)
                 text = f"{default[0]!r}:{default[1]!r}" if len(default) == 2 else repr(default[0])

@@ -130,9 +130,13 @@ LAW_OFF = {"damper_scale": 1.0, "c_sky": 0.0, "c_ground": 0.0, "c_min": 0.0, "c_
            "topout_gap": 0.0, "topout_k": 0.0}  # fmt: skip
 
 
+# The b1-and-r damper's axes and the values their columns hold where another damper law replaces it
+UNFITTED_B1_DAMPER = {"b1": 0.0, "rebound_ratio": 1.0}
+
+
 def law_refusal(name: str, damper: str) -> str | None:
     """Why axis ``name`` cannot be given with the damper law ``damper`` (``DAMPER_AXES``' keys), or None."""
-    if name in ("b1", "rebound_ratio") and damper != "passive":
+    if name in UNFITTED_B1_DAMPER and damper != "passive":
         if damper == "curve":
             return f"{name} is the b1-and-r damper's: a measured damper curve replaces it (scale it with damper_scale)"
         gain = "c_sky" if damper == "skyhook" else "c_ground"

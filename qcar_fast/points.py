@@ -36,6 +36,7 @@ from qcar_fast.model import (
     LAW_AXES,
     PARAMETERS,
     ROAD_AXES,
+    UNFITTED_B1_DAMPER,
     VEHICLE_AXES,
     ParameterError,
     axis_names,
@@ -133,8 +134,8 @@ class Setting:
                 col = np.ascontiguousarray(points[name], dtype=np.float64)
                 if n:
                     validate_values(name, col)
-            elif name in ("b1", "rebound_ratio") and self.physics.damper_kind != "passive":
-                col = np.full(n, 0.0 if name == "b1" else 1.0)  # the b1-and-r damper is not fitted
+            elif name in UNFITTED_B1_DAMPER and self.physics.damper_kind != "passive":
+                col = np.full(n, UNFITTED_B1_DAMPER[name])  # the b1-and-r damper is not fitted
             else:
                 value = self.fixed.get(name, point_default(self.physics.road, name))
                 col = np.full(n, float(value))
@@ -260,8 +261,7 @@ class FrequencyDomain:
                 "not a linear system); use the time domain"
             )
         if physics.damper_kind != "passive":
-            what = "a measured damper curve" if physics.damper_kind == "curve" else f"a {physics.damper_kind} damper"
-            raise ParameterError(f"{what} is not linear; use the time domain")
+            raise ParameterError(f"{physics.damper_words} is not linear; use the time domain")
         if physics.cubic or physics.topout:
             raise ParameterError("a progressive bump stop or a top-out stop is not linear; use the time domain")
         if np.any(cols["rebound_ratio"] != 1.0):

@@ -338,12 +338,17 @@ class Study:
         return None if value is None else Path(value)
 
     @property
+    def damper_kind(self) -> str:
+        """The damper law as the kernels know it (``engine.Physics.damper_kind``): a curve named
+        on the command line or by its digest, else ``damper``."""
+        return "curve" if self.damper_file is not None or "damper_file_sha256" in self.settings else self.damper
+
+    @property
     def law_axes(self) -> tuple[str, ...]:
         """The optional law axes this study's run has (``model.law_axes``)."""
-        kind = "curve" if self.damper_file is not None or "damper_file_sha256" in self.settings else self.damper
         cubic = any(f"axes.{n}" in self.settings for n in CUBIC_AXES)
         topout = any(f"axes.{n}" in self.settings for n in TOPOUT_AXES)
-        return law_axes(kind, cubic, topout)
+        return law_axes(self.damper_kind, cubic, topout)
 
     @property
     def road_class(self) -> str | None:
@@ -392,11 +397,10 @@ class Study:
         if self.road == "profile" and self.road_file is not None:
             # the data, not the name: a study never names a file to read (the user gives it again)
             out["road_file_sha256"] = road.ProfileRoad.from_csv(self.road_file, speed=1.0).checksum()
-        kind = "curve" if self.damper_file is not None or "damper_file_sha256" in self.settings else self.damper
         for name in axis_names(self.road, self.law_axes):
             if name == "gd0" and self.road_class is not None:
                 continue  # the class gives it
-            if law_refusal(name, kind):
+            if law_refusal(name, self.damper_kind):
                 continue  # b1 and r: not the run's damper's (their columns hold 0 and 1)
             text = self.settings.get(f"axes.{name}")
             if text is None:

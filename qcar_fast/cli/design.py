@@ -8,7 +8,6 @@ dependency included (``design.require``: "pip install '.[design]'").
 
 from __future__ import annotations
 
-from dataclasses import replace
 from enum import Enum
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any
@@ -19,7 +18,7 @@ from qcar_fast.cli.common import QuietOpt as NoteQuietOpt
 from qcar_fast.cli.common import check_figure, command_line, figures, finish_plot, note, progress_bar, user_errors
 from qcar_fast.cli.options import AXES, DOMAINS, ForceOpt, Road, SweepOptions, axis_options
 from qcar_fast.cli.options import SummaryQuietOpt as QuietOpt
-from qcar_fast.model import CUBIC_AXES, PAPER_DT, PAPER_T_END, TOPOUT_AXES, ParameterError
+from qcar_fast.model import PAPER_DT, PAPER_T_END, ParameterError
 
 if TYPE_CHECKING:  # the library loads inside the commands (a light --help)
     from qcar_fast import points
@@ -102,12 +101,8 @@ def _setting_inputs(
             fixed[name] = parsed
         else:
             ranges.append(parsed)
-    given = {name for name, text in texts.items() if text is not None}
-    physics = replace(  # a progressive or top-out stop is in the design when one of its axes is given
-        physics,
-        cubic=physics.cubic or any(n in given for n in CUBIC_AXES),
-        topout=physics.topout or any(n in given for n in TOPOUT_AXES),
-    )
+    # a progressive or top-out stop is in the design when one of its axes is given
+    physics = physics.with_given_axes(name for name, text in texts.items() if text is not None)
     solver = SolverConfig(dt=dt, t_end=t_end, method=method, metrics=metrics_mod.select(metrics))
     return points.Setting(domain, physics, solver, fixed), ranges
 
