@@ -16,6 +16,7 @@ are not run.  ``docs/columns.md`` must be what ``qcar_fast.columns`` generates.
 
 from __future__ import annotations
 
+import importlib.util
 import os
 import re
 import shlex
@@ -91,6 +92,8 @@ def test_every_block_runs(path: Path, tmp_path: Path) -> None:
             continue
         if info not in RUN or marker.startswith("skip"):
             continue
+        if "--dask" in body and importlib.util.find_spec("distributed") is None:
+            continue  # the Dask extra: not installed by the README's test command alone (CI installs it)
         for old, new in _replacements(marker):
             assert old in body, f"{path.name}:{line}: replace {old!r}: not in the block"
             body = body.replace(old, new)

@@ -168,8 +168,9 @@ def test_a_folder_of_dotfiles_is_not_empty_for_a_plain_path_or_a_url(tmp_path: P
         (target / ".bashrc").write_text("keep")
     base = ["grid", "-n", "2", "--t-end", "0.1", "-q"]
     refused([*base, "-o", f"{tmp_path / 'a'}/"], "is not a qcar-fast dataset")
-    refused([*base, "-o", f"file://{tmp_path / 'b'}/"], "is not a qcar-fast dataset")
     assert sorted(p.name for p in (tmp_path / "a").iterdir()) == [".bashrc"]
+    pytest.importorskip("fsspec")  # a URL needs the Dask extra, which the README's test command alone does not install
+    refused([*base, "-o", f"file://{tmp_path / 'b'}/"], "is not a qcar-fast dataset")
     assert sorted(p.name for p in (tmp_path / "b").iterdir()) == [".bashrc"]
 
 
