@@ -1,4 +1,4 @@
-"""Issue 18's checks and speed targets, measured: evaluate vs grid, Saltelli vs exact ANOVA (time
+"""The design-space checks and speed targets, measured: evaluate vs grid, Saltelli vs exact ANOVA (time
 domain, the paper's three axes, N = 4096), the single-objective optimum vs a scipy multi-start
 on the closed form, the NSGA-II front's hypervolume vs a 300 x 300 grid's, and the two speed
 targets (2-variable 2-objective frequency optimisation, 20000 evaluations, <= 10 s; 6-variable

@@ -3,7 +3,7 @@ ratio) in K fresh processes, best of three in each, the issue-12 measurement.
 
     python benchmarks/bench_spread.py [--processes 10] [--json benchmarks/results/spread.json]
 
-Before the working arrays were aligned (issue 12) the same call ran at one of two speeds
+Before the working arrays were aligned (``kernels.block_work``) the same call ran at one of two speeds
 depending on the process; the min / median / max here show whether any of that is left.
 """
 

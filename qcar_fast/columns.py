@@ -6,6 +6,7 @@ docs/columns.md``; ``tests/test_docs.py`` checks that they agree).  It computes 
 
 from __future__ import annotations
 
+from qcar_fast.laws import OPTIONAL_LAWS
 from qcar_fast.metrics import FREQUENCY_METRICS, METRICS, Metric
 from qcar_fast.model import DAMPER_AXES, LAW_AXES, OPTIONAL_LAW_AXES, PARAMETERS, ROAD_AXES, VEHICLE_AXES
 
@@ -57,7 +58,7 @@ def markdown() -> str:
         a: f"--damper {law}" if law != "curve" else "--damper-file" for law, axes in DAMPER_AXES.items() for a in axes
     }
     owner["c_min"] = owner["c_max"] = "--damper skyhook or groundhook"
-    owner |= {"stop_k3": "progressive bump stop", "topout_gap": "top-out stop", "topout_k": "top-out stop"}
+    owner |= {a: law.words for law in OPTIONAL_LAWS.values() for a in law.axes}
     lines += _table([(a, PARAMETERS[a].unit, f"{PARAMETERS[a].description} ({owner[a]})") for a in OPTIONAL_LAW_AXES])
     lines += ["", "Each road adds its own axes:", ""]
     road_axes = dict.fromkeys(a for axes in ROAD_AXES.values() for a in axes)

@@ -22,8 +22,8 @@ import numpy as np
 
 from qcar_fast import damper_curve, metrics, road
 from qcar_fast.kernel_flags import KernelFlags
+from qcar_fast.laws import OPTIONAL_LAWS, OptionalLaw
 from qcar_fast.model import (
-    CUBIC_AXES,
     DAMPER_LAWS,
     KERNEL_LAW_AXES,
     LAW_AXES,
@@ -35,7 +35,6 @@ from qcar_fast.model import (
     ROAD_AXES,
     SETTLING_BAND,
     TIRE_LAWS,
-    TOPOUT_AXES,
     VEHICLE_AXES,
     ButcherTableau,
     G,
@@ -43,11 +42,11 @@ from qcar_fast.model import (
     SpectrumBound,
     check_solver,
     law_axes,
+    optional_laws_of,
 )
 
 F32_MAX_STEPS = 1 << 24  # float32 counts samples exactly up to here
 KERNEL_AXES = (*VEHICLE_AXES, "step_height", *KERNEL_LAW_AXES)  # columns a sweep kernel reads, in its order
-CUBIC_CHECK_COMPRESSION = 0.1  # [m] the cubic stop's stiffness k + 3*k3*d^2 is checked up to this compression d
 
 
 def _cpu():  # -> the module qcar_fast.kernels.cpu
@@ -104,10 +103,10 @@ class Physics:
         or ``"groundhook"`` (``model.DAMPER_LAWS``).
     damper_file : str or None
         CSV of a measured damper curve (velocity [m/s], force [N]; ``damper_curve.py``).
-    cubic : bool
-        The bump stop has a cubic term (the stop_k3 axis).
-    topout : bool
-        A top-out (rebound) stop (the topout_gap and topout_k axes; some topout_k > 0).
+    optional_laws : tuple of str
+        The optional force laws the run has (``laws.OPTIONAL_LAWS``' keys, kept in its order):
+        "cubic", the bump stop's cubic term (the stop_k3 axis); "topout", a top-out (rebound)
+        stop (the topout_gap and topout_k axes).
     """
 
     road: str = "step"
@@ -119,8 +118,7 @@ class Physics:
     road_file: str | None = None
     damper: str = "passive"
     damper_file: str | None = None
-    cubic: bool = False
-    topout: bool = False
+    optional_laws: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         if self.road not in road.ROADS:
@@ -133,6 +131,19 @@ class Physics:
             raise ParameterError(f"unknown damper law {self.damper!r}; laws: {', '.join(DAMPER_LAWS)}")
         if self.damper_file is not None and self.damper != "passive":
             raise ParameterError(f"--damper-file gives a passive damper's curve: it cannot be the {self.damper} law")
+        unknown = set(self.optional_laws) - set(OPTIONAL_LAWS)
+        if unknown:
+            raise ParameterError(f"unknown optional law {sorted(unknown)[0]!r}; laws: {', '.join(OPTIONAL_LAWS)}")
+        object.__setattr__(self, "optional_laws", tuple(k for k in OPTIONAL_LAWS if k in self.optional_laws))
+
+    @property
+    def extra_laws(self) -> tuple[OptionalLaw, ...]:
+        """The optional force laws of the run, as their declarations (``laws.OPTIONAL_LAWS``)."""
+        return tuple(OPTIONAL_LAWS[k] for k in self.optional_laws)
+
+    def acts(self, law: OptionalLaw) -> bool:
+        """Optional law ``law`` is in the kernels: the run has it (and a bump stop, for a term of the stop)."""
+        return law.name in self.optional_laws and (self.stop or not law.within_stop)
 
     @property
     def step(self) -> bool:
@@ -146,14 +157,14 @@ class Physics:
     @property
     def law_axes(self) -> tuple[str, ...]:
         """The optional law axes of a run with this physics (``model.law_axes``)."""
-        return law_axes(self.damper_kind, self.cubic, self.topout)
+        return law_axes(self.damper_kind, self.optional_laws)
 
     def kernel_flags(self, iso: bool = False, located: bool = False) -> KernelFlags:
         """The compile-time switches of the kernel entry point for this physics, with the ISO
         2631-1 filter (``iso``) and switch location (``located``) as the run asks."""
         return KernelFlags(
             self.tire == "contact", self.asym, self.stop, not self.step, iso, located, self.damper_kind,
-            self.cubic and self.stop, self.topout,
+            *(self.acts(law) for law in OPTIONAL_LAWS.values()),
         )  # fmt: skip
 
     @property
@@ -161,18 +172,13 @@ class Physics:
         """Linear laws: glued tire, symmetric b1 damper, no stops."""
         return (
             self.tire == "linear" and not self.asym and not self.stop and self.damper_kind == "passive"
-            and not self.topout
+            and not any(self.acts(law) for law in self.extra_laws)
         )  # fmt: skip
 
     def with_given_axes(self, given: Iterable[str]) -> Physics:
-        """This physics with the progressive and the top-out stop on when one of their axes is
-        among ``given`` (the axes a user set)."""
-        names = set(given)
-        return replace(
-            self,
-            cubic=self.cubic or any(n in names for n in CUBIC_AXES),
-            topout=self.topout or any(n in names for n in TOPOUT_AXES),
-        )
+        """This physics with each optional law on when one of its axes is among ``given`` (the
+        axes a user set)."""
+        return replace(self, optional_laws=(*self.optional_laws, *optional_laws_of(given)))
 
     @property
     def damper_words(self) -> str:
@@ -187,12 +193,10 @@ class Physics:
             "skyhook": "skyhook, clipped (c_sky, c_min, c_max columns)",
             "groundhook": "groundhook, clipped (c_ground, c_min, c_max columns)",
         }[self.damper_kind]
-        stop = "none"
-        if self.stop:
-            stop = "stop_gap, stop_k, stop_k3 columns" if self.cubic else "stop_gap, stop_k columns"
-        out = {"tire": self.tire, "damper": damper, "bump_stop": stop}
-        if self.topout:
-            out["topout_stop"] = "topout_gap, topout_k columns"
+        out = {"tire": self.tire, "damper": damper, "bump_stop": "stop_gap, stop_k columns" if self.stop else "none"}
+        for law in self.extra_laws:
+            if self.acts(law):
+                out[law.title] = ", ".join(law.axes) + (" column" if len(law.axes) == 1 else " columns")
         return out
 
     def curve(self) -> damper_curve.DamperCurve | None:
@@ -220,10 +224,7 @@ class Physics:
             out["damper"] = self.damper_kind
         if self.damper_file is not None:
             out |= self.curve().describe()  # type: ignore[union-attr]
-        if self.cubic:
-            out["progressive_bump_stop"] = True
-        if self.topout:
-            out["topout_stop"] = True
+        out |= {law.title: True for law in self.extra_laws}
         if self.road == "iso8608":
             out |= {"road_seed": self.road_seed, "road_class": self.road_class}
         if self.road == "profile":
@@ -510,17 +511,23 @@ def spectrum_bound(
     """Eigenvalue enclosure for every combination of a box of parameters and every mode of its
     piecewise-linear laws, and words naming the worst corner.
 
-    The stiffest law is the bump stop's (k1 + k_stop, with a cubic term k1 + k_stop +
-    3*k3*d^2 up to d = CUBIC_CHECK_COMPRESSION) or the top-out stop's (k1 + topout_k: the two
-    never act together), the most damped the rebound branch (b1*max(1, r)), the measured curve's
+    The stiffest law is the bump stop's (k1 + k_stop) with the optional laws of its side
+    (``laws.OptionalLaw.stiffness``: a cubic term adds 3*k3*d^2 up to d =
+    ``laws.CUBIC_CHECK_COMPRESSION``) or the extension side's (k1 + topout_k: the two sides never
+    act together), the most damped the rebound branch (b1*max(1, r)), the measured curve's
     steepest segment times damper_scale or the semi-active damper's c_max (every branch of the
     median is a damping between c_min and c_max, or the gain times a velocity: the enclosure
     takes the larger of c_max and the gain); an airborne wheel only loses k2 and b2, so the
     corner with every law at its stiffest encloses every mode.
     """
     physics = physics or Physics()
-    stop_k = hi.get("stop_k", 0.0) + 3.0 * hi.get("stop_k3", 0.0) * CUBIC_CHECK_COMPRESSION**2
-    k1 = hi["k1"] + max(stop_k, hi.get("topout_k", 0.0) if physics.topout else 0.0)
+    side = {"compression": hi.get("stop_k", 0.0), "extension": 0.0}
+    law_words = []
+    for law in physics.extra_laws:
+        k, words = law.stiffness(hi)
+        side[law.side] += k
+        law_words += [words] if words else []
+    k1 = hi["k1"] + max(side.values())
     b1 = hi["b1"] * max(1.0, hi.get("rebound_ratio", 1.0))
     kind = physics.damper_kind
     if kind == "curve":
@@ -534,10 +541,7 @@ def spectrum_bound(
     )
     if hi.get("stop_k", 0.0) > 0:
         worst += f", stop_k={hi['stop_k']:g} N/m"
-    if hi.get("stop_k3", 0.0) > 0:
-        worst += f", stop_k3={hi['stop_k3']:g} N/m^3 at {CUBIC_CHECK_COMPRESSION:g} m"
-    if physics.topout and hi.get("topout_k", 0.0) > 0:
-        worst += f", topout_k={hi['topout_k']:g} N/m"
+    worst += "".join(f", {w}" for w in law_words)
     if hi.get("rebound_ratio", 1.0) > 1:
         worst += f", rebound_ratio={hi['rebound_ratio']:g}"
     if kind != "passive":

@@ -122,11 +122,8 @@ def check(spec: GridSpec) -> None:
         raise ParameterError(
             f"{physics.damper_words} is not linear, so it has no transfer function; use qcar-fast grid"
         )
-    if physics.cubic or physics.topout:
-        raise ParameterError(
-            "a progressive bump stop or a top-out stop is not linear, so it has no transfer function; "
-            "use qcar-fast grid"
-        )
+    for law in physics.extra_laws:
+        raise ParameterError(f"a {law.words} is not linear, so it has no transfer function; use qcar-fast grid")
     check_damping(spec)
 
 

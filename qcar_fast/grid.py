@@ -19,16 +19,15 @@ import numpy as np
 from qcar_fast import road
 from qcar_fast.engine import Physics
 from qcar_fast.model import (
-    CUBIC_AXES,
     PARAMETERS,
     ROAD_AXES,
-    TOPOUT_AXES,
     UNFITTED_B1_DAMPER,
     ParameterError,
     axis_names,
     check_law_values,
     default_values,
     law_refusal,
+    optional_laws_of,
     validate_values,
 )
 
@@ -107,10 +106,9 @@ class GridSpec:
 
     def __post_init__(self) -> None:
         names = tuple(a.name for a in self.axes)
-        cubic = all(n in names for n in CUBIC_AXES)
-        topout = all(n in names for n in TOPOUT_AXES)
-        if (cubic, topout) != (self.physics.cubic, self.physics.topout):
-            object.__setattr__(self, "physics", replace(self.physics, cubic=cubic, topout=topout))
+        optional = optional_laws_of(names, every=True)
+        if optional != self.physics.optional_laws:
+            object.__setattr__(self, "physics", replace(self.physics, optional_laws=optional))
         want = axis_names(self.physics.road, self.physics.law_axes)
         if names != want:
             raise ParameterError(f"a {self.physics.road} grid needs the axes {want} in order, got {names}")

@@ -8,10 +8,17 @@ neither); ``kernels.cpu`` compiles one entry point per distinct value.
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from collections import namedtuple
+
+from qcar_fast.laws import OPTIONAL_LAWS
+
+# The fixed switches, then one per optional force law (``laws.OPTIONAL_LAWS``, in its order).
+_FIELDS = ("contact", "asym", "stop", "road", "iso", "located", "damper", *OPTIONAL_LAWS)
+_DEFAULTS = (False, False, False, False, False, False, "passive", *(False for _ in OPTIONAL_LAWS))
+DAMPER_KINDS = ("passive", "curve", "skyhook", "groundhook")
 
 
-class KernelFlags(NamedTuple):
+class KernelFlags(namedtuple("KernelFlags", _FIELDS, defaults=_DEFAULTS)):
     """Which optional parts a kernel entry point is compiled with (every one off: the paper's
     linear kernel, operation for operation).
 
@@ -33,21 +40,12 @@ class KernelFlags(NamedTuple):
     damper : str
         The damper law other than b1 and r (``model.DAMPER_AXES``): "passive" (b1 and r, with
         ``asym``), "curve" (a measured curve), "skyhook" or "groundhook".
-    cubic : bool
-        The bump stop's cubic term stop_k3*d^3.
-    topout : bool
-        The top-out (rebound) stop.
+    cubic, topout, ... : bool
+        One per optional force law (``laws.OPTIONAL_LAWS``): the bump stop's cubic term
+        stop_k3*d^3, the top-out stop.
     """
 
-    contact: bool = False
-    asym: bool = False
-    stop: bool = False
-    road: bool = False
-    iso: bool = False
-    located: bool = False
-    damper: str = "passive"
-    cubic: bool = False
-    topout: bool = False
+    __slots__ = ()
 
     @property
     def semi(self) -> bool:
@@ -61,11 +59,9 @@ class KernelFlags(NamedTuple):
 
     def canonical(self) -> KernelFlags:
         """The same flags as plain booleans and a known damper name (one cache key per kernel)."""
-        if self.damper not in ("passive", "curve", "skyhook", "groundhook"):
+        if self.damper not in DAMPER_KINDS:
             raise ValueError(f"unknown damper law {self.damper!r}")
-        bools = [bool(f) for f in self]
-        bools[6] = self.damper
-        return KernelFlags(*bools)
+        return KernelFlags(*(v if k == "damper" else bool(v) for k, v in zip(self._fields, self, strict=True)))
 
 
 PAPER_LAWS = KernelFlags()  # every flag off: the paper's linear laws on the step road, basic metrics

@@ -7,11 +7,12 @@ on its arguments, with no numba import and no branch on array values, so the sam
 on Python floats, on numpy arrays (element-wise) and, jitted by the kernel module, on the lanes of
 a SIMD block.  No float literal appears in the arithmetic: float32 arguments give float32 results.
 
-It is not for validation of user input (``model.py``), nor for integration (the kernels) nor for
-roads (``road.py``).  The force laws with their parameters, as the tests' reference, are
-tests/force_laws.py.
+It also declares the optional force laws (``OPTIONAL_LAWS``: each one's axes, words and checks,
+which the model, the engine and the CLI read); it is not for validating input (``model.py``),
+nor for integration (the kernels) nor for roads (``road.py``).  The force laws with their
+parameters, as the tests' reference, are tests/force_laws.py.
 
-Coordinates (issue 8, section 3): x1 body and x2 wheel displacement, w the road, all upwards from
+Coordinates: x1 body and x2 wheel displacement, w the road, all upwards from
 static equilibrium; s = x1 - x2 the suspension travel (negative: compressed)::
 
     Fs = (ms + mu)*g                                       static tire load        (L1)
@@ -41,9 +42,138 @@ and pushes the wheel down).
 from __future__ import annotations
 
 import types
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
 
-from qcar_fast.model import G
+from qcar_fast.parameter import Parameter
+
+G = 9.80665  # standard gravity [m/s^2] (ISO 80000-3), for the static tire load (L1)
+CUBIC_CHECK_COMPRESSION = 0.1  # [m] the cubic stop's stiffness k + 3*k3*d^2 is checked up to this compression d
+
+
+@dataclass(frozen=True)
+class OptionalLaw:
+    """A force law a run has only when one of its axes is given (their columns appear only then).
+
+    The one declaration of the law outside its arithmetic: the model collects its axes into
+    ``model.PARAMETERS`` and the optional law axes, ``kernel_flags.KernelFlags`` gets a field
+    ``name``, ``engine.Physics`` its kernel flag, metadata, dt check and the frequency domain's
+    refusal, the CLI its options, notes and pairing checks, ``docs/columns.md`` its rows.  What is
+    left to write for a new one is its arithmetic (here, the lane and mode-frozen forms) and its
+    kernel form (``kernels/cpu.py``: its rows, lane values and switch).
+
+    Parameters
+    ----------
+    name : str
+        The ``KernelFlags`` field and the entry of ``engine.Physics.optional_laws``.
+    words : str
+        The law in words, without article ("top-out stop"), for refusals and columns.
+    title : str
+        Its key in a file's metadata (``run["laws"]`` and the physics' description).
+    axes : dict of str to Parameter
+        Its axes, in grid order.
+    off : dict of str to float
+        The value of each axis with which the law does nothing: what the kernels read in a run
+        without it.
+    side : str
+        "compression" or "extension": the stiffness of the laws of one side adds to the bump
+        stop's (compression) or to nothing (extension); the two sides never act together.
+    stiffness : callable
+        ``stiffness(hi)``: the most the law adds to k1 over a box whose largest values are ``hi``
+        [N/m], and the words naming it ("" when it adds nothing), for the dt check.
+    check : callable or None
+        ``check(lo, hi)``: why no combination of the box may have these values, or None.
+    needs : tuple of (str, str)
+        (axis, other) pairs: an option of ``axis`` is refused without one of ``other``...
+    needs_words : str
+        ...with this line.
+    notes : dict of str to str
+        A note after an axis option's help ("Needs --topout-k.").
+    default_words : dict of str to str
+        An axis's default said otherwise than as its number in the option's help.
+    within_stop : bool
+        The law is a term of the bump stop: its kernel flag is on only with the stop.
+    """
+
+    name: str
+    words: str
+    title: str
+    axes: dict[str, Parameter]
+    off: dict[str, float]
+    side: str
+    stiffness: Callable[[Mapping[str, float]], tuple[float, str]]
+    check: Callable[[Mapping[str, float], Mapping[str, float]], str | None] | None = None
+    needs: tuple[tuple[str, str], ...] = ()
+    needs_words: str = ""
+    notes: dict[str, str] = field(default_factory=dict)
+    default_words: dict[str, str] = field(default_factory=dict)
+    within_stop: bool = False
+
+
+def _cubic_stiffness(hi: Mapping[str, float]) -> tuple[float, str]:
+    k3 = hi.get("stop_k3", 0.0)
+    words = f"stop_k3={k3:g} N/m^3 at {CUBIC_CHECK_COMPRESSION:g} m" if k3 > 0 else ""
+    return 3.0 * k3 * CUBIC_CHECK_COMPRESSION**2, words
+
+
+def _cubic_check(lo: Mapping[str, float], hi: Mapping[str, float]) -> str | None:
+    if hi.get("stop_k3", 0.0) > 0 and hi.get("stop_k", 0.0) == 0:
+        return "stop_k3 > 0 with stop_k = 0 N/m: the cubic term belongs to a bump stop (--stop-gap, --stop-k)"
+    return None
+
+
+def _topout_stiffness(hi: Mapping[str, float]) -> tuple[float, str]:
+    k = hi.get("topout_k", 0.0)
+    return k, f"topout_k={k:g} N/m" if k > 0 else ""
+
+
+# The optional force laws, in the order of their axes in a grid and of their KernelFlags fields.
+OPTIONAL_LAWS: dict[str, OptionalLaw] = {
+    law.name: law
+    for law in (
+        OptionalLaw(
+            name="cubic",
+            words="progressive bump stop",
+            title="progressive_bump_stop",
+            axes={
+                "stop_k3": Parameter(
+                    "N/m^3", "cubic bump-stop stiffness: adds stop_k3*d^3, d the stop's compression", 0.0, 1e15,
+                    "nonneg", (0.0,), label="bump-stop cubic stiffness",
+                ),
+            },
+            off={"stop_k3": 0.0},
+            side="compression",
+            stiffness=_cubic_stiffness,
+            check=_cubic_check,
+            needs=(("stop_k3", "stop_k"),),
+            needs_words="--stop-k3 is the bump stop's cubic term: it needs --stop-gap [m] and --stop-k [N/m]",
+            notes={"stop_k3": "Needs --stop-gap and --stop-k."},
+            within_stop=True,
+        ),
+        OptionalLaw(
+            name="topout",
+            words="top-out stop",
+            title="topout_stop",
+            axes={
+                "topout_gap": Parameter(
+                    "m", "suspension extension at which the top-out (rebound) stop engages", 0.0, 1.0, "nonneg",
+                    (0.05,), label="top-out gap",
+                ),
+                "topout_k": Parameter(
+                    "N/m", "top-out stop stiffness (0: no top-out stop)", 0.0, 1e9, "nonneg", (0.0,),
+                    label="top-out stiffness",
+                ),
+            },
+            off={"topout_gap": 0.0, "topout_k": 0.0},
+            side="extension",
+            stiffness=_topout_stiffness,
+            needs=(("topout_gap", "topout_k"),),
+            needs_words="a top-out stop needs --topout-k [N/m] (and --topout-gap [m], default 0.05)",
+            notes={"topout_gap": "Needs --topout-k.", "topout_k": "With --topout-gap."},
+            default_words={"topout_k": "no top-out stop"},
+        ),
+    )
+}  # fmt: skip
 
 # The functions a kernel jits (``compile_with``); the later ones call the earlier ones.
 LAW_FUNCTIONS = (

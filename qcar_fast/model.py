@@ -24,16 +24,18 @@ system is homogeneous, ``y' = A y``, and y2 is the tire deflection ``x2 - w`` it
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass
 from fractions import Fraction
 from functools import cached_property
 
 import numpy as np
 
+from qcar_fast.laws import OPTIONAL_LAWS
+from qcar_fast.laws import G as G  # re-exported: the model's gravity is the laws' (L1)
 from qcar_fast.parameter import Parameter, ParameterError
 from qcar_fast.road import ROADS
 
-G = 9.80665  # standard gravity [m/s^2] (ISO 80000-3), for the static tire load
 SETTLING_BAND = 0.02  # settling band, fraction of the step height (the usual 2 % criterion)
 RK4_STEPS_PER_PERIOD = 20  # fewest RK4 steps per period of the fastest mode we accept
 RESOLUTION_LIMIT = 2.0 * math.pi / RK4_STEPS_PER_PERIOD  # largest dt*|lambda| accepted
@@ -97,17 +99,6 @@ PARAMETERS: dict[str, Parameter] = {
         "N*s/m", "greatest damping the semi-active damper can give", 0.0, 1e9, "nonneg", (3000.0,),
         label="semi-active damping c_max",
     ),
-    "stop_k3": Parameter(
-        "N/m^3", "cubic bump-stop stiffness: adds stop_k3*d^3, d the stop's compression", 0.0, 1e15, "nonneg",
-        (0.0,), label="bump-stop cubic stiffness",
-    ),
-    "topout_gap": Parameter(
-        "m", "suspension extension at which the top-out (rebound) stop engages", 0.0, 1.0, "nonneg", (0.05,),
-        label="top-out gap",
-    ),
-    "topout_k": Parameter(
-        "N/m", "top-out stop stiffness (0: no top-out stop)", 0.0, 1e9, "nonneg", (0.0,), label="top-out stiffness"
-    ),
 }  # fmt: skip
 VEHICLE_AXES = ("ms", "mu", "k1", "k2", "b1", "b2")  # in grid order
 LAW_AXES = ("rebound_ratio", "stop_gap", "stop_k")  # columns of every grid file
@@ -121,13 +112,18 @@ DAMPER_AXES: dict[str, tuple[str, ...]] = {
     "groundhook": ("c_ground", "c_min", "c_max"),
 }
 DAMPER_LAWS = ("passive", "skyhook", "groundhook")  # --damper; a curve is --damper-file
-CUBIC_AXES = ("stop_k3",)  # the progressive bump stop's
-TOPOUT_AXES = ("topout_gap", "topout_k")  # the top-out stop's
-OPTIONAL_LAW_AXES = ("damper_scale", "c_sky", "c_ground", "c_min", "c_max", *CUBIC_AXES, *TOPOUT_AXES)
+# The optional force laws (``laws.OPTIONAL_LAWS``) declare their axes: collected here, after the
+# dampers' in grid order.
+for _law in OPTIONAL_LAWS.values():
+    PARAMETERS.update(_law.axes)
+OPTIONAL_LAW_AXES = (
+    "damper_scale", "c_sky", "c_ground", "c_min", "c_max", *(a for law in OPTIONAL_LAWS.values() for a in law.axes)
+)  # fmt: skip
 KERNEL_LAW_AXES = (*LAW_AXES, *OPTIONAL_LAW_AXES)  # the law rows every sweep kernel reads, in this order
 # The value of an optional law axis that a run without the law passes to the kernels: the law is off.
-LAW_OFF = {"damper_scale": 1.0, "c_sky": 0.0, "c_ground": 0.0, "c_min": 0.0, "c_max": 0.0, "stop_k3": 0.0,
-           "topout_gap": 0.0, "topout_k": 0.0}  # fmt: skip
+LAW_OFF = {"damper_scale": 1.0, "c_sky": 0.0, "c_ground": 0.0, "c_min": 0.0, "c_max": 0.0}
+for _law in OPTIONAL_LAWS.values():
+    LAW_OFF.update(_law.off)
 
 
 # The b1-and-r damper's axes and the values their columns hold where another damper law replaces it
@@ -150,22 +146,34 @@ def law_refusal(name: str, damper: str) -> str | None:
 
 def check_law_values(damper: str, lo: dict[str, float], hi: dict[str, float]) -> None:
     """Refuse law values no combination of a box (smallest ``lo``, largest ``hi`` of each axis)
-    may have: a semi-active damper's c_min above its c_max, a cubic stop term without a stop."""
+    may have: a semi-active damper's c_min above its c_max, or what an optional law refuses
+    (``laws.OptionalLaw.check``: a cubic stop term without a stop)."""
     if damper in ("skyhook", "groundhook") and hi["c_min"] > lo["c_max"]:
         raise ParameterError(
             f"c_min = {hi['c_min']:g} N*s/m exceeds c_max = {lo['c_max']:g} N*s/m in some combination: "
             "a semi-active damper gives c_min <= c <= c_max"
         )
-    if hi.get("stop_k3", 0.0) > 0 and hi.get("stop_k", 0.0) == 0:
-        raise ParameterError(
-            "stop_k3 > 0 with stop_k = 0 N/m: the cubic term belongs to a bump stop (--stop-gap, --stop-k)"
-        )
+    for law in OPTIONAL_LAWS.values():
+        why = law.check(lo, hi) if law.check is not None else None
+        if why is not None:
+            raise ParameterError(why)
 
 
-def law_axes(damper: str = "passive", cubic: bool = False, topout: bool = False) -> tuple[str, ...]:
-    """The optional law axes of a run, in grid order: its damper's, the cubic stop's, the top-out's."""
-    names = set(DAMPER_AXES[damper]) | set(CUBIC_AXES if cubic else ()) | set(TOPOUT_AXES if topout else ())
+def law_axes(damper: str = "passive", optional: tuple[str, ...] = ()) -> tuple[str, ...]:
+    """The optional law axes of a run, in grid order: its damper's, then those of the optional
+    laws named in ``optional`` (``laws.OPTIONAL_LAWS``' keys)."""
+    names = set(DAMPER_AXES[damper])
+    for name in optional:
+        names.update(OPTIONAL_LAWS[name].axes)
     return tuple(n for n in OPTIONAL_LAW_AXES if n in names)
+
+
+def optional_laws_of(given: Iterable[str], every: bool = False) -> tuple[str, ...]:
+    """The optional laws (``laws.OPTIONAL_LAWS``' keys) that axis names ``given`` switch on: one
+    of a law's axes among them, or with ``every`` all of them."""
+    names = set(given)
+    test = all if every else any
+    return tuple(k for k, law in OPTIONAL_LAWS.items() if test(a in names for a in law.axes))
 
 
 # Road kind -> its axes, each road class's ``axes`` (``road.ROADS``).  A road's axes vary slowest

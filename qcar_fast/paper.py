@@ -444,7 +444,7 @@ def _contact_section(linear: analysis.GridArrays, contact: analysis.GridArrays) 
 
 ISO_CLASS, ISO_SPEED = "C", 20.0  # the random road of the paper's class-C view [-, m/s]
 ISO_COMFORT = "body_acc_wk_rms"  # comfort on the random road: ISO 2631-1 weighted a_w
-ISO_ROAD_HOLDING = "tire_load_ratio_rms"  # road holding on the random road (issue 9's conflict diagram)
+ISO_ROAD_HOLDING = "tire_load_ratio_rms"  # road holding on the random road (the conflict diagram's)
 ISO_ROWS = ("body_acc_rms", ISO_COMFORT, "susp_travel_rms", ROAD_HOLDING, ISO_ROAD_HOLDING, "lift_off_fraction")
 
 

@@ -262,8 +262,8 @@ class FrequencyDomain:
             )
         if physics.damper_kind != "passive":
             raise ParameterError(f"{physics.damper_words} is not linear; use the time domain")
-        if physics.cubic or physics.topout:
-            raise ParameterError("a progressive bump stop or a top-out stop is not linear; use the time domain")
+        for law in physics.extra_laws:
+            raise ParameterError(f"a {law.words} is not linear; use the time domain")
         if np.any(cols["rebound_ratio"] != 1.0):
             raise ParameterError("rebound_ratio != 1: an asymmetric damper is not linear; use the time domain")
         if np.any(cols["stop_k"] > 0):

@@ -196,7 +196,7 @@ class Road:
 
 @dataclass(frozen=True)
 class StepRoad(Road):
-    """Ideal step: w = h for t > 0 (issue 8, section 2; the paper's input).
+    """Ideal step: w = h for t > 0 (the paper's input).
 
     With tire damping b2 > 0, the step's w' is h*delta(t): the wheel velocity is b2*h/mu at 0+
     (``initial_state``) and w' = 0 after.
@@ -233,7 +233,7 @@ class StepRoad(Road):
 class BumpRoad(Road):
     """1 - cos bump: w = (H/2)*(1 - cos(2*pi*V*(t - t0)/L)) for 0 <= V*(t - t0) <= L, else 0.
 
-    Issue 8, section 2.  H < 0 is a pothole.  w and w' are continuous everywhere; w'' jumps at the
+    H < 0 is a pothole.  w and w' are continuous everywhere; w'' jumps at the
     bump's start t0 and end t0 + L/V, the breakpoints.
 
     Parameters
@@ -295,7 +295,7 @@ class BumpRoad(Road):
 
 @dataclass(frozen=True)
 class SineRoad(Road):
-    """Sine: w = A*sin(2*pi*f*t) for t >= 0 (issue 8, section 2).
+    """Sine: w = A*sin(2*pi*f*t) for t >= 0.
 
     w is continuous at t = 0 (no impulse); w' jumps from 0 to 2*pi*f*A there.
 

@@ -43,19 +43,18 @@ from typing import Any
 from qcar_fast import damper_curve, engine, metrics, road, store, untrusted
 from qcar_fast.grid import NUMBER, Axis
 from qcar_fast.model import (
-    CUBIC_AXES,
     DAMPER_LAWS,
     PAPER_DT,
     PAPER_T_END,
     PARAMETERS,
     ROAD_AXES,
     TIRE_LAWS,
-    TOPOUT_AXES,
     ParameterError,
     axis_names,
     default_values,
     law_axes,
     law_refusal,
+    optional_laws_of,
 )
 
 COMMAND_LINE = "the command line"  # the source name of options given as options
@@ -346,9 +345,8 @@ class Study:
     @property
     def law_axes(self) -> tuple[str, ...]:
         """The optional law axes this study's run has (``model.law_axes``)."""
-        cubic = any(f"axes.{n}" in self.settings for n in CUBIC_AXES)
-        topout = any(f"axes.{n}" in self.settings for n in TOPOUT_AXES)
-        return law_axes(self.damper_kind, cubic, topout)
+        given = [k.removeprefix("axes.") for k in self.settings if k.startswith("axes.")]
+        return law_axes(self.damper_kind, optional_laws_of(given))
 
     @property
     def road_class(self) -> str | None:

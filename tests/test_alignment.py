@@ -1,7 +1,7 @@
 """The sweep kernels' working arrays are 64-byte aligned, row by row, and the kernels vectorise.
 
-numba aligns its arrays to 32 bytes, so an unaligned block was a per-process lottery (issue
-12); ``kernels.block_work`` fixes it.  Three things are checked here: the helper's rows are
+numba aligns its arrays to 32 bytes, so an unaligned block was a per-process lottery;
+``kernels.block_work`` fixes it.  Three things are checked here: the helper's rows are
 aligned in fresh processes (a jitted probe over many blocks and threads), every sweep kernel
 takes its working array from that helper, and the compiled kernels still use packed vector
 FMAs (what the helper must not cost).

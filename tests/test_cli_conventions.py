@@ -1,4 +1,4 @@
-"""The command line's conventions (issue 11), one CliRunner test each: -h everywhere, short flags
+"""The command line's conventions, one CliRunner test each: -h everywhere, short flags
 on every command that writes, one meaning for -o/--out, metric and
 column names listed in errors and offered by completion, units in CSV headers, true/false, and
 simulate's files read by query and describe."""

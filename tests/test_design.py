@@ -1,4 +1,4 @@
-"""Issue 18: point sets (evaluate), designs (sample), Sobol' sensitivity, optimisation over
+"""Point sets (evaluate), designs (sample), Sobol' sensitivity, optimisation over
 load cases, and grids as xarray Datasets.  Every number is checked against something computed
 another way: ``grid``/``frequency`` output, scipy.stats.qmc directly, exact ANOVA indices of a
 dense grid, a scipy.optimize multi-start on the closed forms, a dense grid's Pareto front."""

@@ -1,6 +1,6 @@
 """The engine on every road and force law, against the event-located reference (tests/reference.py).
 
-Targets (issue 8, section 7), at dt = 1 ms: linear laws on smooth roads within 1e-5 relative on
+Targets, at dt = 1 ms: linear laws on smooth roads within 1e-5 relative on
 every metric; with the contact tire, an asymmetric damper or a bump stop within 1e-3 relative on
 the main metrics and within 2 samples on airborne_time and stop_contact_time (plain RK4 steps
 across a switch, which cuts it to low order there; the measured errors and orders are printed by
@@ -186,7 +186,7 @@ def test_rows_sharing_a_road_are_grouped_and_order_is_kept() -> None:
 @pytest.mark.parametrize(
     ("physics", "texts", "method", "words"),
     [
-        (Physics(road="sine"), {}, "exact", "integrates the step road only"),  # rk4-matrix takes roads (issue 19)
+        (Physics(road="sine"), {}, "exact", "integrates the step road only"),  # rk4-matrix takes roads
         (Physics(tire="contact"), {}, "exact", "needs linear laws"),
         (Physics(), {"rebound_ratio": "2"}, "rk4-matrix", "needs linear laws"),
         (Physics(), {"stop_gap": "0.02", "stop_k": "1e5"}, "exact", "needs linear laws"),

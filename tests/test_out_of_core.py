@@ -1,4 +1,4 @@
-"""Out-of-core analysis (issue 10): the streamed ANOVA sums against the whole-array algorithm
+"""Out-of-core analysis: the streamed ANOVA sums against the whole-array algorithm
 (kept as the oracle: ``analysis.variance_indices`` and friends on ``load_grid``'s arrays) and
 against an independent pandas groupby ANOVA; batch, partition and pass independence; the
 memory bound; ``load_slice``, ``load_effects`` and the ``report`` command."""
@@ -112,7 +112,7 @@ def folder(tmp_path_factory: pytest.TempPathFactory, table: pa.Table) -> Path:
 
 
 def oracle(path: Path, metrics: list[str], dtype: type = np.float64) -> dict[tuple[str, str], tuple[float, ...]]:
-    """The whole-array algorithm (before issue 10): each metric as a grid-shaped array, in
+    """The whole-array algorithm (before the streamed sums): each metric as a grid-shaped array, in
     float64 as it ran, or in extended precision (np.longdouble) as a reference for both."""
     grid = analysis.load_grid(path, metrics)
     levels = [grid.levels[p] for p in grid.swept]

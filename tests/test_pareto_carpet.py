@@ -625,7 +625,7 @@ def test_plot_carpet_reads_only_the_slice(big_dataset: Path, tmp_path: Path, mon
     assert f"Pareto front of the slice: {want.sum()} of 1,000 points" in text
 
 
-# --- issue 20: fronts per operating level, tire words, road in the title, labels clear of lines ---
+# --- fronts per operating level, tire words, road in the title, labels clear of lines ---
 
 
 @pytest.fixture(scope="module")

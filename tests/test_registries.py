@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from qcar_fast import engine, metrics, model, road
+from qcar_fast import engine, laws, metrics, model, road
 from qcar_fast.grid import GridSpec
 from qcar_fast.model import G, Parameter
 
@@ -135,3 +135,46 @@ def test_every_kernel_row_is_read_by_a_metric_or_a_derivation() -> None:
     for name, spec in metrics.METRICS.items():
         spec.column(name, spy, 10, 1e-3)
     assert read == set(metrics.KERNEL_ROWS)
+
+
+@pytest.mark.parametrize("name", list(laws.OPTIONAL_LAWS))
+def test_an_optional_law_is_declared_once_and_every_layer_follows(name: str) -> None:
+    # each place that knows the optional laws reads them from laws.OPTIONAL_LAWS: the model's
+    # parameters and law axes, the kernels' flags and law rows, the physics' flag, metadata,
+    # dt check and frequency refusal, the CLI's options and notes, and docs/columns.md
+    from typer.testing import CliRunner
+
+    from qcar_fast import columns, frequency
+    from qcar_fast.cli import app
+    from qcar_fast.kernel_flags import KernelFlags
+
+    law = laws.OPTIONAL_LAWS[name]
+    axes = tuple(law.axes)
+    for axis, spec in law.axes.items():
+        assert model.PARAMETERS[axis] is spec and model.LAW_OFF[axis] == law.off[axis]
+        assert axis in model.KERNEL_LAW_AXES and f"| `{axis}` |" in columns.markdown()
+    assert model.law_axes("passive", (name,)) == axes and model.law_axes("passive") == ()
+    assert model.optional_laws_of([axes[0]]) == (name,)
+    assert name in KernelFlags._fields and not getattr(KernelFlags(), name)
+    physics = engine.Physics(stop=True).with_given_axes(axes)
+    assert physics.optional_laws == (name,) and physics.law_axes == axes
+    assert getattr(physics.kernel_flags(), name) and not physics.linear
+    assert physics.law_words()[law.title].startswith(axes[0]) and physics.describe()[law.title] is True
+    # the dt check counts the law's stiffness at its largest values
+    hi = {"ms": 255.0, "mu": 35.0, "k1": 2e4, "k2": 1.7e5, "b1": 1e3, "b2": 0.0, "stop_k": 1.0}
+    stiff = hi | {a: (1e9 if a.endswith(("_k", "_k3")) else 0.0) for a in axes}
+    lo = dict(hi)
+    assert engine.spectrum_bound(lo, stiff, physics)[0].k_max > 10 * engine.spectrum_bound(lo, hi, physics)[0].k_max
+    spec = GridSpec.from_strings(dict.fromkeys(axes, "0") | {"stop_gap": "0", "stop_k": "0"}, 2, engine.Physics())
+    assert spec.physics.optional_laws == (name,)
+    with pytest.raises(model.ParameterError, match=f"a {law.words} is not linear"):
+        frequency.check(spec)
+    # its options exist, with its notes, and its pairing rule is the CLI's
+    helptext = CliRunner().invoke(app, ["grid", "--help"], env={"COLUMNS": "200", "NO_COLOR": "1"}).output
+    for axis in axes:
+        assert "--" + axis.replace("_", "-") in helptext
+    for note in law.notes.values():  # the help wraps lines, and at hyphens
+        assert "".join(note.split()) in "".join(helptext.split())
+    for axis, _ in law.needs:
+        result = CliRunner().invoke(app, ["grid", "--" + axis.replace("_", "-"), "1", "--n", "2"])
+        assert result.exit_code == 2 and law.needs_words in " ".join(result.output.split()), result.output

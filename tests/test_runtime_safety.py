@@ -1,4 +1,4 @@
-"""Runs that must be answered, refused or announced (issue 16, items 6, 7, 9, 10, 13; issue 20 §4):
+"""Runs that must be answered, refused or announced:
 Ctrl-C during one long kernel chunk, the estimate before a long run, resource bombs, overflowing
 and nonsense inputs, and error wording.  Each refusal: exit code 2, one line, no traceback."""
 
@@ -351,7 +351,7 @@ def test_a_limit_beyond_any_file(small_grid: Path) -> None:
     refused(["query", str(small_grid), "--limit", "1e20"], "--limit '1e20' is not a whole number")
 
 
-# --- issue 20 §4: working with other tools -----------------------------------------------------
+# --- working with other tools -----------------------------------------------------
 
 
 def test_choices_in_any_case(tmp_path: Path) -> None:

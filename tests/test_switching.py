@@ -55,8 +55,7 @@ def physics_of(road: Road, laws: ForceLaws) -> Physics:
         damper=laws.damper,
         damper_file=None if laws.damper_curve is None else "curve.csv",  # the kernels only need its table
         road_file="profile.csv" if road.kind == "profile" else None,  # and the road's tables
-        cubic=laws.stop_k3 != 0.0,
-        topout=laws.has_topout,
+        optional_laws=(*(("cubic",) if laws.stop_k3 != 0.0 else ()), *(("topout",) if laws.has_topout else ())),
     )
 
 

@@ -23,6 +23,7 @@ import typer
 from qcar_fast import engine, grid, model
 from qcar_fast import road as road_mod
 from qcar_fast.cli.common import refuse_at_parse
+from qcar_fast.laws import OPTIONAL_LAWS
 from qcar_fast.model import PAPER_MIDDLE, ROAD_AXES, TIRE_LAWS, ParameterError
 
 # The integration methods the engine offers, as CLI choices (engine.METHODS is the one list).
@@ -44,19 +45,19 @@ PARTITION_ROWS = 1 << 20  # dataset.PARTITION_ROWS: grid rows per partition file
 RANGE = "RANGE"
 # Words the registry does not hold: an axis's default said otherwise than as its number, and a
 # note after its help (the bump stop's two axes are given together or not at all).
-DEFAULT_WORDS = {"gd0": "class C, 256e-6", "stop_gap": "no stop", "stop_k": "no stop", "topout_k": "no top-out stop"}
+DEFAULT_WORDS = {"gd0": "class C, 256e-6", "stop_gap": "no stop", "stop_k": "no stop"}
 NOTES = {
     "stop_gap": "Needs --stop-k.",
     "stop_k": "Needs --stop-gap.",
-    "stop_k3": "Needs --stop-gap and --stop-k.",
-    "topout_gap": "Needs --topout-k.",
-    "topout_k": "With --topout-gap.",
     "damper_scale": "Needs --damper-file.",
     "c_sky": "Needs --damper skyhook.",
     "c_ground": "Needs --damper groundhook.",
     "c_min": "Needs --damper skyhook or groundhook.",
     "c_max": "Needs --damper skyhook or groundhook.",
 }
+for _law in OPTIONAL_LAWS.values():  # the optional force laws declare their own
+    DEFAULT_WORDS |= _law.default_words
+    NOTES |= _law.notes
 
 
 def law_option_axes() -> tuple[str, ...]:
@@ -286,10 +287,9 @@ def sweep_inputs(
             raise ParameterError(f"{option_name(name)} applies to --road {where} only, not to --road {road}")
     if (given.get("stop_gap") is None) != (given.get("stop_k") is None):
         raise ParameterError("a bump stop needs both --stop-gap [m] and --stop-k [N/m]")
-    if given.get("stop_k3") is not None and given.get("stop_k") is None:
-        raise ParameterError("--stop-k3 is the bump stop's cubic term: it needs --stop-gap [m] and --stop-k [N/m]")
-    if given.get("topout_gap") is not None and given.get("topout_k") is None:
-        raise ParameterError("a top-out stop needs --topout-k [N/m] (and --topout-gap [m], default 0.05)")
+    for law in OPTIONAL_LAWS.values():
+        if any(given.get(axis) is not None and given.get(other) is None for axis, other in law.needs):
+            raise ParameterError(law.needs_words)
     texts = dict(given)
     if road_class is not None:
         if given.get("gd0") is not None:
