@@ -25,12 +25,13 @@ import numpy as np  # noqa: E402
 
 from qcar_fast import bench  # noqa: E402
 from qcar_fast.engine import SolverConfig, compute_metrics  # noqa: E402
+from qcar_fast.kernels import block  # noqa: E402
 from qcar_fast.kernels import cpu as kernels  # noqa: E402
 
 VARIANTS = {
     "fastmath off": False,
     "fastmath {nnan, ninf, nsz, contract}": {"nnan", "ninf", "nsz", "contract"},
-    "fastmath {nnan, ninf, nsz, contract, reassoc} (shipped)": kernels.FASTMATH,
+    "fastmath {nnan, ninf, nsz, contract, reassoc} (shipped)": block.FASTMATH,
     "fastmath all flags": True,
 }
 
@@ -41,7 +42,7 @@ def rates(n: int = 65536, n_steps: int = 2000, repeats: int = 5) -> dict[str, fl
     ref = compute_metrics(params, solver)
     compiled = {}
     for name, flags in VARIANTS.items():
-        opts = {**{k: v for k, v in kernels.NUMBA_OPTS.items() if k != "cache"}, "fastmath": flags}
+        opts = {**{k: v for k, v in block.NUMBA_OPTS.items() if k != "cache"}, "fastmath": flags}
         compiled[name] = numba.njit(parallel=True, **opts)(kernels.sweep_kernel().py_func)
         compute_metrics({k: v[:32] for k, v in params.items()}, solver, kernel=compiled[name])
     best = dict.fromkeys(VARIANTS, float("inf"))

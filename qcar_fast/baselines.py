@@ -17,7 +17,7 @@ from numba import njit, prange
 
 from qcar_fast import metrics as metrics_mod
 from qcar_fast.engine import Physics, SolverConfig, compute_metrics
-from qcar_fast.kernels import cpu as kernels
+from qcar_fast.kernels import block
 from qcar_fast.metrics import BASIC  # the metrics every run writes
 from qcar_fast.model import SETTLING_BAND, G, initial_state, state_matrix
 
@@ -162,7 +162,7 @@ def numpy_rk4(params: Params, solver: SolverConfig) -> Metrics:
     }
 
 
-@njit(inline="always", nogil=True, fastmath=kernels.FASTMATH, error_model="numpy", cache=True)
+@njit(inline="always", nogil=True, fastmath=block.FASTMATH, error_model="numpy", cache=True)
 def _slopes(y1, v1, y2, v2, ka, ca, kb, cb, tb, tc):
     # the paper's equations per unit mass: body and wheel accelerations
     s = y1 - y2
@@ -170,7 +170,7 @@ def _slopes(y1, v1, y2, v2, ka, ca, kb, cb, tb, tc):
     return -ka * s - ca * r, kb * s + cb * r - (tb * y2 + tc * v2)
 
 
-@njit(inline="always", nogil=True, fastmath=kernels.FASTMATH, error_model="numpy", cache=True)
+@njit(inline="always", nogil=True, fastmath=block.FASTMATH, error_model="numpy", cache=True)
 def _rk4(y1, v1, y2, v2, ka, ca, kb, cb, tb, tc, dt):
     # one classical RK4 step, stage by stage
     h = 0.5 * dt
@@ -190,7 +190,7 @@ def _rk4(y1, v1, y2, v2, ka, ca, kb, cb, tb, tc, dt):
     )
 
 
-@njit(parallel=True, nogil=True, fastmath=kernels.FASTMATH, error_model="numpy", cache=True)
+@njit(parallel=True, nogil=True, fastmath=block.FASTMATH, error_model="numpy", cache=True)
 def _numba_naive_kernel(ms, mu, k1, k2, b1, b2, h, dt, n_steps, out):
     # The obvious kernel: one combination per prange iteration, state in scalars.
     for i in prange(ms.size):
@@ -236,8 +236,8 @@ def _numba_naive_kernel(ms, mu, k1, k2, b1, b2, h, dt, n_steps, out):
         out[8, i] = last_out
         out[9, i] = airborne
         out[10, i] = 0.0  # no bump stop
-        out[kernels.O_TOP, i] = 0.0  # no top-out stop
-        out[kernels.O_DPOW, i] = np.sqrt(power_sq / n_steps)
+        out[block.O_TOP, i] = 0.0  # no top-out stop
+        out[block.O_DPOW, i] = np.sqrt(power_sq / n_steps)
 
 
 def numba_naive(params: Params, solver: SolverConfig) -> Metrics:

@@ -46,6 +46,7 @@ from qcar_fast.baselines import (
     paper_like_params,
 )
 from qcar_fast.engine import SolverConfig, compute_metrics
+from qcar_fast.kernels import block
 from qcar_fast.kernels import cpu as kernels
 from qcar_fast.metrics import BASIC  # the metrics every run writes
 from qcar_fast.sweep import set_threads
@@ -163,7 +164,7 @@ def measure_all(
     for name in sizes:
         if progress:
             progress(f"first call: {name}")
-        small = {k: v[: min(sizes[name], kernels.BLOCK)] for k, v in params[name].items()}
+        small = {k: v[: min(sizes[name], block.BLOCK)] for k, v in params[name].items()}
         t0 = time.perf_counter()
         METHODS[name][0](small, SolverConfig(dt=solver.dt, t_end=10 * solver.dt))  # compile / warm up
         compile_s[name] = time.perf_counter() - t0
@@ -207,7 +208,7 @@ def process_rates(sizes: dict[str, int], t_end: float, repeats: int = SPREAD_REP
     solver = SolverConfig(dt=1e-3, t_end=t_end)
     params = {name: paper_like_params(n) for name, n in sizes.items()}
     for name in sizes:
-        small = {k: v[: kernels.BLOCK] for k, v in params[name].items()}
+        small = {k: v[: block.BLOCK] for k, v in params[name].items()}
         METHODS[name][0](small, SolverConfig(dt=solver.dt, t_end=10 * solver.dt))
     best = dict.fromkeys(sizes, math.inf)
     for _ in range(repeats):
@@ -349,7 +350,7 @@ def machine_limit() -> MachineLimit:
     lanes = vector_lanes(flags)
     fma_units = 2
     nominal = cores * ghz * lanes * fma_units * 2
-    x = np.random.default_rng(0).random((4, 32 * cores, kernels.BLOCK))
+    x = np.random.default_rng(0).random((4, 32 * cores, block.BLOCK))
     n_rep = 20000
     _fma_peak_kernel(x.copy(), 0.999999, 1e-7, 10)
     best = math.inf
@@ -386,9 +387,9 @@ def cold_compile_s() -> float:
     on one block for one step."""
     import numba
 
-    opts = {k: v for k, v in kernels.NUMBA_OPTS.items() if k != "cache"}
+    opts = {k: v for k, v in block.NUMBA_OPTS.items() if k != "cache"}
     fresh = numba.njit(parallel=True, **opts)(kernels.sweep_kernel().py_func)
-    params = paper_like_params(kernels.BLOCK)
+    params = paper_like_params(block.BLOCK)
     t0 = time.perf_counter()
     compute_metrics(params, SolverConfig(dt=1e-3, t_end=1e-3), kernel=fresh)
     return time.perf_counter() - t0

@@ -49,13 +49,14 @@ F32_MAX_STEPS = 1 << 24  # float32 counts samples exactly up to here
 KERNEL_AXES = (*VEHICLE_AXES, "step_height", *KERNEL_LAW_AXES)  # columns a sweep kernel reads, in its order
 
 
-def _cpu():  # -> the module qcar_fast.kernels.cpu
+def _kernels():  # -> the package qcar_fast.kernels, its modules block, cpu and matrix loaded
     """The numba kernels, imported when a run needs them: the settings, physics and checks of
     this module load without the compiler, so that commands that only read files never import
     numba."""
-    from qcar_fast.kernels import cpu
+    import qcar_fast.kernels
+    from qcar_fast.kernels import block, cpu, matrix  # noqa: F401
 
-    return cpu
+    return qcar_fast.kernels
 
 
 @dataclass(frozen=True)
@@ -318,7 +319,7 @@ class StagedRK(Method):
     Parameters
     ----------
     located : bool
-        Every switch of the force laws located inside its step (``kernels.cpu.locate_step``);
+        Every switch of the force laws located inside its step (``kernels.located.locate_step``);
         auto chooses it only where there are switches (a law that is not linear).
     """
 
@@ -331,11 +332,11 @@ class StagedRK(Method):
             physics: Physics, out: np.ndarray, kernel: Callable[..., None] | None = None) -> None:  # fmt: skip
         t = self.dtype
         rw, rv = tables if tables is not None else (np.zeros(1, t), np.zeros(1, t))
-        cpu = _cpu()
+        cpu = _kernels().cpu
         sweep = kernel or cpu.sweep_kernel(physics.kernel_flags(solver.weighted, self.located))
         args = [np.ascontiguousarray(cols[name], dtype=t) for name in (*VEHICLE_AXES, "step_height")]
         law = np.array([cols[name] for name in KERNEL_LAW_AXES], dtype=t)
-        wk = _wk_coefficients(solver.dt).astype(t) if solver.weighted else np.zeros(cpu.N_WK, t)
+        wk = _wk_coefficients(solver.dt).astype(t) if solver.weighted else np.zeros(_kernels().block.N_WK, t)
         dts = (t(solver.dt), t(solver.dt / 2), t(solver.dt / 6))
         cv = physics.curve_table().astype(t)
         sweep(*args, law, rw, rv, cv, wk, *dts, solver.n_steps, t(SETTLING_BAND), t(G), out)
@@ -343,7 +344,7 @@ class StagedRK(Method):
 
 @dataclass(frozen=True)
 class StepMatrix(Method):
-    """Each combination advanced by its own step matrix (``kernels.cpu.sweep_linear``): linear
+    """Each combination advanced by its own step matrix (``kernels.matrix.sweep_linear``): linear
     laws only, basic metrics only.
 
     Parameters
@@ -352,7 +353,7 @@ class StepMatrix(Method):
         The matrix is exp(A*dt) (no truncation error) instead of RK4's R(A*dt).
     any_road : bool
         Also roads other than the step (RK4's matrix form with the road's stage values as
-        input, ``kernels.cpu.sweep_linear_road``).
+        input, ``kernels.matrix.sweep_linear_road``).
     """
 
     exponential: bool = False
@@ -376,11 +377,11 @@ class StepMatrix(Method):
     def run(self, cols: Mapping[str, np.ndarray], tables: tuple[np.ndarray, np.ndarray] | None, solver: SolverConfig,
             physics: Physics, out: np.ndarray, kernel: Callable[..., None] | None = None) -> None:  # fmt: skip
         args = [cols[name] for name in (*VEHICLE_AXES, "step_height")]
-        cpu = _cpu()
+        matrix = _kernels().matrix
         if tables is None:
-            cpu.sweep_linear(*args, solver.dt, self.exponential, solver.n_steps, SETTLING_BAND, G, out)
+            matrix.sweep_linear(*args, solver.dt, self.exponential, solver.n_steps, SETTLING_BAND, G, out)
         else:  # any_road: RK4's matrix form with the road's stage tables as input
-            cpu.sweep_linear_road(*args, *tables, solver.dt, solver.n_steps, SETTLING_BAND, G, out)
+            matrix.sweep_linear_road(*args, *tables, solver.dt, solver.n_steps, SETTLING_BAND, G, out)
 
 
 @dataclass(frozen=True)
@@ -565,7 +566,7 @@ def _padded(params: Mapping[str, np.ndarray], start: int, stop: int, physics: Ph
     """Kernel columns of rows start .. stop - 1, padded to a whole number of blocks with the
     last row; the step height column is the frame's shift (0 for a road given by tables)."""
     n = stop - start
-    block = _cpu().BLOCK
+    block = _kernels().block.BLOCK
     n_pad = -(-n // block) * block
     cols = {}
     for name in KERNEL_AXES:

@@ -60,7 +60,8 @@ class OptionalLaw:
     ``name``, ``engine.Physics`` its kernel flag, metadata, dt check and the frequency domain's
     refusal, the CLI its options, notes and pairing checks, ``docs/columns.md`` its rows.  What is
     left to write for a new one is its arithmetic (here, the lane and mode-frozen forms) and its
-    kernel form (``kernels/cpu.py``: its rows, lane values and switch).
+    kernel form (``kernels/block.py``: its rows and lane values; ``kernels/located.py``: its
+    switch).
 
     Parameters
     ----------

@@ -267,7 +267,7 @@ def state_matrix_into(ms, mu, k1, k2, b1, b2, out):
     """Write the state matrix A of ``y' = A y`` for the state ``(y1, v1, y2, v2)`` into ``out``.
 
     The one copy of the linear model's matrix: plain arithmetic on its arguments, so the kernels
-    jit this same function (``kernels/cpu.py``'s step matrices, ``kernels/frequency.py``) and
+    jit this same function (``kernels/matrix.py``'s step matrices, ``kernels/frequency.py``) and
     ``state_matrix`` calls it from Python.
 
     Parameters

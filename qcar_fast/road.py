@@ -161,7 +161,7 @@ class Road:
 
     def located_tables(self, dt: float, n_steps: int, dtype: type = np.float64) -> tuple[np.ndarray, np.ndarray]:
         """``stage_table`` with a breakpoint section appended, for the switch-located kernels
-        (``kernels.cpu.located_road``): one row of six values in each table per step that a
+        (``kernels.located.located_road``): one row of six values in each table per step that a
         breakpoint falls strictly inside, in step order.  w: step number k, the fraction theta of
         the step, then the height at theta/2, theta (twice) and (1 + theta)/2 of the step; w': k,
         theta, the rate at theta/2 and the left limit at theta (the piece before), the right limit

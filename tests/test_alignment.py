@@ -1,7 +1,7 @@
 """The sweep kernels' working arrays are 64-byte aligned, row by row, and the kernels vectorise.
 
 numba aligns its arrays to 32 bytes, so an unaligned block was a per-process lottery;
-``kernels.block_work`` fixes it.  Three things are checked here: the helper's rows are
+``kernels.block.block_work`` fixes it.  Three things are checked here: the helper's rows are
 aligned in fresh processes (a jitted probe over many blocks and threads), every sweep kernel
 takes its working array from that helper, and the compiled kernels still use packed vector
 FMAs (what the helper must not cost).
@@ -24,6 +24,7 @@ import pytest
 from conftest import RANDOM_SETS
 from qcar_fast import engine
 from qcar_fast.kernel_flags import KernelFlags
+from qcar_fast.kernels import block, matrix
 from qcar_fast.kernels import cpu as kernels
 from qcar_fast.metrics import N_OUT
 from qcar_fast.model import SETTLING_BAND, G
@@ -39,18 +40,18 @@ import json
 import numpy as np
 import qcar_fast
 from numba import njit, prange
-from qcar_fast.kernels import cpu as kernels
+from qcar_fast.kernels import block, matrix
 
 @njit(parallel=True, cache=True)
 def probe(n_blocks, dtype):
     raw = np.empty(n_blocks, np.int64)
     lane0s = np.empty(n_blocks, np.int64)
-    rows = np.empty((n_blocks, kernels.N_WORK_LINEAR), np.int64)
+    rows = np.empty((n_blocks, matrix.N_WORK_LINEAR), np.int64)
     for b in prange(n_blocks):
-        work, lane0 = kernels.block_work(kernels.N_WORK_LINEAR, dtype)
+        work, lane0 = block.block_work(matrix.N_WORK_LINEAR, dtype)
         raw[b] = work.ctypes.data % 64
         lane0s[b] = lane0
-        for r in range(kernels.N_WORK_LINEAR):
+        for r in range(matrix.N_WORK_LINEAR):
             rows[b, r] = (work.ctypes.data + (r * work.shape[1] + lane0) * work.itemsize) % 64
         work[0, lane0] = 1.0  # the array is used, so it is really allocated
     return raw, lane0s, rows
@@ -85,7 +86,7 @@ def test_block_rows_are_64_byte_aligned_in_fresh_processes(tmp_path: Path) -> No
         for name, itemsize in (("float64", 8), ("float32", 4)):
             got = result[name]
             assert got["rows"] == [0], f"{name}: row starts at {got['rows']} mod 64"
-            assert all(0 <= lane0 < kernels.LANE_PAD for lane0 in got["lane0"]), got["lane0"]
+            assert all(0 <= lane0 < block.LANE_PAD for lane0 in got["lane0"]), got["lane0"]
             # the lane offset is exactly what the raw address needed
             assert {(-a) % 64 // itemsize for a in got["raw"]} == set(got["lane0"])
             raw_seen.update(got["raw"])
@@ -94,10 +95,10 @@ def test_block_rows_are_64_byte_aligned_in_fresh_processes(tmp_path: Path) -> No
 
 def test_row_length_is_a_multiple_of_64_bytes_and_leaves_room() -> None:
     for itemsize in (8, 4):
-        assert kernels.ROW_LANES * itemsize % 64 == 0
-        assert kernels.BLOCK * itemsize % 64 == 0  # a block is a whole number of 512-bit vectors
+        assert block.ROW_LANES * itemsize % 64 == 0
+        assert block.BLOCK * itemsize % 64 == 0  # a block is a whole number of 512-bit vectors
         # the largest shift an 8-byte-aligned allocation can need still leaves BLOCK lanes
-        assert (64 - 8) // itemsize + kernels.BLOCK <= kernels.ROW_LANES
+        assert (64 - 8) // itemsize + block.BLOCK <= block.ROW_LANES
 
 
 # Every sweep entry point with the arguments of a short run on two blocks: the RK4 entry point
@@ -113,18 +114,18 @@ IDS = ["rk4-f64", "rk4-f32", "rk4-all-laws-road-wk", "linear", "rk4-located-all-
 
 
 def _kernel(kernel: str, flags: tuple[bool, ...] | None):
-    return kernels.sweep_kernel(KernelFlags(*flags)) if kernel == "sweep_kernel" else getattr(kernels, kernel)
+    return kernels.sweep_kernel(KernelFlags(*flags)) if kernel == "sweep_kernel" else getattr(matrix, kernel)
 
 
 def _args(kernel: str, flags: tuple[bool, ...] | None, dtype: type) -> tuple:
-    n = 2 * kernels.BLOCK
+    n = 2 * block.BLOCK
     rows = np.resize(RANDOM_SETS, (n, 7))
     cols = [np.ascontiguousarray(rows[:, i], dtype=dtype) for i in range(7)]
     out = np.empty((N_OUT, n))
     dt = 1e-3
     if kernel == "sweep_kernel":
         t = dtype
-        laws = kernels.law_array(n, dtype, rebound_ratio=2.0, stop_gap=0.03, stop_k=5e4)
+        laws = block.law_array(n, dtype, rebound_ratio=2.0, stop_gap=0.03, stop_k=5e4)
         road = [np.linspace(0, 0.01, 25).astype(dtype), np.full(25, 0.1, dtype)]
         wk = engine._wk_coefficients(dt).astype(dtype)
         return (
@@ -149,7 +150,7 @@ def _args(kernel: str, flags: tuple[bool, ...] | None, dtype: type) -> tuple:
 
 def test_every_sweep_kernel_is_covered() -> None:
     # a new sweep entry point must be added to CASES, so it is held to the alignment rule as well
-    sweeps = {name for name in vars(kernels) if name.startswith("sweep_")}
+    sweeps = {name for module in (kernels, matrix) for name in vars(module) if name.startswith("sweep_")}
     assert sweeps == {name for name, _, _ in CASES}
 
 
@@ -159,7 +160,7 @@ def test_sweep_kernels_take_their_working_array_from_block_work(
 ) -> None:
     # The kernel's Python form looks block_work up in the module at call time: count the
     # calls, check each returned block, and compare the result with the jitted kernel.
-    real = kernels.block_work
+    real = block.block_work
     calls: list[tuple[int, int]] = []
 
     def recording(n_rows: int, dt: np.dtype) -> tuple[np.ndarray, int]:
@@ -171,7 +172,7 @@ def test_sweep_kernels_take_their_working_array_from_block_work(
     args = _args(kernel, flags, dtype)
     jit_out = args[-1].copy()
     fn(*args[:-1], jit_out)
-    monkeypatch.setattr(kernels, "block_work", recording)
+    monkeypatch.setattr(kernels if kernel == "sweep_kernel" else matrix, "block_work", recording)
     fn.py_func(*args)
     assert calls == [(0, 0)] * 2  # one aligned allocation per block, rows a multiple of 64 bytes
     located = flags is not None and len(flags) > 5 and flags[5]
@@ -182,7 +183,7 @@ def test_sweep_kernels_take_their_working_array_from_block_work(
         # sees one where the Python form may not, 1e-9 s here (2e-6 samples of a 1.8-sample stop
         # contact).  So the time rows are held to 1e-5 samples (1e-8 s, the issue asks 0.1 sample),
         # every other row to 1e-7 relative (the samples after a moved instant, measured 1e-8)
-        timing = [kernels.O_AIR, kernels.O_STOP, kernels.O_TOP]
+        timing = [block.O_AIR, block.O_STOP, block.O_TOP]
         np.testing.assert_allclose(args[-1][timing], jit_out[timing], rtol=0, atol=1e-5)
         rest = [i for i in range(args[-1].shape[0]) if i not in timing]
         np.testing.assert_allclose(args[-1][rest], jit_out[rest], rtol=1e-7)
@@ -218,7 +219,7 @@ def _cpu_features() -> set[str]:
 def test_jitted_sweep_kernels_vectorise(kernel: str, flags: tuple[bool, ...] | None, dtype: type) -> None:
     # A fresh compile (the cached one cannot be inspected); the time loop's FMAs must be the
     # packed forms.  A non-vectorised lane loop has scalar FMAs only.
-    opts = {k: v for k, v in kernels.NUMBA_OPTS.items() if k != "cache"}
+    opts = {k: v for k, v in block.NUMBA_OPTS.items() if k != "cache"}
     fresh = numba.njit(parallel=True, **opts)(_kernel(kernel, flags).py_func)
     fresh(*_args(kernel, flags, dtype))
     asm = fresh.inspect_asm(fresh.signatures[0])
@@ -271,7 +272,7 @@ def test_lane_loop_call_check_sees_a_call() -> None:
 def test_lane_loops_call_no_function(kernel: str, flags: tuple[bool, ...] | None, dtype: type) -> None:
     # Every helper of the time loop is inlined (lane_slopes and record are forceinline): the
     # loop body calls nothing but intrinsics, so nothing stops LLVM from vectorising the lanes.
-    opts = {k: v for k, v in kernels.NUMBA_OPTS.items() if k != "cache"}
+    opts = {k: v for k, v in block.NUMBA_OPTS.items() if k != "cache"}
     fresh = numba.njit(parallel=True, **opts)(_kernel(kernel, flags).py_func)
     fresh(*_args(kernel, flags, dtype))
     calls = lane_loop_calls(fresh.inspect_llvm(fresh.signatures[0]))

@@ -54,7 +54,7 @@ def test_measure_all_records(monkeypatch: pytest.MonkeyPatch) -> None:
     methods = {"a": (stand_in("a", 0.05, 1e-3, 0), "A", 0, 0), "b": (stand_in("b", 0.1, 0.0, 300), "B", 0, 0)}
     monkeypatch.setattr(bench, "METHODS", methods)
     records = bench.measure_all({"a": 64, "b": 40}, SHORT, repeats=2)
-    block = bench.kernels.BLOCK
+    block = bench.block.BLOCK
     assert calls == [("a", block, 10), ("b", block, 10)] + [("a", 64, 300), ("b", 40, 300)] * 2  # round-robin
     a, b = records
     assert (a.method, a.n, a.n_steps, a.note, b.method, b.n, b.note) == ("a", 64, 300, "A", "b", 40, "B")
@@ -126,33 +126,34 @@ def test_flop_counts_are_the_kernels_operations(monkeypatch: pytest.MonkeyPatch)
     # One combination-step of each sweep kernel run in Python on counting numbers: the FLOP
     # bounds rest on these counts, so they must be what the kernel source does.
     from qcar_fast import laws
+    from qcar_fast.kernels import block, matrix
     from qcar_fast.kernels import cpu as kernels
 
-    for module in (kernels, laws):  # every jitted helper in its Python form, so it counts too
+    for module in (kernels, block, matrix, laws):  # every jitted helper in its Python form, so it counts too
         for name, value in vars(module).items():
             if hasattr(value, "py_func") and name not in ("advance_rk4", "advance_linear"):
                 monkeypatch.setattr(module, name, value.py_func)
     rng = np.random.default_rng(1)
-    work = np.array([[Counted(rng.random())] for _ in range(kernels.N_WORK_LINEAR)], dtype=object)
+    work = np.array([[Counted(rng.random())] for _ in range(matrix.N_WORK_LINEAR)], dtype=object)
     Counted.ops = 0
     road = (Counted(0.0),) * 6  # the step road's: not read by the default entry point
     dt = (Counted(1e-3), Counted(5e-4), Counted(1e-3 / 6))
     flags = KernelFlags()  # the default laws, the step road, no Wk filter
-    laws_of = kernels.law_flags_of(flags)
+    laws_of = block.law_flags_of(flags)
     cv = np.zeros(2)  # no damper curve
     kernels.advance_rk4.py_func(
-        work, 0, 5.0, road, *dt, Counted(1.0), Counted(0.0), laws_of, kernels.NO_WK, cv, True, True
+        work, 0, 5.0, road, *dt, Counted(1.0), Counted(0.0), laws_of, block.NO_WK, cv, True, True
     )
     assert Counted.ops == bench.FLOPS_RK4_STEP
     Counted.ops = 0
-    kernels.advance_linear.py_func(work, 0, 5.0)
+    matrix.advance_linear.py_func(work, 0, 5.0)
     assert Counted.ops == bench.FLOPS_MATRIX_STEP
 
 
 def test_fma_probe_does_the_multiply_adds_it_counts() -> None:
     # u <- u*a + b, n times, has the closed form a^n u + b (1 - a^n) / (1 - a): every element
     # must have had exactly n_rep * FMA_CHAIN multiply-adds, as machine_limit's count assumes
-    x = np.random.default_rng(2).random((4, 3, bench.kernels.BLOCK))
+    x = np.random.default_rng(2).random((4, 3, bench.block.BLOCK))
     a, b, n_rep = 0.999, 1e-3, 37
     got = x.copy()
     bench._fma_peak_kernel(got, a, b, n_rep)

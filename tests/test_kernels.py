@@ -10,6 +10,7 @@ from conftest import RANDOM_SETS
 from qcar_fast.engine import SolverConfig, compute_metrics
 from qcar_fast.exact import exact_metrics, exact_states, metrics_from_states
 from qcar_fast.grid import GridSpec
+from qcar_fast.kernels import block, matrix
 from qcar_fast.kernels import cpu as kernels
 from qcar_fast.metrics import BASIC as METRIC_NAMES  # the metrics every run writes
 from qcar_fast.metrics import N_OUT
@@ -68,7 +69,7 @@ def trajectory_rk4(ms, mu, k1, k2, b1, b2, h, dt, n_steps, out, py=False):
     full = np.empty((n_steps + 1, len(kernels.TRAJECTORY_COLUMNS)))
     kernel = kernels.trajectory_kernel()
     fn = kernel.py_func if py else kernel
-    lane = np.array([ms, mu, k1, k2, b1, b2, h, *kernels.law_array(1)[:, 0]])
+    lane = np.array([ms, mu, k1, k2, b1, b2, h, *block.law_array(1)[:, 0]])
     fn(lane, np.zeros(1), np.zeros(1), np.zeros(2), dt, n_steps, G, full)
     out[:, :4] = full[:, :4]
 
@@ -119,16 +120,16 @@ def test_sweep_and_trajectory_agree_with_independent_rk4() -> None:
 
 @pytest.mark.slow
 def test_jitted_sweep_matches_its_python_form() -> None:
-    rows = RANDOM_SETS[: kernels.BLOCK]
+    rows = RANDOM_SETS[: block.BLOCK]
     args = [np.ascontiguousarray(rows[:, i]) for i in range(7)]
     n_steps = 60
-    jit_out = np.empty((N_OUT, kernels.BLOCK))
+    jit_out = np.empty((N_OUT, block.BLOCK))
     py_out = np.empty_like(jit_out)
-    rows16 = np.resize(rows, (kernels.BLOCK, 7))
+    rows16 = np.resize(rows, (block.BLOCK, 7))
     args = (
         [np.ascontiguousarray(rows16[:, i]) for i in range(7)]
-        + [kernels.law_array(kernels.BLOCK)]
-        + [np.zeros(1), np.zeros(1), np.zeros(2), np.zeros(kernels.N_WK)]
+        + [block.law_array(block.BLOCK)]
+        + [np.zeros(1), np.zeros(1), np.zeros(2), np.zeros(block.N_WK)]
     )
     sweep = kernels.sweep_kernel()
     sweep(*args, DT, DT / 2, DT / 6, n_steps, SETTLING_BAND, G, jit_out)
@@ -214,9 +215,9 @@ def test_step_matrices_are_rk4_and_the_exponential(i: int) -> None:
     a = state_matrix(ms, mu, k1, k2, b1, b2)
     scratch = np.empty((3, 4, 4))
     for dt in (1e-4, 1e-3, 2e-2):
-        kernels.step_matrix(ms, mu, k1, k2, b1, b2, dt, True, scratch)
+        matrix.step_matrix(ms, mu, k1, k2, b1, b2, dt, True, scratch)
         np.testing.assert_allclose(scratch[0], expm(a * dt), rtol=1e-13, atol=1e-15)
-        kernels.step_matrix(ms, mu, k1, k2, b1, b2, dt, False, scratch)
+        matrix.step_matrix(ms, mu, k1, k2, b1, b2, dt, False, scratch)
         z = a * dt
         z2 = z @ z
         poly = np.eye(4) + z + z2 / 2 + z2 @ z / 6 + z2 @ z2 / 24

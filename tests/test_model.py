@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from conftest import RANDOM_SETS
+from qcar_fast.kernels import block
 from qcar_fast.kernels import cpu as kernels
 from qcar_fast.model import (
     RK4,
@@ -90,7 +91,7 @@ def test_refused_dt_really_diverges() -> None:
     with pytest.raises(ParameterError, match="unstable"):
         check_solver(dt, 5.0, bound, "here")
     out = np.empty((2001, len(kernels.TRAJECTORY_COLUMNS)))
-    lane = np.array([*row, *kernels.law_array(1)[:, 0]])  # linear laws: rebound ratio 1, no stop
+    lane = np.array([*row, *block.law_array(1)[:, 0]])  # linear laws: rebound ratio 1, no stop
     kernels.trajectory_kernel()(lane, np.zeros(1), np.zeros(1), np.zeros(2), dt, 2000, 9.80665, out)
     assert not np.all(np.abs(out[-1, :4]) < 1.0)
 

@@ -24,7 +24,7 @@ from reference import reference, reference_metrics
 from qcar_fast import engine
 from qcar_fast.damper_curve import DamperCurve
 from qcar_fast.engine import Physics, SolverConfig
-from qcar_fast.kernels import cpu
+from qcar_fast.kernels import block, cpu, located
 from qcar_fast.metrics import BASIC
 from qcar_fast.model import PAPER_AXES, PAPER_PARAMS, G
 from qcar_fast.road import BumpRoad, Road, SineRoad, StepRoad
@@ -60,7 +60,7 @@ def physics_of(road: Road, laws: ForceLaws) -> Physics:
 
 
 def law_values(laws: ForceLaws) -> dict[str, float]:
-    """The kernels' law axes for the laws of the reference (``cpu.law_array``)."""
+    """The kernels' law axes for the laws of the reference (``block.law_array``)."""
     gap, k_stop = laws.stop_terms()
     return dict(
         rebound_ratio=laws.rebound_ratio, stop_gap=gap, stop_k=k_stop, damper_scale=laws.damper_scale,
@@ -80,7 +80,10 @@ def trajectory(params: dict, road: Road, laws: ForceLaws, dt: float, n: int, loc
     kernel = cpu.trajectory_kernel(phys.kernel_flags(located=located))
     h = road.step_height if isinstance(road, StepRoad) else 0.0
     vehicle = {**params, "b1": params["b1"] if laws.passive_b1 else 0.0}
-    lane = [vehicle[k] for k in ("ms", "mu", "k1", "k2", "b1", "b2")] + [h, *cpu.law_array(1, **law_values(laws))[:, 0]]
+    lane = [vehicle[k] for k in ("ms", "mu", "k1", "k2", "b1", "b2")] + [
+        h,
+        *block.law_array(1, **law_values(laws))[:, 0],
+    ]
     tables = road.located_tables if located else road.stage_table
     rw, rv = tables(dt, n) if phys.kernel_flags().road else (np.zeros(1), np.zeros(1))
     out = np.empty((n + 1, len(cpu.TRAJECTORY_COLUMNS)))
@@ -224,7 +227,7 @@ def test_road_inside_is_exact_for_quintics() -> None:
 
     rt = (*w(0.0), *w(0.5), *w(1.0))
     for u in (0.0, 0.13, 0.5, 0.77, 1.0):
-        got = cpu.road_inside.py_func(u, rt, dt)
+        got = located.road_inside.py_func(u, rt, dt)
         assert got == pytest.approx(w(u), rel=1e-12, abs=1e-12)
 
 
