@@ -746,15 +746,10 @@ def _schema_difference(a: pa.Schema, b: pa.Schema) -> str:
     return "its run description differs"
 
 
-# Files written before the road and force-law axes existed hold the paper's parameters only, in
-# this order (their metadata has no "axis_order").
-LEGACY_AXIS_ORDER = ("ms", "mu", "k1", "k2", "b1", "b2", "step_height")
-
-
 def axis_order(run: Mapping[str, Any]) -> tuple[str, ...]:
-    """The axis columns of a grid file, in grid order (the last varies fastest)."""
-    order = run.get("axis_order")
-    return tuple(order) if isinstance(order, list) else LEGACY_AXIS_ORDER
+    """The axis columns of a grid file, in grid order (the last varies fastest); ``read_run``
+    has checked that the run names them."""
+    return tuple(run["axis_order"])
 
 
 def _check_axes(path: Path, run: Mapping[str, Any]) -> None:
@@ -764,7 +759,9 @@ def _check_axes(path: Path, run: Mapping[str, Any]) -> None:
     axes = run.get("axes")
     if not isinstance(axes, dict):
         raise ParameterError(f"{where} has no 'axes' object")
-    order = run.get("axis_order", list(LEGACY_AXIS_ORDER))
+    order = run.get("axis_order")
+    if order is None:
+        raise ParameterError(f"{where} has no 'axis_order' list")
     if not isinstance(order, list) or not all(isinstance(n, str) and n in PARAMETERS for n in order):
         raise ParameterError(f"{where} has an 'axis_order' that is not a list of parameter names")
     for name in order:

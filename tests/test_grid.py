@@ -144,8 +144,9 @@ def test_engine_reproduces_the_stored_paper_grid() -> None:
     stored = pq.read_table(DATA / "paper_grid.parquet")
     run = sweep.store.read_run(DATA / "paper_grid.parquet")
     assert run["command"] == "qcar-fast grid --n 3 --out data/paper_grid.parquet --force"
-    # it predates the road and force-law axes and the airborne metrics: every column it has is
-    # reproduced bit for bit by today's default (step road, linear laws)
+    # it predates the road and force-law axes and the airborne metrics (its metadata has since
+    # gained the axis_order list every reader needs; its columns are as written): every column it
+    # has is reproduced bit for bit by today's default (step road, linear laws)
     fresh = grid_table(GridSpec.paper(3))
     assert set(stored.column_names) < set(fresh.column_names)
     for name in stored.column_names:

@@ -359,6 +359,7 @@ METADATA_VARIANTS: dict[str, Callable[[dict], object]] = {
     "version a dict": lambda r: {**r, "version": {}},
     "command a number": lambda r: {**r, "command": 5},
     "nested deep": lambda r: {**r, "x": json.loads("[" * 40 + "]" * 40)},
+    "no axis order": lambda r: {k: v for k, v in r.items() if k != "axis_order"},
 }
 
 
@@ -372,6 +373,12 @@ def test_metadata_of_the_wrong_type_is_one_line_naming_the_key(good: Path, tmp_p
     for args in reading_commands(crafted, out)[:4] + reading_commands(crafted, out)[-1:]:
         refused(args, str(crafted))
     assert tree(tmp_path) == before
+
+
+def test_a_file_without_its_axis_order_is_damaged(good: Path, tmp_path: Path) -> None:
+    # the axis columns' order is never guessed (no default order for old files)
+    crafted = with_run(good, tmp_path / "c.parquet", METADATA_VARIANTS["no axis order"])
+    refused(["describe", crafted], "damaged qcar-fast file: its metadata has no 'axis_order' list")
 
 
 def test_a_text_column_or_an_odd_name_is_not_a_qcar_fast_column(good: Path, tmp_path: Path) -> None:
