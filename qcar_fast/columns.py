@@ -8,7 +8,15 @@ from __future__ import annotations
 
 from qcar_fast.laws import OPTIONAL_LAWS
 from qcar_fast.metrics import FREQUENCY_METRICS, METRICS, Metric
-from qcar_fast.model import DAMPER_AXES, LAW_AXES, OPTIONAL_LAW_AXES, PARAMETERS, ROAD_AXES, VEHICLE_AXES
+from qcar_fast.model import (
+    DAMPER_AXES,
+    LAW_AXES,
+    OPTIONAL_LAW_AXES,
+    PARAMETERS,
+    ROAD_AXES,
+    VEHICLE_AXES,
+    damper_options,
+)
 
 INTRO = """# Output columns
 
@@ -54,10 +62,7 @@ def markdown() -> str:
     lines = [INTRO, "## Parameters (the axes)", ""]
     lines += _table([(n, PARAMETERS[n].unit, PARAMETERS[n].description) for n in (*VEHICLE_AXES, *LAW_AXES)])
     lines += ["", "Each optional law adds its own axes (only when it is used):", ""]
-    owner = {
-        a: f"--damper {law}" if law != "curve" else "--damper-file" for law, axes in DAMPER_AXES.items() for a in axes
-    }
-    owner["c_min"] = owner["c_max"] = "--damper skyhook or groundhook"
+    owner = {a: damper_options(a) for axes in DAMPER_AXES.values() for a in axes}
     owner |= {a: law.words for law in OPTIONAL_LAWS.values() for a in law.axes}
     lines += _table([(a, PARAMETERS[a].unit, f"{PARAMETERS[a].description} ({owner[a]})") for a in OPTIONAL_LAW_AXES])
     lines += ["", "Each road adds its own axes:", ""]

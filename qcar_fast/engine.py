@@ -181,6 +181,14 @@ class Physics:
         axes a user set)."""
         return replace(self, optional_laws=(*self.optional_laws, *optional_laws_of(given)))
 
+    def nonlinear_law_words(self) -> str | None:
+        """The damper or optional force law of the run that has no transfer function, in words
+        ("a skyhook damper", "a top-out stop"), or None (the tire, r and the bump stop are
+        checked by the callers, on the physics or on the values)."""
+        if self.damper_kind != "passive":
+            return self.damper_words
+        return f"a {self.extra_laws[0].words}" if self.extra_laws else None
+
     @property
     def damper_words(self) -> str:
         """The damper law as a sentence's subject: "a measured damper curve", "a skyhook damper"."""
@@ -332,11 +340,11 @@ class StagedRK(Method):
             physics: Physics, out: np.ndarray, kernel: Callable[..., None] | None = None) -> None:  # fmt: skip
         t = self.dtype
         rw, rv = tables if tables is not None else (np.zeros(1, t), np.zeros(1, t))
-        cpu = _kernels().cpu
-        sweep = kernel or cpu.sweep_kernel(physics.kernel_flags(solver.weighted, self.located))
+        kernels = _kernels()
+        sweep = kernel or kernels.cpu.sweep_kernel(physics.kernel_flags(solver.weighted, self.located))
         args = [np.ascontiguousarray(cols[name], dtype=t) for name in (*VEHICLE_AXES, "step_height")]
         law = np.array([cols[name] for name in KERNEL_LAW_AXES], dtype=t)
-        wk = _wk_coefficients(solver.dt).astype(t) if solver.weighted else np.zeros(_kernels().block.N_WK, t)
+        wk = _wk_coefficients(solver.dt).astype(t) if solver.weighted else np.zeros(kernels.block.N_WK, t)
         dts = (t(solver.dt), t(solver.dt / 2), t(solver.dt / 6))
         cv = physics.curve_table().astype(t)
         sweep(*args, law, rw, rv, cv, wk, *dts, solver.n_steps, t(SETTLING_BAND), t(G), out)

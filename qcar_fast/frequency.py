@@ -118,12 +118,9 @@ def check(spec: GridSpec) -> None:
         raise ParameterError(
             "a bump stop (stop_k > 0) is not linear, so it has no transfer function; use qcar-fast grid"
         )
-    if physics.damper_kind != "passive":
-        raise ParameterError(
-            f"{physics.damper_words} is not linear, so it has no transfer function; use qcar-fast grid"
-        )
-    for law in physics.extra_laws:
-        raise ParameterError(f"a {law.words} is not linear, so it has no transfer function; use qcar-fast grid")
+    nonlinear = physics.nonlinear_law_words()
+    if nonlinear is not None:
+        raise ParameterError(f"{nonlinear} is not linear, so it has no transfer function; use qcar-fast grid")
     check_damping(spec)
 
 

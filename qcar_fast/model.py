@@ -144,6 +144,13 @@ def law_refusal(name: str, damper: str) -> str | None:
     return None
 
 
+def damper_options(name: str) -> str:
+    """The option that gives damper axis ``name`` (``DAMPER_AXES``), as help and docs say it:
+    "--damper-file", "--damper skyhook", "--damper skyhook or groundhook"."""
+    owners = [law for law, names in DAMPER_AXES.items() if name in names]
+    return "--damper-file" if owners == ["curve"] else "--damper " + " or ".join(owners)
+
+
 def check_law_values(damper: str, lo: dict[str, float], hi: dict[str, float]) -> None:
     """Refuse law values no combination of a box (smallest ``lo``, largest ``hi`` of each axis)
     may have: a semi-active damper's c_min above its c_max, or what an optional law refuses

@@ -260,10 +260,9 @@ class FrequencyDomain:
                 f"tire {physics.tire}: the frequency domain needs the linear tire (a tire that leaves the ground is "
                 "not a linear system); use the time domain"
             )
-        if physics.damper_kind != "passive":
-            raise ParameterError(f"{physics.damper_words} is not linear; use the time domain")
-        for law in physics.extra_laws:
-            raise ParameterError(f"a {law.words} is not linear; use the time domain")
+        nonlinear = physics.nonlinear_law_words()
+        if nonlinear is not None:
+            raise ParameterError(f"{nonlinear} is not linear; use the time domain")
         if np.any(cols["rebound_ratio"] != 1.0):
             raise ParameterError("rebound_ratio != 1: an asymmetric damper is not linear; use the time domain")
         if np.any(cols["stop_k"] > 0):

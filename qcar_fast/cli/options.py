@@ -46,15 +46,8 @@ RANGE = "RANGE"
 # Words the registry does not hold: an axis's default said otherwise than as its number, and a
 # note after its help (the bump stop's two axes are given together or not at all).
 DEFAULT_WORDS = {"gd0": "class C, 256e-6", "stop_gap": "no stop", "stop_k": "no stop"}
-NOTES = {
-    "stop_gap": "Needs --stop-k.",
-    "stop_k": "Needs --stop-gap.",
-    "damper_scale": "Needs --damper-file.",
-    "c_sky": "Needs --damper skyhook.",
-    "c_ground": "Needs --damper groundhook.",
-    "c_min": "Needs --damper skyhook or groundhook.",
-    "c_max": "Needs --damper skyhook or groundhook.",
-}
+NOTES = {"stop_gap": "Needs --stop-k.", "stop_k": "Needs --stop-gap."}
+NOTES |= {a: f"Needs {model.damper_options(a)}." for axes in model.DAMPER_AXES.values() for a in axes}
 for _law in OPTIONAL_LAWS.values():  # the optional force laws declare their own
     DEFAULT_WORDS |= _law.default_words
     NOTES |= _law.notes
